@@ -1,0 +1,42 @@
+# F-16A Block 32: the JSBSim model that ships inside the jsbsim Python package, referenced by name
+# (its XML is not copied here), plus the AHRS installation geometry and the maneuver autopilot.
+#
+# Frames
+#   JSBSim structural frame: inches, x aft (from the nose reference), y right wing, z up.
+#   Body FRD about the CG: metres, x forward, y right, z down. Positions below are given in the
+#   structural frame (as a JSBSim modeller would measure them on the drawings) and converted once,
+#   about the CG that JSBSim reports at the start of the flight, by runner/jsbsim_units.py.
+#   Mounting misalignments are ZYX Euler angles (yaw, then pitch, then roll) of the sensor axes s
+#   relative to body: v_s = C_sb @ v_b with C_bs = Rz(yaw) Ry(pitch) Rx(roll).
+name: f16
+jsbsim_model: f16
+installation:
+  imu:
+    # forward avionics bay, ahead of the cockpit (radome tip at x = -486.6 in)
+    location_structural_in: {x: -420.0, y: 0.0, z: -8.0}
+    misalignment_deg: {roll: 0.02, pitch: -0.03, yaw: 0.04}
+  magnetometer:
+    # fluxgate near the tip of the vertical tail (tail tip contact point at x = -27.2, z = 123.2 in)
+    location_structural_in: {x: -40.0, y: 0.0, z: 110.0}
+    misalignment_deg: {roll: 0.3, pitch: -0.2, yaw: 0.5}
+autopilot:
+  rate_hz: 100              # outer maneuver loops; JSBSim's own FCS runs at the simulation rate
+  bank_gain_per_s: 2.5      # roll-rate command per radian of bank error
+  roll_rate_kp: 0.25        # stick per rad/s of roll-rate error (on top of the FCS's own roll-rate loop)
+  roll_rate_ki: 1.0
+  g_ff: 0.11                # stick per g of commanded load factor above 1 g (negative stick = pull)
+  g_kp: 0.04
+  g_ki: 0.5
+  altitude_kp_g_per_m: 0.002
+  altitude_kd_g_per_mps: 0.02
+  speed_kp_per_mps: 0.05
+  speed_ki_per_m: 0.01
+  heading_gain: 1.5         # bank command per radian of heading error
+  max_cruise_bank_deg: 45
+envelope:
+  g_max: 9.0
+  g_min: -3.0
+  roll_rate_max_deg_s: 240
+  alpha_max_deg: 26
+  floor_alt_m: 1000
+  min_tas_mps: 80

@@ -1,0 +1,164 @@
+"""Safe loading of YAML configuration with line numbers, and one-line validation errors.
+
+Scenario and aircraft files are data: they are read with a safe composer (no tags that construct
+objects), every mapping key is remembered with its line, and a pydantic validation error becomes one
+line ``FILE:LINE: key.path: what is wrong (what is allowed)``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+MAX_FILE_BYTES = 1_000_000
+
+
+class ConfigError(Exception):
+    """A configuration file is malformed or out of range; ``str(err)`` is the one-line message."""
+
+    exit_code = 2
+
+
+def _path_str(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(document)"
+
+
+_TIMESTAMP = re.compile(r"^\d{4}-\d{2}-\d{2}$")
+
+
+def _construct(node: yaml.Node, path: tuple, lines: dict[tuple, int], file: str) -> Any:
+    """Build plain Python data from a composed YAML node, recording the line of every path."""
+    lines.setdefault(path, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        out: dict[str, Any] = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise ConfigError(f"{file}:{key_node.start_mark.line + 1}: {_path_str(path)}: keys must be plain names")
+            key = key_node.value
+            if key == "<<":
+                raise ConfigError(f"{file}:{key_node.start_mark.line + 1}: {_path_str(path)}: merge keys are not allowed")
+            if key in out:
+                raise ConfigError(f"{file}:{key_node.start_mark.line + 1}: {_path_str(path + (key,))}: duplicate key")
+            lines[path + (key,)] = key_node.start_mark.line + 1
+            out[key] = _construct(value_node, path + (key,), lines, file)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_construct(v, path + (i,), lines, file) for i, v in enumerate(node.value)]
+    # scalars: only the standard YAML 1.1 core types, resolved by the safe loader's rules
+    tag = node.tag
+    if tag.startswith("tag:yaml.org,2002:") and tag.rsplit(":", 1)[1] in {
+        "str", "int", "float", "bool", "null", "timestamp"
+    }:
+        kind = tag.rsplit(":", 1)[1]
+        loader = yaml.SafeLoader("")
+        try:
+            value = loader.construct_object(node, deep=True)
+        except (yaml.YAMLError, ValueError, OverflowError) as exc:
+            raise ConfigError(f"{file}:{node.start_mark.line + 1}: {_path_str(path)}: unreadable {kind} value") from exc
+        finally:
+            loader.dispose()
+        if isinstance(value, _dt.datetime):
+            value = value.date() if _TIMESTAMP.match(node.value) else value
+        return value
+    raise ConfigError(f"{file}:{node.start_mark.line + 1}: {_path_str(path)}: tag {tag!r} is not allowed (data only)")
+
+
+def load_yaml(path: str | Path) -> tuple[Any, dict[tuple, int]]:
+    """Read a YAML file safely; returns (data, {key path: line number})."""
+    path = Path(path)
+    file = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{file}: no such file") from exc
+    except OSError as exc:
+        raise ConfigError(f"{file}: cannot read ({exc.strerror})") from exc
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(f"{file}: larger than {MAX_FILE_BYTES} bytes; a scenario is a small text file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{file}: not UTF-8 text") from exc
+    try:
+        nodes = list(yaml.compose_all(text, Loader=yaml.SafeLoader))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{file}{where}: malformed YAML: {problem}") from exc
+    if len(nodes) != 1 or nodes[0] is None:
+        raise ConfigError(f"{file}: expected exactly one YAML document, found {len(nodes)}")
+    lines: dict[tuple, int] = {}
+    data = _construct(nodes[0], (), lines, file)
+    return data, lines
+
+
+def _line_for(loc: tuple, lines: dict[tuple, int]) -> int | None:
+    loc = tuple(loc)
+    while loc:
+        if loc in lines:
+            return lines[loc]
+        loc = loc[:-1]
+    return lines.get(())
+
+
+def _describe(err: dict) -> str:
+    kind = err.get("type", "")
+    ctx = err.get("ctx") or {}
+    inp = err.get("input")
+    shown = repr(inp) if not isinstance(inp, (dict, list)) else type(inp).__name__
+    if kind == "extra_forbidden":
+        return "unknown key"
+    if kind == "missing":
+        return "required key is missing"
+    if kind in {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}:
+        sym = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
+        bound = next(iter(ctx.values())) if ctx else "?"
+        return f"{shown} is out of range; allowed {sym} {bound}"
+    if kind in {"literal_error", "enum"}:
+        return f"{shown} is not allowed; allowed: {ctx.get('expected', '?')}"
+    if kind == "union_tag_invalid":
+        return f"unknown {ctx.get('discriminator', 'type')} {ctx.get('tag', shown)}; allowed: {ctx.get('expected_tags')}"
+    if kind == "union_tag_not_found":
+        return f"missing the key {ctx.get('discriminator', 'type')} that says which kind of entry this is"
+    msg = err.get("msg", "invalid")
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    return f"{shown}: {msg}" if kind.endswith("_type") or kind.endswith("_parsing") else msg
+
+
+def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: str) -> BaseModel:
+    """Validate ``data`` against ``model``; the first error becomes a one-line :class:`ConfigError`."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{file}:1: (document): expected a mapping of keys, got {type(data).__name__}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        errs = exc.errors(include_url=False)
+        # report the most specific (deepest) error first: it is the one that names the real key
+        err = max(errs, key=lambda e: len(e.get("loc", ())))
+        loc = tuple(p for p in err.get("loc", ()) if not (isinstance(p, str) and p[:1].isupper() and "_" not in p))
+        loc = tuple(p for p in loc if p not in _TAGS)
+        line = _line_for(loc, lines)
+        where = f":{line}" if line else ""
+        raise ConfigError(f"{file}{where}: {_path_str(loc)}: {_describe(err)}") from None
+
+
+# discriminator tags that pydantic inserts into error locations (the maneuver type names)
+_TAGS: set[str] = set()
+
+
+def register_tags(tags: set[str]) -> None:
+    """Tell the error formatter which location parts are union tags, not keys of the file."""
+    _TAGS.update(tags)

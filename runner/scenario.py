@@ -1,0 +1,384 @@
+"""Scenario and aircraft files: their schema (pydantic), limits, and loading.
+
+A scenario names the aircraft, the start state, the rates and a list of maneuver segments that the
+maneuver autopilot (:mod:`runner.autopilot`) flies one after the other.  Angles in degrees and other
+non-SI values carry their unit in the key (``bank_deg``, ``rate_deg_s``), as everywhere at the project's
+boundaries.  See docs/scenarios.md for the reference.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from runner.config import ConfigError, load_yaml, register_tags, validate
+
+REPO = Path(__file__).resolve().parents[1]
+AIRCRAFT_DIR = REPO / "aircraft"
+SCENARIO_DIR = REPO / "scenarios"
+NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+# ----------------------------------------------------------------------------------------------
+# aircraft
+class XYZ(_Strict):
+    x: float
+    y: float
+    z: float
+
+
+class Misalignment(_Strict):
+    roll: float = Field(0.0, ge=-5, le=5)
+    pitch: float = Field(0.0, ge=-5, le=5)
+    yaw: float = Field(0.0, ge=-5, le=5)
+
+
+class Mount(_Strict):
+    location_structural_in: XYZ
+    misalignment_deg: Misalignment = Misalignment()
+
+
+class Installation(_Strict):
+    imu: Mount
+    magnetometer: Mount
+
+
+class AutopilotGains(_Strict):
+    rate_hz: float = Field(100.0, gt=0, le=1000)
+    bank_gain_per_s: float = Field(gt=0)
+    roll_rate_kp: float = Field(ge=0)
+    roll_rate_ki: float = Field(ge=0)
+    g_ff: float = Field(ge=0)
+    g_kp: float = Field(ge=0)
+    g_ki: float = Field(ge=0)
+    altitude_kp_g_per_m: float = Field(ge=0)
+    altitude_kd_g_per_mps: float = Field(ge=0)
+    speed_kp_per_mps: float = Field(ge=0)
+    speed_ki_per_m: float = Field(ge=0)
+    heading_gain: float = Field(ge=0)
+    max_cruise_bank_deg: float = Field(gt=0, le=80)
+
+
+class Envelope(_Strict):
+    g_max: float = Field(gt=1, le=12)
+    g_min: float = Field(ge=-6, lt=1)
+    roll_rate_max_deg_s: float = Field(gt=0, le=400)
+    alpha_max_deg: float = Field(gt=0, le=40)
+    floor_alt_m: float = Field(ge=0)
+    min_tas_mps: float = Field(gt=0)
+
+
+class Aircraft(_Strict):
+    name: str = Field(pattern=NAME_RE)
+    jsbsim_model: Literal["f16"]
+    installation: Installation
+    autopilot: AutopilotGains
+    envelope: Envelope
+
+
+# ----------------------------------------------------------------------------------------------
+# maneuver segments
+Direction = Literal["left", "right"]
+
+
+class _Seg(_Strict):
+    label: str | None = Field(None, max_length=80)
+
+
+class Cruise(_Seg):
+    """Hold altitude, heading and speed (each defaults to the value at the segment's start)."""
+
+    type: Literal["cruise"]
+    duration_s: float = Field(gt=0, le=36000)
+    alt_m: float | None = Field(None, ge=0, le=16000)
+    heading_deg: float | None = Field(None, ge=0, lt=360)
+    tas_mps: float | None = Field(None, gt=0, le=700)
+
+
+class LevelTurn(_Seg):
+    """Level turn at a bank angle or a load factor, for a duration or a heading change."""
+
+    type: Literal["level_turn"]
+    bank_deg: float | None = Field(None, gt=0, le=85)
+    g: float | None = Field(None, gt=1, le=9)
+    direction: Direction = "right"
+    duration_s: float | None = Field(None, gt=0, le=3600)
+    heading_change_deg: float | None = Field(None, gt=0, le=3600)
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.bank_deg is None) == (self.g is None):
+            raise ValueError("give exactly one of bank_deg (0 < bank_deg <= 85) or g (1 < g <= 9)")
+        if (self.duration_s is None) == (self.heading_change_deg is None):
+            raise ValueError("give exactly one of duration_s or heading_change_deg")
+        return self
+
+
+class ClimbingTurn(_Seg):
+    """Climbing (positive) or descending (negative) turn at a bank angle and flight-path angle."""
+
+    type: Literal["climbing_turn"]
+    bank_deg: float = Field(gt=0, le=80)
+    climb_angle_deg: float = Field(ge=-45, le=45)
+    direction: Direction = "right"
+    duration_s: float | None = Field(None, gt=0, le=3600)
+    heading_change_deg: float | None = Field(None, gt=0, le=3600)
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.duration_s is None) == (self.heading_change_deg is None):
+            raise ValueError("give exactly one of duration_s or heading_change_deg")
+        return self
+
+
+class WindUpTurn(_Seg):
+    """Turn with the load factor wound up linearly from g_start to g_end over the duration."""
+
+    type: Literal["wind_up_turn"]
+    g_start: float = Field(gt=1, le=9)
+    g_end: float = Field(gt=1, le=9)
+    duration_s: float = Field(gt=0, le=600)
+    direction: Direction = "right"
+
+
+class SpeedChange(_Seg):
+    """Level acceleration or deceleration to a true airspeed (afterburner / idle and speed brake)."""
+
+    type: Literal["speed_change"]
+    tas_mps: float = Field(gt=60, le=700)
+    timeout_s: float = Field(180.0, gt=0, le=3600)
+
+
+class AileronRoll(_Seg):
+    """n x 360 deg roll at a constant roll rate."""
+
+    type: Literal["aileron_roll"]
+    rolls: float = Field(1.0, gt=0, le=20)
+    rate_deg_s: float = Field(180.0, gt=0, le=300)
+    direction: Direction = "right"
+
+
+class HesitationRoll(_Seg):
+    """Point roll: stops at every 360/points deg for pause_s."""
+
+    type: Literal["hesitation_roll"]
+    points: Literal[2, 4, 8] = 4
+    rolls: float = Field(1.0, gt=0, le=10)
+    rate_deg_s: float = Field(180.0, gt=0, le=300)
+    pause_s: float = Field(1.0, gt=0, le=10)
+    direction: Direction = "right"
+
+
+class Inverted(_Seg):
+    """Roll to inverted, hold inverted level flight, roll back upright."""
+
+    type: Literal["inverted"]
+    hold_s: float = Field(gt=0, le=120)
+    rate_deg_s: float = Field(120.0, gt=0, le=300)
+    direction: Direction = "right"
+
+
+class Loop(_Seg):
+    """Inside loop in the vertical plane of the entry heading."""
+
+    type: Literal["loop"]
+    g: float = Field(5.0, gt=1.5, le=9)
+
+
+class Immelmann(_Seg):
+    """Half loop up, then half roll to upright: reverses heading, gains altitude."""
+
+    type: Literal["immelmann"]
+    g: float = Field(5.0, gt=1.5, le=9)
+    rate_deg_s: float = Field(150.0, gt=0, le=300)
+
+
+class SplitS(_Seg):
+    """Half roll to inverted, then half loop down: reverses heading, loses altitude."""
+
+    type: Literal["split_s"]
+    g: float = Field(5.0, gt=1.5, le=9)
+    rate_deg_s: float = Field(150.0, gt=0, le=300)
+
+
+class CubanEight(_Seg):
+    """Two 5/8 loops joined by half rolls on the 45 deg down lines."""
+
+    type: Literal["cuban_eight"]
+    g: float = Field(5.0, gt=1.5, le=9)
+    rate_deg_s: float = Field(150.0, gt=0, le=300)
+
+
+class BarrelRoll(_Seg):
+    """Roll combined with a pull: a helix around the flight path."""
+
+    type: Literal["barrel_roll"]
+    g: float = Field(3.0, gt=1, le=9)
+    rate_deg_s: float = Field(60.0, gt=0, le=300)
+    rolls: float = Field(1.0, gt=0, le=10)
+    direction: Direction = "right"
+
+
+class VerticalClimb(_Seg):
+    """Pull to a near-vertical climb, hold it, recover over the top and roll upright."""
+
+    type: Literal["vertical_climb"]
+    g: float = Field(5.0, gt=1.5, le=9)
+    pitch_deg: float = Field(86.0, ge=60, le=89.5)
+    hold_s: float = Field(3.0, ge=0, le=60)
+    rate_deg_s: float = Field(150.0, gt=0, le=300)
+
+
+class GroundSwing(_Seg):
+    """Ground compass swing: turned on the ground through turns x 360 deg at a constant rate (kinematic)."""
+
+    type: Literal["ground_swing"]
+    start_heading_deg: float = Field(ge=0, lt=360)
+    rate_deg_s: float = Field(3.0, gt=0, le=30)
+    turns: float = Field(1.0, gt=0, le=5)
+    direction: Direction = "right"
+    settle_s: float = Field(30.0, ge=0, le=600)
+    pitch_deg: float = Field(0.6, ge=-5, le=5)
+    gear_wobble_deg: float = Field(0.05, ge=0, le=1)
+
+
+Segment = Annotated[
+    Union[
+        Cruise, LevelTurn, ClimbingTurn, WindUpTurn, SpeedChange, AileronRoll, HesitationRoll, Inverted, Loop,
+        Immelmann, SplitS, CubanEight, BarrelRoll, VerticalClimb, GroundSwing,
+    ],
+    Field(discriminator="type"),
+]
+MANEUVERS = [
+    "cruise", "level_turn", "climbing_turn", "wind_up_turn", "speed_change", "aileron_roll", "hesitation_roll",
+    "inverted", "loop", "immelmann", "split_s", "cuban_eight", "barrel_roll", "vertical_climb", "ground_swing",
+]
+register_tags(set(MANEUVERS))
+
+
+class Start(_Strict):
+    lat_deg: float = Field(ge=-89, le=89)
+    lon_deg: float = Field(ge=-180, le=180)
+    alt_m: float = Field(ge=0, le=15000)
+    tas_mps: float = Field(ge=0, le=600)
+    heading_deg: float = Field(ge=0, lt=360)
+    date: _dt.date
+
+    @model_validator(mode="after")
+    def _date_in_model(self):
+        if not (_dt.date(2025, 1, 1) <= self.date < _dt.date(2030, 1, 1)):
+            raise ValueError("date must be within the WMM2025 model's life, 2025-01-01 to 2029-12-31")
+        return self
+
+
+class Rates(_Strict):
+    sim_hz: float = Field(800.0, ge=100, le=4000)
+
+
+class Wind(_Strict):
+    speed_mps: float = Field(ge=0, le=80)
+    from_deg: float = Field(ge=0, lt=360)
+
+
+class Turbulence(_Strict):
+    severity: Literal["light", "moderate", "severe"] = "light"
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+
+
+class Atmosphere(_Strict):
+    wind: Wind | None = None
+    turbulence: Turbulence | None = None
+
+
+class MonteCarlo(_Strict):
+    seeds: int = Field(ge=1, le=100000)
+    first_seed: int = Field(0, ge=0)
+
+
+class Scenario(_Strict):
+    name: str = Field(pattern=NAME_RE)
+    description: str = Field("", max_length=2000)
+    aircraft: str = Field(pattern=NAME_RE)
+    start: Start
+    rates: Rates = Rates()
+    atmosphere: Atmosphere = Atmosphere()
+    segments: list[Segment] = Field(min_length=1, max_length=500)
+    sensors: dict[str, Any] = Field(default_factory=dict)
+    monte_carlo: MonteCarlo | None = None
+    gates: dict[str, float] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _ground_swing_alone(self):
+        kinds = {s.type for s in self.segments}
+        if "ground_swing" in kinds and kinds != {"ground_swing"}:
+            raise ValueError("a ground_swing scenario contains only ground_swing segments (it is flown on the ground)")
+        if "ground_swing" not in kinds and self.start.tas_mps < 100:
+            raise ValueError("start.tas_mps must be at least 100 for an airborne start")
+        return self
+
+    @property
+    def on_ground(self) -> bool:
+        return self.segments[0].type == "ground_swing"
+
+
+def aircraft_path(name: str) -> Path:
+    return AIRCRAFT_DIR / f"{name}.yaml"
+
+
+def load_aircraft(name: str, referenced_from: str = "") -> Aircraft:
+    """Load ``aircraft/<name>.yaml``; an unknown name is a ConfigError naming the referencing file."""
+    path = aircraft_path(name)
+    if not path.is_file():
+        known = sorted(p.stem for p in AIRCRAFT_DIR.glob("*.yaml"))
+        where = f"{referenced_from}: aircraft: " if referenced_from else ""
+        raise ConfigError(f"{where}unknown aircraft {name!r}; allowed: {', '.join(known)}")
+    data, lines = load_yaml(path)
+    return validate(Aircraft, data, lines, str(path))  # type: ignore[return-value]
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
+    """Read, validate and cross-check a scenario and its aircraft; raises :class:`ConfigError`."""
+    file = str(path)
+    data, lines = load_yaml(path)
+    scenario: Scenario = validate(Scenario, data, lines, file)  # type: ignore[assignment]
+    line = lines.get(("aircraft",))
+    aircraft = load_aircraft(scenario.aircraft, f"{file}:{line}" if line else file)
+    _check_against_envelope(scenario, aircraft, file, lines)
+    return scenario, aircraft
+
+
+def _check_against_envelope(scenario: Scenario, aircraft: Aircraft, file: str, lines: dict) -> None:
+    env = aircraft.envelope
+    for i, seg in enumerate(scenario.segments):
+        for key in ("g", "g_start", "g_end"):
+            g = getattr(seg, key, None)
+            if g is not None and g > env.g_max:
+                where = lines.get(("segments", i, key), lines.get(("segments", i)))
+                raise ConfigError(
+                    f"{file}:{where}: segments[{i}].{key}: {g} is beyond the {aircraft.name} limit; allowed <= {env.g_max}"
+                )
+        rate = getattr(seg, "rate_deg_s", None)
+        if rate is not None and seg.type != "ground_swing" and rate > env.roll_rate_max_deg_s:
+            where = lines.get(("segments", i, "rate_deg_s"), lines.get(("segments", i)))
+            raise ConfigError(
+                f"{file}:{where}: segments[{i}].rate_deg_s: {rate} is beyond the {aircraft.name} roll-rate limit; "
+                f"allowed <= {env.roll_rate_max_deg_s}"
+            )
+    if not scenario.on_ground and scenario.start.alt_m < env.floor_alt_m:
+        raise ConfigError(
+            f"{file}:{lines.get(('start', 'alt_m'))}: start.alt_m: {scenario.start.alt_m} is below the floor altitude; "
+            f"allowed >= {env.floor_alt_m}"
+        )
+
+
+def segment_name(i: int, seg) -> str:
+    """Display name of a segment: its label, or ``<index>:<type>``."""
+    return seg.label or f"{i}:{seg.type}"
+
