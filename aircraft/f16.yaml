@@ -10,6 +10,12 @@
 #   relative to body: v_s = C_sb @ v_b with C_bs = Rz(yaw) Ry(pitch) Rx(roll).
 name: f16
 jsbsim_model: f16
+fuel:
+  # Internal tanks (JSBSim tanks 0 and 1, 3486 lb each). Consumption is frozen (JSBSim's
+  # propulsion/fuel_freeze): afterburner-heavy 30-minute sorties would otherwise run dry, and a
+  # constant weight keeps sorties comparable. The AHRS does not see weight.
+  internal_lbs: 6000
+  freeze: true
 installation:
   imu:
     # forward avionics bay, ahead of the cockpit (radome tip at x = -486.6 in)
@@ -27,8 +33,9 @@ autopilot:
   g_ff: 0.11                # stick per g of commanded load factor above 1 g (negative stick = pull)
   g_kp: 0.04
   g_ki: 0.5
-  altitude_kp_g_per_m: 0.002
-  altitude_kd_g_per_mps: 0.02
+  altitude_gain_per_s: 0.2     # vertical-speed command per metre of altitude error
+  max_climb_angle_deg: 15      # flight-path angle limit when closing an altitude error
+  gamma_gain_per_s: 1.0        # load-factor correction per radian of flight-path error, times V/g
   speed_kp_per_mps: 0.05
   speed_ki_per_m: 0.01
   heading_gain: 1.5         # bank command per radian of heading error

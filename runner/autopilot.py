@@ -101,18 +101,27 @@ class Controller:
         """Roll-rate command that brings the bank angle to ``roll_cmd`` (valid away from pitch +-90)."""
         return self.ap.bank_gain_per_s * wrap_pi(roll_cmd - s.roll)
 
+    def gamma(self, s: APState) -> float:
+        """Flight-path angle (rad) from the vertical speed and the airspeed."""
+        return math.asin(max(-1.0, min(1.0, s.hdot / max(s.tas, 1.0))))
+
+    def gamma_for_alt(self, s: APState, alt_cmd: float) -> float:
+        """Flight-path angle that closes the altitude error: a first-order vertical-speed law, limited."""
+        lim = s.tas * math.sin(math.radians(self.ap.max_climb_angle_deg))
+        vs = max(-lim, min(lim, self.ap.altitude_gain_per_s * (alt_cmd - s.alt)))
+        return math.asin(vs / max(s.tas, 1.0))
+
+    def vertical_load(self, s: APState, gamma_cmd: float) -> float:
+        """Vertical component of the load factor (g) that tracks the flight-path angle ``gamma_cmd``."""
+        corr = self.ap.gamma_gain_per_s * (gamma_cmd - self.gamma(s)) * s.tas / G0
+        return math.cos(gamma_cmd) + max(-2.0, min(2.0, corr))
+
     def level_nz(self, s: APState, alt_cmd: float | None = None, gamma_cmd: float = 0.0) -> float:
         """Load factor that holds altitude ``alt_cmd`` (or the flight-path angle ``gamma_cmd``) at the bank."""
-        corr = 0.0
         if alt_cmd is not None:
-            corr = self.ap.altitude_kp_g_per_m * (alt_cmd - s.alt) - self.ap.altitude_kd_g_per_mps * s.hdot
-            corr = max(-0.5, min(0.5, corr))
-        else:
-            gamma = math.asin(max(-1.0, min(1.0, s.hdot / max(s.tas, 1.0))))
-            corr = 2.0 * (gamma_cmd - gamma) * s.tas / G0
-            corr = max(-1.0, min(1.0, corr))
+            gamma_cmd = self.gamma_for_alt(s, alt_cmd)
+        vertical = self.vertical_load(s, gamma_cmd)
         c = math.cos(s.roll)
-        vertical = math.cos(gamma_cmd) + corr
         if abs(c) < 0.2:
             return vertical * 0.2 * math.copysign(1.0, c)
         return vertical / c
@@ -163,7 +172,9 @@ class Controller:
         if s.tas < env.min_tas_mps:
             raise SegmentFailed(f"out of energy: true airspeed {s.tas:.0f} m/s below {env.min_tas_mps:.0f} m/s")
         if math.degrees(s.alpha) > env.alpha_max_deg:
-            raise SegmentFailed(f"angle of attack {math.degrees(s.alpha):.1f} deg past the {env.alpha_max_deg} deg limit")
+            raise SegmentFailed(
+                f"angle of attack {math.degrees(s.alpha):.1f} deg past the {env.alpha_max_deg} deg limit"
+            )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -223,7 +234,7 @@ class Recover(Primitive):
         self.t0 = s.t
 
     def step(self, s, c):
-        gamma = math.asin(max(-1.0, min(1.0, s.hdot / max(s.tas, 1.0))))
+        gamma = c.gamma(s)
         if abs(wrap_pi(s.roll)) < math.radians(3) and abs(gamma) < math.radians(3) and abs(s.p) < 0.05:
             c.alt_ref = s.alt
             c.heading_ref = s.heading
@@ -236,10 +247,13 @@ class Recover(Primitive):
 
 
 class Roll(Primitive):
-    """Roll through ``angle`` (rad, signed: positive right) at ``rate`` with a path-keeping load factor."""
+    """Roll through ``angle`` (rad, signed: positive right) at ``rate`` with a path-keeping load factor.
 
-    def __init__(self, angle: float, rate: float, nz: float | None = None, hold_alt: bool = False):
-        self.angle, self.rate, self.nz, self.hold_alt = angle, rate, nz, hold_alt
+    ``extra_g`` adds a constant pull (a barrel roll); ``hold_alt`` trims the load for the altitude.
+    """
+
+    def __init__(self, angle: float, rate: float, extra_g: float | None = None, hold_alt: bool = False):
+        self.angle, self.rate, self.extra_g, self.hold_alt = angle, rate, extra_g, hold_alt
 
     def start(self, s, c):
         self.done = 0.0
@@ -253,21 +267,21 @@ class Roll(Primitive):
         if remaining < math.radians(2.0):
             return None
         p_cmd = sign * min(self.rate, max(0.15, c.ap.bank_gain_per_s * 1.5 * remaining))
-        if self.nz is not None:
-            nz = self.nz
-        else:
-            nz = math.cos(s.pitch) * math.cos(s.roll)
-            if self.hold_alt:
-                corr = c.ap.altitude_kp_g_per_m * (c.alt_ref - s.alt) - c.ap.altitude_kd_g_per_mps * s.hdot
-                nz += math.cos(s.roll) * max(-0.5, min(0.5, corr))
-        return Command(p_cmd, nz, 1.0 if self.nz is not None else None)
+        nz = math.cos(s.pitch) * math.cos(s.roll)
+        if self.extra_g is not None:
+            # barrel roll: a constant pull on top of the gravity-cancelling load traces a closed helix
+            nz += self.extra_g
+        elif self.hold_alt:
+            corr = c.vertical_load(s, c.gamma_for_alt(s, c.alt_ref)) - math.cos(s.pitch)
+            nz += math.cos(s.roll) * max(-0.5, min(0.5, corr))
+        return Command(p_cmd, nz, 1.0 if self.extra_g is not None else None)
 
 
 class Pull(Primitive):
     """Pull at ``g`` through ``angle`` (rad) of body-x rotation in the plane held at the start."""
 
-    def __init__(self, angle: float, g: float):
-        self.angle, self.g = angle, g
+    def __init__(self, angle: float, g: float, throttle: float = 1.0):
+        self.angle, self.g, self.throttle = angle, g, throttle
 
     def start(self, s, c):
         x, y, z = s.axes_n()
@@ -286,7 +300,7 @@ class Pull(Primitive):
         if remaining < math.radians(1.0):
             return None
         g = self.g if remaining > math.radians(15) else max(1.5, self.g * remaining / math.radians(15))
-        return Command(c.plane_roll_rate(s, self.normal), g, 1.0)
+        return Command(c.plane_roll_rate(s, self.normal), g, self.throttle)
 
 
 class PitchTo(Primitive):
@@ -366,8 +380,8 @@ class Turn(Primitive):
         if self.g is not None:
             g = self._g_now(s)
             # bank for level flight at this load factor, trimmed by the altitude error
-            corr = c.ap.altitude_kp_g_per_m * (c.alt_ref - s.alt) - c.ap.altitude_kd_g_per_mps * s.hdot
-            cos_bank = max(0.05, min(0.99, (1.0 + max(-0.5, min(0.5, corr))) / g))
+            vertical = c.vertical_load(s, c.gamma_for_alt(s, c.alt_ref))
+            cos_bank = max(0.05, min(0.99, vertical / g))
             bank = self.sign * math.acos(cos_bank)
             throttle = 1.0 if self.g_end is not None else None
             return Command(c.bank_to(s, bank), g, throttle)
@@ -394,8 +408,9 @@ class SpeedTo(Primitive):
         if s.t - self.t0 > self.timeout:
             raise SegmentFailed(f"did not reach {self.tas:.0f} m/s within {self.timeout:.0f} s (at {s.tas:.0f} m/s)")
         roll = c.heading_bank(s, c.heading_ref)
-        return Command(c.bank_to(s, roll), c.level_nz(s, c.alt_ref), 1.0 if self.faster else 0.0,
-                       0.0 if self.faster else 1.0)
+        return Command(
+            c.bank_to(s, roll), c.level_nz(s, c.alt_ref), 1.0 if self.faster else 0.0, 0.0 if self.faster else 1.0
+        )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -408,14 +423,24 @@ def primitives_for(seg, c: Controller) -> list[Primitive]:
         return [Cruise(seg.duration_s, seg.alt_m, None if seg.heading_deg is None else r(seg.heading_deg), seg.tas_mps)]
     if t == "level_turn":
         return [
-            Turn(side, bank=None if seg.bank_deg is None else r(seg.bank_deg), g=seg.g, duration=seg.duration_s,
-                 heading_change=None if seg.heading_change_deg is None else r(seg.heading_change_deg)),
+            Turn(
+                side,
+                bank=None if seg.bank_deg is None else r(seg.bank_deg),
+                g=seg.g,
+                duration=seg.duration_s,
+                heading_change=None if seg.heading_change_deg is None else r(seg.heading_change_deg),
+            ),
             Recover(),
         ]
     if t == "climbing_turn":
         return [
-            Turn(side, bank=r(seg.bank_deg), duration=seg.duration_s, gamma=r(seg.climb_angle_deg),
-                 heading_change=None if seg.heading_change_deg is None else r(seg.heading_change_deg)),
+            Turn(
+                side,
+                bank=r(seg.bank_deg),
+                duration=seg.duration_s,
+                gamma=r(seg.climb_angle_deg),
+                heading_change=None if seg.heading_change_deg is None else r(seg.heading_change_deg),
+            ),
             Recover(),
         ]
     if t == "wind_up_turn":
@@ -433,23 +458,39 @@ def primitives_for(seg, c: Controller) -> list[Primitive]:
             prims.append(Hold(seg.pause_s, roll=wrap_pi(side * step * (k + 1))))
         return prims + [Recover()]
     if t == "inverted":
-        return [Roll(side * math.pi, r(seg.rate_deg_s), hold_alt=True), HoldInverted(seg.hold_s),
-                Roll(side * math.pi, r(seg.rate_deg_s), hold_alt=True), Recover()]
+        return [
+            Roll(side * math.pi, r(seg.rate_deg_s), hold_alt=True),
+            HoldInverted(seg.hold_s),
+            Roll(side * math.pi, r(seg.rate_deg_s), hold_alt=True),
+            Recover(),
+        ]
     if t == "loop":
         return [Pull(TWO_PI, seg.g), Recover()]
     if t == "immelmann":
         return [Pull(math.pi, seg.g), Roll(math.pi, r(seg.rate_deg_s)), Recover()]
     if t == "split_s":
-        return [Roll(math.pi, r(seg.rate_deg_s), hold_alt=True), Pull(math.pi, seg.g), Recover()]
+        # power back for the half loop down, as a pilot would, or the dive ends far above the entry speed
+        return [Roll(math.pi, r(seg.rate_deg_s), hold_alt=True), Pull(math.pi, seg.g, throttle=0.2), Recover()]
     if t == "cuban_eight":
         rate = r(seg.rate_deg_s)
-        return [Pull(r(225), seg.g), Roll(math.pi, rate), Pull(r(270), seg.g), Roll(math.pi, rate),
-                Pull(r(45), seg.g), Recover()]
+        return [
+            Pull(r(225), seg.g),
+            Roll(math.pi, rate),
+            Pull(r(270), seg.g),
+            Roll(math.pi, rate),
+            Pull(r(45), seg.g),
+            Recover(),
+        ]
     if t == "barrel_roll":
-        return [Roll(side * TWO_PI * seg.rolls, r(seg.rate_deg_s), nz=seg.g), Recover()]
+        return [Roll(side * TWO_PI * seg.rolls, r(seg.rate_deg_s), extra_g=seg.g - 1.0), Recover()]
     if t == "vertical_climb":
-        return [PitchTo(r(seg.pitch_deg), seg.g), HoldLine(seg.hold_s), Pull(r(180 - seg.pitch_deg), seg.g),
-                Roll(math.pi, r(seg.rate_deg_s)), Recover()]
+        return [
+            PitchTo(r(seg.pitch_deg), seg.g),
+            HoldLine(seg.hold_s),
+            Pull(r(180 - seg.pitch_deg), seg.g),
+            Roll(math.pi, r(seg.rate_deg_s)),
+            Recover(),
+        ]
     raise ValueError(f"no autopilot for segment type {t!r}")
 
 

@@ -36,14 +36,34 @@ from sensors.truth import Truth
 
 # JSBSim property -> column of the raw record; units are converted once in _to_truth
 _RECORD = (
-    "velocities/pi-rad_sec", "velocities/qi-rad_sec", "velocities/ri-rad_sec",
-    "accelerations/pidot-rad_sec2", "accelerations/qidot-rad_sec2", "accelerations/ridot-rad_sec2",
-    "forces/fbx-total-lbs", "forces/fby-total-lbs", "forces/fbz-total-lbs", "inertia/mass-slugs",
-    "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
-    "position/lat-geod-rad", "position/long-gc-rad", "position/geod-alt-ft",
-    "velocities/v-north-fps", "velocities/v-east-fps", "velocities/v-down-fps", "position/epa-rad",
-    "velocities/vtrue-fps", "velocities/mach", "aero/alpha-rad", "aero/beta-rad", "atmosphere/P-psf",
-    "atmosphere/total-wind-north-fps", "atmosphere/total-wind-east-fps", "atmosphere/total-wind-down-fps",
+    "velocities/pi-rad_sec",
+    "velocities/qi-rad_sec",
+    "velocities/ri-rad_sec",
+    "accelerations/pidot-rad_sec2",
+    "accelerations/qidot-rad_sec2",
+    "accelerations/ridot-rad_sec2",
+    "forces/fbx-total-lbs",
+    "forces/fby-total-lbs",
+    "forces/fbz-total-lbs",
+    "inertia/mass-slugs",
+    "attitude/phi-rad",
+    "attitude/theta-rad",
+    "attitude/psi-rad",
+    "position/lat-geod-rad",
+    "position/long-gc-rad",
+    "position/geod-alt-ft",
+    "velocities/v-north-fps",
+    "velocities/v-east-fps",
+    "velocities/v-down-fps",
+    "position/epa-rad",
+    "velocities/vtrue-fps",
+    "velocities/mach",
+    "aero/alpha-rad",
+    "aero/beta-rad",
+    "atmosphere/P-psf",
+    "atmosphere/total-wind-north-fps",
+    "atmosphere/total-wind-east-fps",
+    "atmosphere/total-wind-down-fps",
 )
 _IX = {name: i for i, name in enumerate(_RECORD)}
 NCOL = len(_RECORD)
@@ -114,6 +134,8 @@ def _new_fdm(scenario: Scenario, aircraft: Aircraft):
         fdm["atmosphere/turbulence/milspec/severity"] = severity
     fdm["propulsion/set-running"] = -1
     fdm["gear/gear-cmd-norm"] = 0.0
+    for tank in (0, 1):
+        fdm[f"propulsion/tank[{tank}]/contents-lbs"] = aircraft.fuel.internal_lbs / 2.0
     fdm.run_ic()
     for prop, value in INTEGRATORS.items():  # run_ic must not have reset them
         if int(fdm[prop]) != value:
@@ -124,6 +146,7 @@ def _new_fdm(scenario: Scenario, aircraft: Aircraft):
         raise FlightError(
             f"could not trim the {aircraft.name} at {st.alt_m:.0f} m, {st.tas_mps:.0f} m/s: {exc}"
         ) from exc
+    fdm["propulsion/fuel_freeze"] = 1.0 if aircraft.fuel.freeze else 0.0
     return fdm
 
 
@@ -166,6 +189,7 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
     rudder = pm.get_node("fcs/rudder-cmd-norm")
     throttle = pm.get_node("fcs/throttle-cmd-norm")
     speedbrake = pm.get_node("fcs/speedbrake-cmd-norm", True)
+    n2 = pm.get_node("propulsion/engine/n2")
     rudder.set_double_value(0.0)
 
     dt = 1.0 / scenario.rates.sim_hz
@@ -183,12 +207,14 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
     try:
         while True:
             if k % n_sub == 0:
-                row = buf[k * NCOL:(k + 1) * NCOL]
+                row = buf[k * NCOL : (k + 1) * NCOL]
                 s = _state_from_row(row, k * dt)
                 if first:
                     ap.reset_refs(s)
                     first = False
                 try:
+                    if n2.get_double_value() < 40.0:
+                        raise SegmentFailed("the engine flamed out (N2 below 40 %)")
                     ail, elev, thr, sb = ap.step(s)
                 except SegmentFailed as exc:
                     i = ap.segment
@@ -227,19 +253,23 @@ def _to_truth(raw: np.ndarray, dt: float, segment: np.ndarray, names: list[str])
     n = raw.shape[0]
     mass = c("inertia/mass-slugs") * u.KG_PER_SLUG
     f_b = np.stack([c(f"forces/fb{a}-total-lbs") for a in "xyz"], axis=-1) * u.N_PER_LBF / mass[:, None]
-    q_nb = quat_from_euler(Euler(roll=c("attitude/phi-rad"), pitch=c("attitude/theta-rad"),
-                                 heading=c("attitude/psi-rad")))
+    q_nb = quat_from_euler(
+        Euler(roll=c("attitude/phi-rad"), pitch=c("attitude/theta-rad"), heading=c("attitude/psi-rad"))
+    )
     epa = c("position/epa-rad")
     return Truth(
         t_s=np.arange(n) * dt,
         lat=c("position/lat-geod-rad").copy(),
         lon=c("position/long-gc-rad").copy(),
         alt=u.ft_to_m(c("position/geod-alt-ft")),
-        v_n=u.ft_to_m(np.stack([c("velocities/v-north-fps"), c("velocities/v-east-fps"), c("velocities/v-down-fps")], -1)),
+        v_n=u.ft_to_m(
+            np.stack([c("velocities/v-north-fps"), c("velocities/v-east-fps"), c("velocities/v-down-fps")], -1)
+        ),
         q_nb=q_nb,
         omega_ib_b=np.stack([c("velocities/pi-rad_sec"), c("velocities/qi-rad_sec"), c("velocities/ri-rad_sec")], -1),
         omega_dot_ib_b=np.stack(
-            [c("accelerations/pidot-rad_sec2"), c("accelerations/qidot-rad_sec2"), c("accelerations/ridot-rad_sec2")], -1
+            [c("accelerations/pidot-rad_sec2"), c("accelerations/qidot-rad_sec2"), c("accelerations/ridot-rad_sec2")],
+            -1,
         ),
         f_b=f_b,
         earth_angle=epa - epa[0],
@@ -313,11 +343,26 @@ def ground_swing_truth(scenario: Scenario) -> Truth:
     f_b = rotate(quat_conj(q_nb), -g_n)
     zeros = np.zeros(n)
     return Truth(
-        t_s=t_s, lat=np.full(n, lat), lon=np.full(n, lon), alt=np.full(n, alt), v_n=np.zeros((n, 3)), q_nb=q_nb,
-        omega_ib_b=omega, omega_dot_ib_b=omega_dot, f_b=f_b, earth_angle=earth_angle, tas=zeros.copy(),
-        alt_pressure=np.full(n, alt), mach=zeros.copy(), alpha=zeros.copy(), beta=zeros.copy(),
-        nz_g=-f_b[:, 2] / earth.G0, wind_n=np.zeros((n, 3)), segment=segment,
-        segment_names=[segment_name(i, s) for i, s in enumerate(segs)], on_ground=np.ones(n, dtype=bool),
+        t_s=t_s,
+        lat=np.full(n, lat),
+        lon=np.full(n, lon),
+        alt=np.full(n, alt),
+        v_n=np.zeros((n, 3)),
+        q_nb=q_nb,
+        omega_ib_b=omega,
+        omega_dot_ib_b=omega_dot,
+        f_b=f_b,
+        earth_angle=earth_angle,
+        tas=zeros.copy(),
+        alt_pressure=np.full(n, alt),
+        mach=zeros.copy(),
+        alpha=zeros.copy(),
+        beta=zeros.copy(),
+        nz_g=-f_b[:, 2] / earth.G0,
+        wind_n=np.zeros((n, 3)),
+        segment=segment,
+        segment_names=[segment_name(i, s) for i, s in enumerate(segs)],
+        on_ground=np.ones(n, dtype=bool),
     )
 
 
@@ -345,8 +390,12 @@ class _Bar:
     def __init__(self, total_s: float, name: str):
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-        self.progress = Progress(TextColumn("[bold]fly[/] {task.description}"), BarColumn(),
-                                 TextColumn("{task.completed:.0f}/{task.total:.0f} s"), TimeRemainingColumn())
+        self.progress = Progress(
+            TextColumn("[bold]fly[/] {task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+            TimeRemainingColumn(),
+        )
         self.progress.start()
         self.task = self.progress.add_task(name, total=total_s)
 

@@ -58,8 +58,9 @@ class AutopilotGains(_Strict):
     g_ff: float = Field(ge=0)
     g_kp: float = Field(ge=0)
     g_ki: float = Field(ge=0)
-    altitude_kp_g_per_m: float = Field(ge=0)
-    altitude_kd_g_per_mps: float = Field(ge=0)
+    altitude_gain_per_s: float = Field(gt=0)
+    max_climb_angle_deg: float = Field(gt=0, le=45)
+    gamma_gain_per_s: float = Field(gt=0)
     speed_kp_per_mps: float = Field(ge=0)
     speed_ki_per_m: float = Field(ge=0)
     heading_gain: float = Field(ge=0)
@@ -75,9 +76,15 @@ class Envelope(_Strict):
     min_tas_mps: float = Field(gt=0)
 
 
+class Fuel(_Strict):
+    internal_lbs: float = Field(gt=0, le=6972)
+    freeze: bool = True
+
+
 class Aircraft(_Strict):
     name: str = Field(pattern=NAME_RE)
     jsbsim_model: Literal["f16"]
+    fuel: Fuel
     installation: Installation
     autopilot: AutopilotGains
     envelope: Envelope
@@ -251,14 +258,40 @@ class GroundSwing(_Seg):
 
 Segment = Annotated[
     Union[
-        Cruise, LevelTurn, ClimbingTurn, WindUpTurn, SpeedChange, AileronRoll, HesitationRoll, Inverted, Loop,
-        Immelmann, SplitS, CubanEight, BarrelRoll, VerticalClimb, GroundSwing,
+        Cruise,
+        LevelTurn,
+        ClimbingTurn,
+        WindUpTurn,
+        SpeedChange,
+        AileronRoll,
+        HesitationRoll,
+        Inverted,
+        Loop,
+        Immelmann,
+        SplitS,
+        CubanEight,
+        BarrelRoll,
+        VerticalClimb,
+        GroundSwing,
     ],
     Field(discriminator="type"),
 ]
 MANEUVERS = [
-    "cruise", "level_turn", "climbing_turn", "wind_up_turn", "speed_change", "aileron_roll", "hesitation_roll",
-    "inverted", "loop", "immelmann", "split_s", "cuban_eight", "barrel_roll", "vertical_climb", "ground_swing",
+    "cruise",
+    "level_turn",
+    "climbing_turn",
+    "wind_up_turn",
+    "speed_change",
+    "aileron_roll",
+    "hesitation_roll",
+    "inverted",
+    "loop",
+    "immelmann",
+    "split_s",
+    "cuban_eight",
+    "barrel_roll",
+    "vertical_climb",
+    "ground_swing",
 ]
 register_tags(set(MANEUVERS))
 
@@ -381,4 +414,3 @@ def _check_against_envelope(scenario: Scenario, aircraft: Aircraft, file: str, l
 def segment_name(i: int, seg) -> str:
     """Display name of a segment: its label, or ``<index>:<type>``."""
     return seg.label or f"{i}:{seg.type}"
-

@@ -1,0 +1,46 @@
+"""Run directories: ``results/<scenario>/<UTC timestamp>/``, written atomically, never overwritten.
+
+A run is written into a hidden ``.<timestamp>.partial`` sibling and renamed into place only when
+everything succeeded; a failed or interrupted run leaves no directory that looks complete (its
+partial directory is removed).  Timestamps that collide get a ``-2``, ``-3`` suffix.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import shutil
+from pathlib import Path
+
+
+class RunDir:
+    """Context manager: ``with RunDir(root, name) as run: write into run.path``; ``run.final`` after."""
+
+    def __init__(self, root: Path, scenario_name: str, stamp: str | None = None):
+        if "/" in scenario_name or scenario_name.startswith(".") or not scenario_name:
+            raise ValueError(f"bad scenario name {scenario_name!r}")
+        self.parent = Path(root) / scenario_name
+        self.stamp = stamp or _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+        self.path: Path = self.parent / f".{self.stamp}.{os.getpid()}.partial"
+        self.final: Path | None = None
+
+    def __enter__(self) -> RunDir:
+        self.parent.mkdir(parents=True, exist_ok=True)
+        self.path.mkdir()
+        return self
+
+    def copy_input(self, src: str | Path, name: str) -> None:
+        shutil.copyfile(src, self.path / name)
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is not None:
+            shutil.rmtree(self.path, ignore_errors=True)
+            return False
+        n = 1
+        final = self.parent / self.stamp
+        while final.exists():
+            n += 1
+            final = self.parent / f"{self.stamp}-{n}"
+        os.rename(self.path, final)
+        self.final = final
+        return False

@@ -1,0 +1,121 @@
+# Sortie 3 of the paper (section 5): roll near 180 deg and pitch near 90 deg many times, held longer; the most violent.
+name: flight3
+description: 'Sortie 3 of the paper (section 5): roll near 180 deg and pitch near 90 deg many times, held longer; the most
+  violent.'
+aircraft: f16
+start: {lat_deg: 40.08, lon_deg: 116.58, alt_m: 6000, tas_mps: 280, heading_deg: 90, date: 2026-06-15}
+segments:
+- {type: cruise, duration_s: 60}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 88, hold_s: 6}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 20, direction: left}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 20, direction: left}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 86, hold_s: 8}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 25, direction: right}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 15, direction: right}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 89, hold_s: 5}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 15, direction: left}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 25, direction: left}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 87, hold_s: 10}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 30, direction: right}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 20, direction: right}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 88, hold_s: 6}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 20, direction: left}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 30, direction: left}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 89, hold_s: 8}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 25, direction: right}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 15, direction: right}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 86, hold_s: 7}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 15, direction: left}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 25, direction: left}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 40, alt_m: 6000}
+- {type: speed_change, tas_mps: 300}
+- {type: vertical_climb, g: 5, pitch_deg: 88, hold_s: 9}
+- {type: cruise, duration_s: 15}
+- {type: inverted, hold_s: 20, direction: right}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 15}
+- {type: loop, g: 5.5}
+- {type: speed_change, tas_mps: 290}
+- {type: inverted, hold_s: 20, direction: right}
+- {type: speed_change, tas_mps: 300}
+- {type: immelmann, g: 5}
+- {type: split_s, g: 5}
+- {type: cruise, duration_s: 20}
+- {type: cruise, duration_s: 60}
