@@ -47,7 +47,9 @@ def _construct(node: yaml.Node, path: tuple, lines: dict[tuple, int], file: str)
                 raise ConfigError(f"{file}:{key_node.start_mark.line + 1}: {_path_str(path)}: keys must be plain names")
             key = key_node.value
             if key == "<<":
-                raise ConfigError(f"{file}:{key_node.start_mark.line + 1}: {_path_str(path)}: merge keys are not allowed")
+                raise ConfigError(
+                    f"{file}:{key_node.start_mark.line + 1}: {_path_str(path)}: merge keys are not allowed"
+                )
             if key in out:
                 raise ConfigError(f"{file}:{key_node.start_mark.line + 1}: {_path_str(path + (key,))}: duplicate key")
             lines[path + (key,)] = key_node.start_mark.line + 1
@@ -58,7 +60,12 @@ def _construct(node: yaml.Node, path: tuple, lines: dict[tuple, int], file: str)
     # scalars: only the standard YAML 1.1 core types, resolved by the safe loader's rules
     tag = node.tag
     if tag.startswith("tag:yaml.org,2002:") and tag.rsplit(":", 1)[1] in {
-        "str", "int", "float", "bool", "null", "timestamp"
+        "str",
+        "int",
+        "float",
+        "bool",
+        "null",
+        "timestamp",
     }:
         kind = tag.rsplit(":", 1)[1]
         loader = yaml.SafeLoader("")
@@ -129,12 +136,14 @@ def _describe(err: dict) -> str:
     if kind in {"literal_error", "enum"}:
         return f"{shown} is not allowed; allowed: {ctx.get('expected', '?')}"
     if kind == "union_tag_invalid":
-        return f"unknown {ctx.get('discriminator', 'type')} {ctx.get('tag', shown)}; allowed: {ctx.get('expected_tags')}"
+        return (
+            f"unknown {ctx.get('discriminator', 'type')} {ctx.get('tag', shown)}; allowed: {ctx.get('expected_tags')}"
+        )
     if kind == "union_tag_not_found":
         return f"missing the key {ctx.get('discriminator', 'type')} that says which kind of entry this is"
     msg = err.get("msg", "invalid")
     if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
+        msg = msg[len("Value error, ") :]
     return f"{shown}: {msg}" if kind.endswith("_type") or kind.endswith("_parsing") else msg
 
 

@@ -69,7 +69,8 @@ _IX = {name: i for i, name in enumerate(_RECORD)}
 NCOL = len(_RECORD)
 
 INTEGRATORS = {  # FGPropagate::eIntegrateType
-    "simulation/integrator/position/rotational": 6,  # eBuss1 (enum: None, RectEuler, Trapezoidal, AB2, AB3, AB4, Buss1, ...)
+    # enum eIntegrateType: None=0, RectEuler, Trapezoidal, AB2, AB3, AB4, Buss1=6, Buss2, LocalLinearization, AB5
+    "simulation/integrator/position/rotational": 6,  # eBuss1
     "simulation/integrator/rate/rotational": 1,  # eRectEuler
     "simulation/integrator/rate/translational": 1,  # eRectEuler
     "simulation/integrator/position/translational": 2,  # eTrapezoidal

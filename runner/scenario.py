@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import datetime as _dt
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -257,23 +257,8 @@ class GroundSwing(_Seg):
 
 
 Segment = Annotated[
-    Union[
-        Cruise,
-        LevelTurn,
-        ClimbingTurn,
-        WindUpTurn,
-        SpeedChange,
-        AileronRoll,
-        HesitationRoll,
-        Inverted,
-        Loop,
-        Immelmann,
-        SplitS,
-        CubanEight,
-        BarrelRoll,
-        VerticalClimb,
-        GroundSwing,
-    ],
+    Cruise | LevelTurn | ClimbingTurn | WindUpTurn | SpeedChange | AileronRoll | HesitationRoll | Inverted
+    | Loop | Immelmann | SplitS | CubanEight | BarrelRoll | VerticalClimb | GroundSwing,
     Field(discriminator="type"),
 ]
 MANEUVERS = [
@@ -395,7 +380,8 @@ def _check_against_envelope(scenario: Scenario, aircraft: Aircraft, file: str, l
             if g is not None and g > env.g_max:
                 where = lines.get(("segments", i, key), lines.get(("segments", i)))
                 raise ConfigError(
-                    f"{file}:{where}: segments[{i}].{key}: {g} is beyond the {aircraft.name} limit; allowed <= {env.g_max}"
+                    f"{file}:{where}: segments[{i}].{key}: {g} is beyond the {aircraft.name} limit; "
+                    f"allowed <= {env.g_max}"
                 )
         rate = getattr(seg, "rate_deg_s", None)
         if rate is not None and seg.type != "ground_swing" and rate > env.roll_rate_max_deg_s:
