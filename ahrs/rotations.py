@@ -183,11 +183,19 @@ def quat_from_euler(e: Euler) -> np.ndarray:
 
 
 def euler_from_dcm(C: np.ndarray) -> Euler:
-    """ZYX Euler angles of ``C_nb``; heading in [0, 2*pi)."""
+    """ZYX Euler angles of ``C_nb``; heading in [0, 2*pi).
+
+    At gimbal lock (``cos(pitch) < 1e-7``) roll and heading are not separable and ``atan2`` of the
+    rounding noise in ``C[2, 1], C[2, 2]`` is meaningless: there roll is set to 0 and heading taken
+    from ``C[0, 1], C[1, 1]`` so that the angles still reproduce ``C`` (to about ``cos(pitch)``).
+    """
     C = np.asarray(C, dtype=float)
-    roll = np.arctan2(C[..., 2, 1], C[..., 2, 2])
-    pitch = np.arctan2(-C[..., 2, 0], np.hypot(C[..., 2, 1], C[..., 2, 2]))
-    heading = np.mod(np.arctan2(C[..., 1, 0], C[..., 0, 0]), 2.0 * np.pi)
+    cp = np.hypot(C[..., 2, 1], C[..., 2, 2])
+    lock = cp < 1e-7
+    roll = np.where(lock, 0.0, np.arctan2(C[..., 2, 1], C[..., 2, 2]))[()]
+    pitch = np.arctan2(-C[..., 2, 0], cp)
+    heading = np.where(lock, np.arctan2(-C[..., 0, 1], C[..., 1, 1]), np.arctan2(C[..., 1, 0], C[..., 0, 0]))
+    heading = np.mod(heading, 2.0 * np.pi)[()]
     return Euler(roll=roll, pitch=pitch, heading=heading)
 
 

@@ -1,0 +1,735 @@
+"""Scoring an AHRS estimate against exact truth (pure numpy; the runner writes what this returns).
+
+Error conventions (frames and quaternions as in :mod:`ahrs`):
+
+* Euler errors are ``estimate - truth`` of the ZYX angles, wrapped to (-pi, pi].  Heading is scored
+  only where the true ``|pitch| < heading_pitch_limit`` (80 deg by default): near gimbal lock the
+  Euler heading is ill-defined.  These are the paper's table-4 quantities.
+* The singularity-free NED attitude error vector ``eps_n = (eps_N, eps_E, eps_D)`` of eq. 5 is defined by
+  ``C_nb_est @ C_nb_true.T = exp(-[eps_n x]) ~= I - [eps_n x]``; the tilt error is
+  ``|(eps_N, eps_E)|`` and the heading error is ``eps_D``.  With this sign a pure heading offset of the
+  estimate by ``+d`` gives ``eps_D = -d``.
+* Statistics are over airborne samples (``Truth.on_ground`` False) unless a run is all ground.
+  RMS, max of ``|e|`` and 95th percentile of ``|e|``; mean and standard deviation as well (the paper's
+  "均方差" is ambiguous between RMS and standard deviation).
+
+Truth is sampled at the estimate times by :func:`truth_at` (quaternion slerp, or nearest sample) on the
+common clock.  Everything returned is a plain dataclass with ``to_dict()`` (JSON-ready: NaN -> None),
+angles in degrees at that boundary (``_deg`` suffix), times in s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ahrs.estimate import Estimate
+from ahrs.rotations import dcm_from_quat, euler_from_quat, quat_conj, quat_from_rotvec, quat_mul, rotvec_from_quat
+from sensors.truth import Truth
+
+__all__ = [
+    "AGGREGATES",
+    "ErrorSeries",
+    "ErrorStats",
+    "GateResult",
+    "RunScore",
+    "ScoreConfig",
+    "aggregate_runs",
+    "attitude_error_n",
+    "compute_errors",
+    "error_stats",
+    "euler_error_jacobian",
+    "euler_error_sigma",
+    "largest_maneuver_window",
+    "evaluate_gates",
+    "monte_carlo_nees",
+    "nees",
+    "nees_bounds",
+    "paper_recorder",
+    "recovery_times",
+    "score_run",
+    "segment_scores",
+    "slerp_quat",
+    "to_jsonable",
+    "truth_at",
+    "wrap_pi",
+]
+
+DEG = math.pi / 180.0
+AXES = ("roll", "pitch", "heading", "tilt", "heading_eps")
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def wrap_pi(a: np.ndarray) -> np.ndarray:
+    """Wrap angles (rad) to (-pi, pi]."""
+    a = np.asarray(a, dtype=float)
+    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Plain Python for json.dump: dataclasses and NamedTuples to dicts, numpy to Python, NaN/inf to None."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple) and hasattr(obj, "_asdict"):
+        return {k: to_jsonable(v) for k, v in obj._asdict().items()}
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return [to_jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.bool_ | bool):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating | float):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    return obj
+
+
+# --------------------------------------------------------------------------- truth at the estimate times
+
+
+def slerp_quat(t_src: np.ndarray, q_src: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Quaternion ``q_src`` (N, 4) sampled at ``t_src`` interpolated to ``t`` by slerp (shortest arc).
+
+    ``t`` must lie within ``[t_src[0], t_src[-1]]``.  Exact at the sample times.
+    """
+    t_src = np.asarray(t_src, dtype=float)
+    q_src = np.asarray(q_src, dtype=float)
+    t = np.asarray(t, dtype=float)
+    i = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, len(t_src) - 2)
+    span = t_src[i + 1] - t_src[i]
+    f = np.clip((t - t_src[i]) / span, 0.0, 1.0)
+    q0, q1 = q_src[i], q_src[i + 1]
+    dq = quat_mul(quat_conj(q0), q1)  # shortest arc: rotvec_from_quat takes the w >= 0 representative
+    out = quat_mul(q0, quat_from_rotvec(f[:, None] * rotvec_from_quat(dq)))
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def truth_at(truth: Truth, t_s: np.ndarray, method: str = "slerp", tol_s: float | None = None) -> Truth:
+    """Truth resampled at the times ``t_s`` (same clock): quaternions by slerp or nearest sample,
+    continuous fields linearly, ``segment`` and ``on_ground`` from the nearest sample.
+
+    Raises ValueError when a time lies outside the truth span by more than ``tol_s`` (default half a
+    truth step); such times are clamped to the ends when within tolerance.
+    """
+    if method not in ("slerp", "nearest"):
+        raise ValueError(f"truth_at: method must be 'slerp' or 'nearest', got {method!r}")
+    t_s = np.asarray(t_s, dtype=float)
+    tt = truth.t_s
+    tol = 0.5 * truth.dt if tol_s is None else tol_s
+    if t_s.size and (t_s.min() < tt[0] - tol or t_s.max() > tt[-1] + tol):
+        raise ValueError(
+            f"truth_at: estimate times [{t_s.min():.3f}, {t_s.max():.3f}] s lie outside the truth span "
+            f"[{tt[0]:.3f}, {tt[-1]:.3f}] s"
+        )
+    tc = np.clip(t_s, tt[0], tt[-1])
+    i = np.clip(np.searchsorted(tt, tc, side="right") - 1, 0, len(tt) - 2)
+    f = (tc - tt[i]) / (tt[i + 1] - tt[i])
+    nearest = np.where(f < 0.5, i, i + 1)
+    kw: dict[str, Any] = {}
+    for fld in dataclasses.fields(truth):
+        name = fld.name
+        v = getattr(truth, name)
+        if name == "segment_names":
+            kw[name] = list(v)
+        elif name == "t_s":
+            kw[name] = t_s.copy()
+        elif name == "q_nb":
+            kw[name] = truth.q_nb[nearest] if method == "nearest" else slerp_quat(tt, truth.q_nb, tc)
+        elif name in ("segment", "on_ground") or method == "nearest":
+            kw[name] = np.asarray(v)[nearest]
+        else:
+            v = np.asarray(v, dtype=float)
+            ff = f.reshape((-1,) + (1,) * (v.ndim - 1))
+            kw[name] = v[i] + ff * (v[i + 1] - v[i])
+    return Truth(**kw)
+
+
+# --------------------------------------------------------------------------- error series
+
+
+def attitude_error_n(q_nb_true: np.ndarray, q_nb_est: np.ndarray) -> np.ndarray:
+    """NED attitude error vector ``eps_n`` (rad, (N, 3)): ``C_nb_est C_nb_true^T = exp(-[eps_n x])``.
+
+    Exact (not only first order): ``eps_n = rotvec(q_nb_true * conj(q_nb_est))``.
+    """
+    return rotvec_from_quat(quat_mul(q_nb_true, quat_conj(q_nb_est)))
+
+
+@dataclasses.dataclass
+class ErrorSeries:
+    """Realized errors at the estimate times (rad; NaN heading where masked).
+
+    Attributes:
+        t_s: time, s, (N,).
+        roll, pitch, heading: wrapped Euler errors estimate - truth, rad, (N,).
+        eps_n: NED attitude error vector, rad, (N, 3).
+        tilt: ``|(eps_N, eps_E)|``, rad.  heading_eps: ``eps_D``, rad.
+        truth_euler, est_euler: the Euler angles themselves (for plots), rad.
+        sigma_att_n: the filter's one-sigma of ``eps_n``, rad, (N, 3).
+        sigma_euler: the one-sigma of the (roll, pitch, heading) errors it implies, rad, (N, 3).
+        nees: ``eps_n^T P^-1 eps_n`` per sample (3 dof).
+        segment: maneuver segment index per sample; scored: mask of samples used in statistics.
+        omega_ib_b: true body rate at these times (for finding the largest maneuver), rad/s.
+    """
+
+    t_s: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    heading: np.ndarray
+    eps_n: np.ndarray
+    tilt: np.ndarray
+    heading_eps: np.ndarray
+    truth_euler: Any
+    est_euler: Any
+    sigma_att_n: np.ndarray
+    sigma_euler: np.ndarray
+    nees: np.ndarray
+    segment: np.ndarray
+    segment_names: list[str]
+    scored: np.ndarray
+    omega_ib_b: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    def axis(self, name: str) -> np.ndarray:
+        """One of ``AXES`` ('roll', 'pitch', 'heading', 'tilt', 'heading_eps'), rad."""
+        if name not in AXES:
+            raise KeyError(f"unknown error axis {name!r}; allowed: {', '.join(AXES)}")
+        return getattr(self, name)
+
+
+def euler_error_jacobian(q_nb: np.ndarray) -> np.ndarray:
+    """``d(roll, pitch, heading)_est / d eps_n`` at attitude ``q_nb``, (N, 3, 3).
+
+    ``C_nb_est = exp(-[eps_n x]) C_nb = C_nb exp(-[C_bn eps_n x])``, and a body-frame rotation
+    ``dtheta_b`` changes the ZYX angles by ``E(roll, pitch) dtheta_b`` (the Euler-rate matrix), so
+    ``J = -E C_bn``.  Singular at ``|pitch| = 90 deg``.
+    """
+    e = euler_from_quat(q_nb)
+    sr, cr = np.sin(e.roll), np.cos(e.roll)
+    tp, cp = np.tan(e.pitch), np.cos(e.pitch)
+    n = np.shape(e.roll)
+    E = np.zeros(n + (3, 3))
+    E[..., 0, 0] = 1.0
+    E[..., 0, 1] = sr * tp
+    E[..., 0, 2] = cr * tp
+    E[..., 1, 1] = cr
+    E[..., 1, 2] = -sr
+    E[..., 2, 1] = sr / cp
+    E[..., 2, 2] = cr / cp
+    C_bn = np.swapaxes(dcm_from_quat(q_nb), -1, -2)
+    return -E @ C_bn
+
+
+def euler_error_sigma(q_nb: np.ndarray, P_att_n: np.ndarray) -> np.ndarray:
+    """One-sigma of the (roll, pitch, heading) errors implied by the covariance of ``eps_n``, rad, (N, 3)."""
+    J = euler_error_jacobian(q_nb)
+    cov = J @ np.asarray(P_att_n, dtype=float) @ np.swapaxes(J, -1, -2)
+    return np.sqrt(np.clip(np.diagonal(cov, axis1=-2, axis2=-1), 0.0, None))
+
+
+def nees(eps_n: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Normalized estimation error squared ``e^T P^-1 e`` (by solve), (N,); NaN where P is singular."""
+    eps_n = np.asarray(eps_n, dtype=float)
+    P = np.asarray(P, dtype=float)
+    out = np.full(eps_n.shape[0], np.nan)
+    ok = np.all(np.isfinite(P), axis=(1, 2)) & np.all(np.isfinite(eps_n), axis=1)
+    ok &= np.abs(np.linalg.det(P)) > 0.0
+    if np.any(ok):
+        x = np.linalg.solve(P[ok], eps_n[ok][..., None])[..., 0]
+        out[ok] = np.einsum("ni,ni->n", eps_n[ok], x)
+    return out
+
+
+def compute_errors(
+    truth: Truth,
+    estimate: Estimate,
+    method: str = "slerp",
+    heading_pitch_limit: float = 80.0 * DEG,
+    skip_s: float = 0.0,
+) -> ErrorSeries:
+    """Errors of ``estimate`` against ``truth`` sampled at the estimate times (see the module docstring).
+
+    ``skip_s`` excludes the first seconds (alignment) from the statistics (``scored`` mask).
+    """
+    tr = truth_at(truth, estimate.t_s, method=method)
+    et = euler_from_quat(tr.q_nb)
+    ee = euler_from_quat(estimate.q_nb)
+    d_roll = wrap_pi(ee.roll - et.roll)
+    d_pitch = np.asarray(ee.pitch - et.pitch, dtype=float)
+    d_head = wrap_pi(ee.heading - et.heading)
+    d_head = np.where(np.abs(et.pitch) < heading_pitch_limit, d_head, np.nan)
+    eps = attitude_error_n(tr.q_nb, estimate.q_nb)
+    on_ground = np.asarray(tr.on_ground, dtype=bool)
+    scored = ~on_ground if np.any(~on_ground) else np.ones_like(on_ground)
+    scored = scored & (estimate.t_s >= estimate.t_s[0] + skip_s)
+    return ErrorSeries(
+        t_s=np.asarray(estimate.t_s, dtype=float),
+        roll=d_roll,
+        pitch=d_pitch,
+        heading=d_head,
+        eps_n=eps,
+        tilt=np.hypot(eps[:, 0], eps[:, 1]),
+        heading_eps=eps[:, 2].copy(),
+        truth_euler=et,
+        est_euler=ee,
+        sigma_att_n=np.asarray(estimate.sigma_att_n, dtype=float),
+        sigma_euler=euler_error_sigma(estimate.q_nb, estimate.P_att_n),
+        nees=nees(eps, estimate.P_att_n),
+        segment=np.asarray(tr.segment),
+        segment_names=list(truth.segment_names),
+        scored=scored,
+        omega_ib_b=np.asarray(tr.omega_ib_b, dtype=float),
+    )
+
+
+def largest_maneuver_window(t_s: np.ndarray, roll_rate: np.ndarray, window_s: float = 45.0) -> tuple[float, float]:
+    """The ``window_s`` window with the largest integral of ``|roll_rate|`` (the paper's figure 8 zoom).
+
+    Returns ``(t_start, t_end)`` in s; the whole record when it is shorter than the window.
+    """
+    t = np.asarray(t_s, dtype=float)
+    if t.size == 0:
+        return 0.0, 0.0
+    if t[-1] - t[0] <= window_s:
+        return float(t[0]), float(t[-1])
+    a = np.abs(np.nan_to_num(np.asarray(roll_rate, dtype=float)))
+    dt = np.diff(t, append=t[-1])
+    cs = np.concatenate([[0.0], np.cumsum(a * dt)])
+    j = np.searchsorted(t, t + window_s, side="left")
+    valid = t + window_s <= t[-1]
+    act = np.where(valid, cs[np.minimum(j, t.size)] - cs[np.arange(t.size)], -1.0)
+    i = int(np.argmax(act))
+    return float(t[i]), float(t[i] + window_s)
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+@dataclasses.dataclass
+class ErrorStats:
+    """Statistics of one error axis, degrees (boundary values); NaN when no sample (``n == 0``)."""
+
+    rms_deg: float
+    max_deg: float
+    p95_deg: float
+    mean_deg: float
+    std_deg: float
+    n: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_jsonable(self)
+
+
+def error_stats(e: np.ndarray) -> ErrorStats:
+    """RMS, max ``|e|``, 95th percentile of ``|e|``, mean and standard deviation of ``e`` (rad in, deg out).
+
+    NaN samples (masked heading) are ignored.
+    """
+    e = np.asarray(e, dtype=float)
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        nan = float("nan")
+        return ErrorStats(nan, nan, nan, nan, nan, 0)
+    a = np.abs(e)
+    return ErrorStats(
+        rms_deg=float(np.sqrt(np.mean(e * e))) / DEG,
+        max_deg=float(a.max()) / DEG,
+        p95_deg=float(np.percentile(a, 95.0)) / DEG,
+        mean_deg=float(e.mean()) / DEG,
+        std_deg=float(e.std()) / DEG,
+        n=int(e.size),
+    )
+
+
+def _axes_stats(err: ErrorSeries, mask: np.ndarray) -> dict[str, ErrorStats]:
+    return {ax: error_stats(err.axis(ax)[mask]) for ax in AXES}
+
+
+@dataclasses.dataclass
+class SegmentScore:
+    """Statistics over one maneuver segment (one entry of ``Truth.segment_names``)."""
+
+    index: int
+    name: str
+    t_start_s: float
+    t_end_s: float
+    stats: dict[str, ErrorStats]
+
+
+def segment_scores(err: ErrorSeries) -> list[SegmentScore]:
+    """Per maneuver segment statistics of every axis (scored samples only), in flight order."""
+    out = []
+    for idx in np.unique(err.segment):
+        m = (err.segment == idx) & err.scored
+        if not np.any(m):
+            continue
+        t = err.t_s[err.segment == idx]
+        name = err.segment_names[idx] if 0 <= idx < len(err.segment_names) else f"segment{idx}"
+        out.append(SegmentScore(int(idx), name, float(t[0]), float(t[-1]), _axes_stats(err, m)))
+    return out
+
+
+@dataclasses.dataclass
+class Recovery:
+    """Time after the end of a segment until the error stays below the threshold for ``hold_s``.
+
+    ``tilt_s`` / ``heading_s`` are None (NaN inside) when the error had not recovered by the end of
+    the record; 0 when it was already below at the segment end.
+    """
+
+    index: int
+    name: str
+    t_end_s: float
+    tilt_s: float
+    heading_s: float
+
+
+def _time_to_stay_below(t: np.ndarray, e: np.ndarray, t0: float, thr: float, hold_s: float) -> float:
+    """First ``t >= t0`` such that ``|e| < thr`` on ``[t, t + hold_s]`` (clipped to the record); minus ``t0``."""
+    sel = t >= t0
+    tt, ee = t[sel], np.abs(e[sel])
+    if tt.size == 0:
+        return float("nan")
+    above = ~(ee < thr)  # NaN counts as not recovered
+    cs = np.concatenate([[0], np.cumsum(above)])
+    j = np.searchsorted(tt, tt + hold_s, side="right")  # window [i, j)
+    bad = cs[j] - cs[np.arange(tt.size)]
+    ok = np.flatnonzero(bad == 0)
+    if ok.size == 0:
+        return float("nan")
+    return float(tt[ok[0]] - t0)
+
+
+def recovery_times(
+    err: ErrorSeries, tilt_threshold: float = 0.1 * DEG, heading_threshold: float = 0.3 * DEG, hold_s: float = 5.0
+) -> list[Recovery]:
+    """Time to recover after each segment (except the last): tilt and ``|eps_D|`` below thresholds (rad)."""
+    out = []
+    idx_all = np.unique(err.segment)
+    for idx in idx_all[:-1]:
+        t_end = float(err.t_s[err.segment == idx][-1])
+        # the first sample after the segment is where recovery starts
+        later = err.t_s[err.t_s > t_end]
+        t0 = float(later[0]) if later.size else t_end
+        name = err.segment_names[idx] if 0 <= idx < len(err.segment_names) else f"segment{idx}"
+        out.append(
+            Recovery(
+                int(idx),
+                name,
+                t0,
+                _time_to_stay_below(err.t_s, err.tilt, t0, tilt_threshold, hold_s),
+                _time_to_stay_below(err.t_s, err.heading_eps, t0, heading_threshold, hold_s),
+            )
+        )
+    return out
+
+
+# --------------------------------------------------------------------------- NEES
+
+
+def nees_bounds(n_runs: int = 1, dof: int = 3, prob: float = 0.95) -> tuple[float, float]:
+    """Two-sided ``prob`` bounds of the run-averaged NEES: ``chi2(dof * n_runs) / n_runs`` quantiles."""
+    from scipy.special import gammaincinv
+
+    k = dof * n_runs
+    lo = 2.0 * gammaincinv(0.5 * k, 0.5 * (1.0 - prob)) / n_runs
+    hi = 2.0 * gammaincinv(0.5 * k, 0.5 * (1.0 + prob)) / n_runs
+    return float(lo), float(hi)
+
+
+@dataclasses.dataclass
+class NeesSummary:
+    """Consistency of the attitude covariance: average NEES against chi-square bounds."""
+
+    n_runs: int
+    mean_nees: float
+    median_nees: float
+    bound_lo: float
+    bound_hi: float
+    frac_inside: float
+    frac_above: float
+    frac_below: float
+
+
+def monte_carlo_nees(nees_runs: np.ndarray | Sequence[np.ndarray], prob: float = 0.95, dof: int = 3) -> NeesSummary:
+    """NEES consistency of M runs on a common time base: ``nees_runs`` (M, N) (or (N,) for one run).
+
+    The average over runs at each time is compared with ``chi2(dof M) / M`` bounds; ``frac_inside``
+    near ``prob`` means a consistent filter.  Times where any run has NaN are left out.
+    """
+    a = np.atleast_2d(np.asarray(nees_runs, dtype=float))
+    m = a.shape[0]
+    good = np.all(np.isfinite(a), axis=0)
+    avg = a[:, good].mean(axis=0)
+    lo, hi = nees_bounds(m, dof, prob)
+    n = max(avg.size, 1)
+    return NeesSummary(
+        n_runs=m,
+        mean_nees=float(avg.mean()) if avg.size else float("nan"),
+        median_nees=float(np.median(avg)) if avg.size else float("nan"),
+        bound_lo=lo,
+        bound_hi=hi,
+        frac_inside=float(np.sum((avg >= lo) & (avg <= hi)) / n),
+        frac_above=float(np.sum(avg > hi) / n),
+        frac_below=float(np.sum(avg < lo) / n),
+    )
+
+
+# --------------------------------------------------------------------------- paper recorder
+
+
+@dataclasses.dataclass
+class PaperRecorderScore:
+    """Table-4 statistics as the paper's 1 Hz recorder would have measured them (section 5)."""
+
+    rate_hz: float
+    clock_mismatch_s: float
+    n_frames: int
+    stats: dict[str, ErrorStats]
+    max_excess_deg: dict[str, float]  # recorder max error minus exact max error, per Euler axis (deg)
+    rms_ratio: dict[str, float]  # recorder RMS / exact RMS (NaN when the exact RMS is below 1e-9 deg)
+
+
+def paper_recorder(
+    truth: Truth,
+    estimate: Estimate,
+    rate_hz: float = 1.0,
+    clock_mismatch_s: float = 0.02,
+    phase_s: float = 0.0,
+    heading_pitch_limit: float = 80.0 * DEG,
+    exact: dict[str, ErrorStats] | None = None,
+) -> PaperRecorderScore:
+    """Recorder frames at ``rate_hz``: the AHRS value held at frame time ``t_k`` (last estimate at or before
+    ``t_k``) against the reference (truth, standing in for the INS) at ``t_k + clock_mismatch_s``.
+
+    During fast rolls the mismatch alone produces error spikes of ``roll_rate * mismatch``
+    (72 deg/s x 20 ms = 1.4 deg), which is how the paper's method inflates its errors.
+    """
+    t0 = max(estimate.t_s[0], truth.t_s[0] - min(clock_mismatch_s, 0.0)) + phase_s
+    t1 = min(estimate.t_s[-1], truth.t_s[-1] - max(clock_mismatch_s, 0.0))
+    if t1 <= t0:
+        raise ValueError("paper_recorder: the record is shorter than the clock mismatch")
+    tk = np.arange(t0, t1 + 1e-9, 1.0 / rate_hz)
+    k = np.clip(np.searchsorted(estimate.t_s, tk + 1e-9, side="right") - 1, 0, len(estimate) - 1)
+    ref = truth_at(truth, tk + clock_mismatch_s, tol_s=1e-6)
+    et = euler_from_quat(ref.q_nb)
+    ee = euler_from_quat(estimate.q_nb[k])
+    on_ground = np.asarray(ref.on_ground, dtype=bool)
+    air = ~on_ground if np.any(~on_ground) else np.ones_like(on_ground)
+    d = {
+        "roll": wrap_pi(ee.roll - et.roll),
+        "pitch": np.asarray(ee.pitch - et.pitch, dtype=float),
+        "heading": np.where(np.abs(et.pitch) < heading_pitch_limit, wrap_pi(ee.heading - et.heading), np.nan),
+    }
+    stats = {ax: error_stats(v[air]) for ax, v in d.items()}
+    excess, ratio = {}, {}
+    for ax, s in stats.items():
+        ex = exact.get(ax) if exact is not None else None
+        excess[ax] = s.max_deg - ex.max_deg if ex is not None else float("nan")
+        ratio[ax] = s.rms_deg / ex.rms_deg if ex is not None and ex.rms_deg > 1e-9 else float("nan")
+    return PaperRecorderScore(rate_hz, clock_mismatch_s, int(tk.size), stats, excess, ratio)
+
+
+# --------------------------------------------------------------------------- one run
+
+
+@dataclasses.dataclass
+class ScoreConfig:
+    """Scoring options (angles in rad, times in s)."""
+
+    method: str = "slerp"
+    heading_pitch_limit: float = 80.0 * DEG
+    skip_s: float = 0.0
+    recover_tilt: float = 0.1 * DEG
+    recover_heading: float = 0.3 * DEG
+    recover_hold_s: float = 5.0
+    paper_recorder: bool = True
+    recorder_rate_hz: float = 1.0
+    recorder_mismatch_s: float = 0.02
+
+
+@dataclasses.dataclass
+class RunScore:
+    """Everything scored about one run; ``to_dict()`` is metrics.json, ``flat()`` one Monte Carlo row."""
+
+    variant: str
+    duration_s: float
+    n_samples: int
+    stats: dict[str, ErrorStats]
+    segments: list[SegmentScore]
+    recovery: list[Recovery]
+    nees: NeesSummary
+    paper_recorder: PaperRecorderScore | None
+    config: ScoreConfig
+
+    def to_dict(self) -> dict[str, Any]:
+        d = to_jsonable(self)
+        cfg = d["config"]
+        for key in ("heading_pitch_limit", "recover_tilt", "recover_heading"):
+            cfg[key + "_deg"] = cfg.pop(key) / DEG
+        d["flat"] = to_jsonable(self.flat())
+        return d
+
+    def flat(self) -> dict[str, float]:
+        """Flat scalar metrics (``roll_rms_deg``, ``tilt_p95_deg``, ``nees_mean``, ...), the gate inputs."""
+        out: dict[str, float] = {}
+        for ax, s in self.stats.items():
+            out[f"{ax}_rms_deg"] = s.rms_deg
+            out[f"{ax}_max_deg"] = s.max_deg
+            out[f"{ax}_p95_deg"] = s.p95_deg
+            out[f"{ax}_mean_deg"] = s.mean_deg
+            out[f"{ax}_std_deg"] = s.std_deg
+        out["nees_mean"] = self.nees.mean_nees
+        out["nees_frac_inside"] = self.nees.frac_inside
+        rec_t = [r.tilt_s for r in self.recovery]
+        rec_h = [r.heading_s for r in self.recovery]
+        out["recover_tilt_max_s"] = _nanmax_or_inf(rec_t)
+        out["recover_heading_max_s"] = _nanmax_or_inf(rec_h)
+        if self.paper_recorder is not None:
+            for ax, s in self.paper_recorder.stats.items():
+                out[f"paper_{ax}_rms_deg"] = s.rms_deg
+                out[f"paper_{ax}_max_deg"] = s.max_deg
+        return out
+
+
+def _nanmax_or_inf(v: list[float]) -> float:
+    """Largest recovery time; inf when any segment never recovered; NaN when there is none."""
+    if not v:
+        return float("nan")
+    a = np.asarray(v, dtype=float)
+    return float("inf") if np.any(np.isnan(a)) else float(a.max())
+
+
+def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = None) -> tuple[RunScore, ErrorSeries]:
+    """Score one run: table-4 statistics, tilt/heading, per segment, recovery, NEES, paper recorder.
+
+    Returns the score and the realized error series (for the report, Rerun and the run directory).
+    """
+    cfg = config or ScoreConfig()
+    err = compute_errors(truth, estimate, cfg.method, cfg.heading_pitch_limit, cfg.skip_s)
+    stats = _axes_stats(err, err.scored)
+    nees_sum = monte_carlo_nees(err.nees[err.scored][None, :])
+    rec = None
+    if cfg.paper_recorder:
+        rec = paper_recorder(
+            truth,
+            estimate,
+            cfg.recorder_rate_hz,
+            cfg.recorder_mismatch_s,
+            heading_pitch_limit=cfg.heading_pitch_limit,
+            exact=stats,
+        )
+    score = RunScore(
+        variant=estimate.variant,
+        duration_s=float(err.t_s[-1] - err.t_s[0]),
+        n_samples=len(err),
+        stats=stats,
+        segments=segment_scores(err),
+        recovery=recovery_times(err, cfg.recover_tilt, cfg.recover_heading, cfg.recover_hold_s),
+        nees=nees_sum,
+        paper_recorder=rec,
+        config=cfg,
+    )
+    return score, err
+
+
+# --------------------------------------------------------------------------- Monte Carlo and gates
+
+AGGREGATES = ("p50", "p95", "max", "min", "mean")
+
+
+def _agg(v: np.ndarray, how: str) -> float:
+    v = np.asarray(v, dtype=float)
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return float("nan")
+    if how == "max":
+        return float(v.max())
+    if how == "min":
+        return float(v.min())
+    if how == "mean":
+        return float(v.mean())
+    # +inf (never recovered) must survive a percentile: interpolate on a finite stand-in
+    big = np.finfo(float).max
+    p = float(np.percentile(np.where(np.isposinf(v), big, np.where(np.isneginf(v), -big, v)), float(how[1:])))
+    return p if abs(p) < 1e300 else math.copysign(math.inf, p)
+
+
+def aggregate_runs(rows: Sequence[Mapping[str, float]]) -> dict[str, dict[str, float]]:
+    """Per-run flat metrics (one mapping per seed) -> ``{metric: {p50, p95, max, min, mean, n}}``."""
+    if not rows:
+        return {}
+    keys = [k for k in rows[0] if all(k in r for r in rows)]
+    out = {}
+    for k in keys:
+        v = np.array([float(r[k]) if r[k] is not None else np.nan for r in rows])
+        out[k] = {a: _agg(v, a) for a in AGGREGATES}
+        out[k]["n"] = int(np.sum(~np.isnan(v)))
+    return out
+
+
+class GateResult(NamedTuple):
+    gate: str
+    value: float
+    limit: float
+    passed: bool
+
+
+def _parse_gate(gate: str, metrics: Sequence[str]) -> tuple[str, str]:
+    """``roll_rms_p95_deg`` -> (``roll_rms_deg``, ``p95``); ``nees_mean_p50`` -> (``nees_mean``, ``p50``).
+
+    The aggregate is the last token, or the one before a trailing unit token.
+    """
+    tok = gate.split("_")
+    if len(tok) >= 2 and tok[-1] in AGGREGATES and "_".join(tok[:-1]) in metrics:
+        return "_".join(tok[:-1]), tok[-1]
+    if len(tok) >= 3 and tok[-2] in AGGREGATES:
+        metric = "_".join(tok[:-2] + tok[-1:])
+        if metric in metrics:
+            return metric, tok[-2]
+    raise ValueError(
+        f"gates: unknown gate {gate!r}; a gate is a metric with an aggregate ({', '.join(AGGREGATES)}) "
+        f"before its unit, e.g. 'roll_rms_p95_deg'; metrics: {', '.join(sorted(metrics))}"
+    )
+
+
+def evaluate_gates(
+    rows_or_agg: Sequence[Mapping[str, float]] | Mapping[str, Mapping[str, float]],
+    gates: Mapping[str, float | Mapping[str, float]],
+) -> list[GateResult]:
+    """Evaluate gates on per-run rows (or their :func:`aggregate_runs`).
+
+    A gate value is an upper limit (``{'roll_rms_p95_deg': 0.15}`` passes when the 95th percentile over
+    runs of ``roll_rms_deg`` is <= 0.15), or ``{'min': x}`` for a lower limit / ``{'max': x}``.
+    A NaN value fails.  Raises ValueError naming an unknown gate.
+    """
+    agg = rows_or_agg if isinstance(rows_or_agg, Mapping) else aggregate_runs(rows_or_agg)
+    out = []
+    for gate, lim in gates.items():
+        metric, how = _parse_gate(gate, list(agg))
+        value = float(agg[metric][how])
+        if isinstance(lim, Mapping):
+            if set(lim) - {"min", "max"} or not lim:
+                raise ValueError(f"gates: {gate}: a limit is a number or a mapping with 'min' and/or 'max'")
+            lo = float(lim.get("min", -math.inf))
+            hi = float(lim.get("max", math.inf))
+            passed = math.isfinite(value) and lo <= value <= hi
+            limit = hi if "max" in lim else lo
+        else:
+            limit = float(lim)
+            passed = (not math.isnan(value)) and value <= limit
+        out.append(GateResult(gate, value, limit, bool(passed)))
+    return out

@@ -1,0 +1,144 @@
+"""runner.rerun_log: save an .rrd from a synthetic run and read it back with Rerun's own chunk API."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from synth_truth import EST_DECIM, estimate_realistic, make_sensor_log, make_truth
+
+from ahrs.rotations import dcm_from_quat, quat_from_xyzw
+from runner import rerun_log as RL
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def run():
+    truth = make_truth(duration_s=30.0)
+    est = estimate_realistic(truth, seed=3)
+    return truth, est, make_sensor_log(truth)
+
+
+@pytest.fixture(scope="module")
+def saved(run, tmp_path_factory):
+    truth, est, slog = run
+    path = tmp_path_factory.mktemp("rrd") / "recording.rrd"
+    events = [(1.0, "run started"), (12.5, "WARN", "something odd"), {"t_s": 29.0, "text": "done"}]
+    RL.log_run(truth, est, slog, events, f"save {path}", rate_3d_hz=20.0, recording_id="test-run")
+    reader = RrdReader(path)
+    rows: Counter = Counter()
+    static: set = set()
+    chunks = reader.stream().to_chunks()
+    for ch in chunks:
+        if ch.is_static:
+            static.add(ch.entity_path)
+        else:
+            rows[ch.entity_path] += ch.num_rows
+    return path, reader, rows, static, chunks
+
+
+def test_file_complete_with_recording_and_blueprint(saved):
+    path, reader, *_ = saved
+    assert path.exists() and path.stat().st_size > 10_000
+    recs = reader.recordings()
+    assert len(recs) == 1 and recs[0].recording_id == "test-run" and recs[0].application_id == "ahrs-testbed"
+    assert len(reader.blueprints()) == 1
+    assert not list(path.parent.glob(".*.tmp"))  # nothing half-written left behind
+
+
+def test_entities_and_row_counts(saved, run):
+    truth, est, slog = run
+    _, _, rows, static, _ = saved
+    n = len(est)
+    for ent in ("attitude_deg/roll", "attitude_deg/pitch", "attitude_deg/heading"):
+        assert rows[f"/{ent}"] == n
+    for ent in ("roll", "pitch", "heading", "tilt", "eps_D"):
+        assert rows[f"/error_deg/{ent}"] == n
+    for ent in ("gyro_dps", "accel_mps2", "tas_mps", "alt_m", "temp_c"):
+        assert rows[f"/sensors/{ent}"] == len(slog)
+    assert rows["/sensors/mag_uT"] == int(np.all(np.isfinite(slog.mag_b), axis=1).sum())
+    assert rows["/innovations/accel_mps2"] == int(np.all(np.isfinite(est.innov_accel_b), axis=1).sum())
+    assert rows["/innovations/mag_nT"] == int(np.all(np.isfinite(est.innov_mag_b), axis=1).sum())
+    assert rows["/gating/accel"] == int(est.rejected_accel.sum()) > 0
+    assert rows["/gating/mag"] == 0
+    n3 = len(np.arange(0, n, 10))  # 200 Hz thinned to 20 Hz
+    for ent in ("/world/aircraft", "/attitude/truth", "/attitude/estimate"):
+        assert rows[ent] == n3
+    n_seg = int(np.count_nonzero(np.diff(truth.segment))) + 1
+    assert rows["/maneuver/segment"] == n_seg == 3  # 30 s: level, roll, turn
+    # 3 run events + segment starts + one gate-rejection run
+    assert rows["/events"] == 3 + n_seg + 1
+    for ent in ("/world/path", "/world/aircraft/mesh", "/attitude/truth/mesh", "/attitude/estimate/mesh", "/world"):
+        assert ent in static
+
+
+def test_scalar_values_round_trip(saved, run):
+    """The roll plot holds [truth, estimate] in degrees at the estimate times."""
+    est = run[1]
+    chunks = saved[4]
+    ch = [c for c in chunks if c.entity_path == "/attitude_deg/roll" and not c.is_static]
+    tab = [c.to_record_batch() for c in ch]
+    names = tab[0].schema.names
+    scal = [nm for nm in names if nm.endswith("Scalars:scalars")]
+    assert scal, names
+    vals = np.concatenate([np.array(b.column(scal[0]).to_pylist(), dtype=float) for b in tab])
+    assert vals.shape == (len(est), 2)
+    from ahrs.rotations import euler_from_quat
+
+    np.testing.assert_allclose(vals[:, 1], np.rad2deg(euler_from_quat(est.q_nb).roll), atol=1e-9)
+    assert np.nanmax(np.abs(vals[:, 0] - vals[:, 1])) < 5.0
+
+
+def test_refuses_to_overwrite(saved, run):
+    path = saved[0]
+    truth, est, slog = run
+    with pytest.raises(FileExistsError, match="refusing to overwrite"):
+        RL.log_run(truth, est, slog, None, ["save", str(path)])
+
+
+def test_parse_target():
+    assert RL.parse_target("spawn") == RL.RerunTarget("spawn")
+    assert RL.parse_target(["save", "a/b.rrd"]) == RL.RerunTarget("save", "a/b.rrd")
+    assert RL.parse_target("connect") == RL.RerunTarget("connect", RL.DEFAULT_CONNECT_URL)
+    assert RL.parse_target("connect rerun+http://h:1/proxy").arg == "rerun+http://h:1/proxy"
+    for bad in ("", "save", "save x.txt", "spawn now", "stream x"):
+        with pytest.raises(ValueError, match="--rerun"):
+            RL.parse_target(bad)
+
+
+def test_display_frame_is_enu():
+    """Flying north climbs +y, east +x, climbing +z; level heading 90 deg puts the nose on +x."""
+    truth = make_truth(duration_s=8.0)  # level, heading 30 deg
+    p, q_db = RL.display_frame(truth)
+    d = p[-1] - p[0]
+    hdg = np.arctan2(d[0], d[1])
+    assert np.rad2deg(hdg) == pytest.approx(30.0, abs=0.01)
+    assert abs(d[2]) < 10.0  # flat within Earth curvature over 1.6 km
+    nose_d = dcm_from_quat(q_db[0]) @ [1.0, 0.0, 0.0]
+    np.testing.assert_allclose(nose_d, [np.sin(np.deg2rad(30)), np.cos(np.deg2rad(30)), 0.0], atol=1e-12)
+    down_d = dcm_from_quat(q_db[0]) @ [0.0, 0.0, 1.0]
+    np.testing.assert_allclose(down_d, [0.0, 0.0, -1.0], atol=1e-12)
+    assert np.linalg.det(RL.C_DN) == pytest.approx(1.0)
+
+
+def test_mesh_is_an_aircraft():
+    v, t = RL.aircraft_mesh(15.0)
+    assert v.shape[1] == 3 and t.shape[1] == 3 and t.max() < len(v)
+    assert v[:, 0].max() == pytest.approx(7.5) and v[:, 0].min() == pytest.approx(-7.5)
+    assert v[:, 2].min() < -3.0  # the fin points up (-z in FRD)
+    assert np.ptp(v[:, 1]) == pytest.approx(9.4, abs=0.01)  # wing span
+
+
+def test_transform_quaternions_are_display_attitudes(saved, run):
+    _, est, _ = run
+    chunks = [c for c in saved[4] if c.entity_path == "/attitude/estimate" and not c.is_static]
+    b = chunks[0].to_record_batch()
+    qcol = [nm for nm in b.schema.names if nm.endswith("quaternion")]
+    assert qcol, b.schema.names
+    q = quat_from_xyzw(np.array(b.column(qcol[0]).to_pylist()[0], dtype=float))
+    want = RL.quat_display(est.q_nb[0])
+    assert abs(abs(q @ want) - 1.0) < 1e-6
+    assert EST_DECIM == 4
