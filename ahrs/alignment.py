@@ -1,0 +1,106 @@
+"""Initial alignment, on the ground or in flight: leveling from the accelerometers, heading from the
+calibrated magnetometer, and the covariance of the attitude error that this alignment really has.
+
+Model.  Over a short window the body frames ``b_k`` are related to the first one, ``b_0``, by the gyro
+increments (``C_b0bk``, coning corrected).  The accelerometer minus the air-data mean acceleration,
+averaged in ``b_0``, is ``f_b0 = -C_b0n g_n`` (eq. 7 with ``da = 0``), giving
+``roll = atan2(-f_y, -f_z)``, ``pitch = atan2(f_x, hypot(f_y, f_z))``.  The field averaged in ``b_0`` and
+levelled, ``m_l = Ry(pitch) Rx(roll) m_b0``, has horizontal direction ``atan2(m_lE, m_lN)``; since
+``m_n = Rz(psi) m_l`` the true heading is ``psi = atan2(m_nE, m_nN) - atan2(m_lE, m_lN)`` with ``m_n`` from
+the WMM (the declination is thereby included).
+
+Covariance (``eps_n`` of :mod:`ahrs.ekf`).  Tilt: ``sigma_t^2 = (b_a^2 + sigma_abar^2 + sigma_f^2 / n) / g^2``
+per horizontal axis (accelerometer bias, the unknown part of the mean acceleration, averaged noise).
+Heading: the alignment nulls the heading residual ``eps_D + H_N eps_N + H_E eps_E + v = 0`` of
+:func:`ahrs.ekf.heading_jacobian`, so ``eps = J (eps_N, eps_E, -v)`` with
+``J = [[1,0,0],[0,1,0],[-H_N,-H_E,1]]`` and ``P = J diag(sigma_t^2, sigma_t^2, sigma_v^2) J^T``: the tilt
+error leaks into heading through the dip of the field, and the two are correlated.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ahrs.ekf import DEG, EkfSettings, heading_jacobian
+from ahrs.rotations import Euler, dcm_from_quat, quat_from_euler, quat_from_rotvec, quat_mul
+
+
+class Alignment(NamedTuple):
+    """q_nb at the first sample of the window, its error covariance (rad^2, NED), and the Euler angles."""
+
+    q_nb: np.ndarray
+    P_att_n: np.ndarray
+    euler: Euler
+    heading_from_mag: bool
+
+
+def level(f_b: np.ndarray) -> tuple[float, float]:
+    """Roll and pitch (rad) from a specific force ``f_b = -C_bn g_n`` (m/s^2)."""
+    return float(np.arctan2(-f_b[1], -f_b[2])), float(np.arctan2(f_b[0], np.hypot(f_b[1], f_b[2])))
+
+
+def mag_heading(m_b: np.ndarray, roll: float, pitch: float, m_n: np.ndarray) -> float:
+    """True heading (rad, [0, 2 pi)) from a calibrated body field (T), roll and pitch (rad), and ``m_n``."""
+    C_l = dcm_from_quat(quat_from_euler(Euler(roll, pitch, 0.0)))
+    m_l = C_l @ m_b
+    return float(np.mod(np.arctan2(m_n[1], m_n[0]) - np.arctan2(m_l[1], m_l[0]), 2 * np.pi))
+
+
+def alignment_covariance(sigma_tilt: float, sigma_heading: float, m_n: np.ndarray) -> np.ndarray:
+    """``P = J diag(sigma_t^2, sigma_t^2, sigma_v^2) J^T`` (rad^2) of the module docstring."""
+    H = heading_jacobian(m_n)[0]
+    J = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-H[0], -H[1], 1.0]])
+    return J @ np.diag([sigma_tilt**2, sigma_tilt**2, sigma_heading**2]) @ J.T
+
+
+def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.ndarray, a_bar_b: np.ndarray,
+          m_n: np.ndarray, g: float, settings: EkfSettings, sigma_abar: float,
+          start_heading_deg: float | None = None) -> Alignment:
+    """Align over a window of n samples (rows ``0..n-1``; row 0's increments are not used: ``b_0`` is the
+    body frame at ``t[0]``).
+
+    Args:
+        dtheta_b, dv_b: increments, rad and m/s, (n, 3).  dt_s: sample intervals, s, (n,).
+        mag_b: calibrated field, T, (n, 3), NaN rows where no sample.  a_bar_b: air-data mean acceleration,
+        m/s^2, (n, 3) (zero on the ground).  m_n: WMM field, T.  g: gravity, m/s^2.
+        sigma_abar: one-sigma of the unknown mean acceleration over the window, m/s^2.
+        start_heading_deg: heading used when the window has no magnetometer sample.
+    """
+    n = dtheta_b.shape[0]
+    q_rel = np.array([1.0, 0.0, 0.0, 0.0])
+    f_sum = np.zeros(3)
+    m_sum = np.zeros(3)
+    m_count = 0
+    t_sum = 0.0
+    prev = dtheta_b[1] if n > 1 else np.zeros(3)
+    if np.all(np.isfinite(mag_b[0])):
+        m_sum += mag_b[0]
+        m_count += 1
+    for k in range(1, n):
+        phi = dtheta_b[k] + np.cross(prev, dtheta_b[k]) / 12.0
+        prev = dtheta_b[k]
+        C_mid = dcm_from_quat(quat_mul(q_rel, quat_from_rotvec(0.5 * phi)))
+        q_rel = quat_mul(q_rel, quat_from_rotvec(phi))
+        f_sum += C_mid @ (dv_b[k] - a_bar_b[k] * dt_s[k])
+        t_sum += dt_s[k]
+        if np.all(np.isfinite(mag_b[k])):
+            m_sum += dcm_from_quat(q_rel) @ mag_b[k]
+            m_count += 1
+    f_mean = f_sum / max(t_sum, 1e-12)
+    roll, pitch = level(f_mean)
+    sigma_f2 = settings.accel_noise_mps2**2 / max(t_sum * settings.filter_rate_hz, 1.0)
+    sigma_tilt = np.sqrt((settings.accel_bias_mg * 1e-3 * 9.80665) ** 2 + sigma_abar**2 + sigma_f2) / g
+    if m_count > 0:
+        heading = mag_heading(m_sum / m_count, roll, pitch, m_n)
+        mh2 = m_n[0] ** 2 + m_n[1] ** 2
+        sigma_h = np.sqrt((settings.mag_noise_nT * 1e-9) ** 2 / mh2 + (settings.mag_heading_floor_deg * DEG) ** 2)
+        from_mag = True
+    else:
+        heading = np.radians(start_heading_deg) if start_heading_deg is not None else 0.0
+        sigma_h = 0.5 * DEG if start_heading_deg is not None else np.pi
+        from_mag = False
+    e = Euler(roll, pitch, float(np.mod(heading, 2 * np.pi)))
+    P = alignment_covariance(sigma_tilt, sigma_h, m_n)
+    return Alignment(quat_from_euler(e), P, e, from_mag)

@@ -1,0 +1,345 @@
+"""The 9-state maneuvering-acceleration EKF of the paper (section 4, eq. 3-8), error-state form.
+
+State (eq. 5), each block resolved as named:
+
+    dx = [eps_n (3), db_b (3), da_b (3)]
+
+``eps_n = (eps_N, eps_E, eps_D)`` (rad) is the attitude error in NED, defined by
+``C_nb_est = exp([eps_n x]) C_nb_true`` (a right-handed tilt of the estimated n-frame); it is reset to
+zero after each update by ``q_nb <- exp(-eps_n/2) * q_nb``.  ``b_b`` (rad/s) is the gyro bias (random
+walk) and ``da_b`` (m/s^2) the maneuvering-acceleration error of eq. 4, a first-order Gauss-Markov process
+in body axes (the "current statistical" model, eq. 3-4: ``a = a_bar + da``, ``da' = -alpha da + w_a``).
+The nominal state carries ``q_nb``, the bias estimate and the estimate of ``da_b``.
+
+Continuous error dynamics (eq. 6, with the Earth/transport-rate term the paper neglects)::
+
+    eps'  = -omega_in_n x eps + C_nb db + w_g
+    db'   = w_b
+    da'   = -alpha da + w_a
+
+Measurements:
+    accelerometer (eq. 7): ``f_b = a_bar_b + da_b - C_bn g_n + v_f`` so that
+        ``f_meas - f_pred = C_bn [g_n x] eps + da + v_f``, ``H = [C_bn [g_n x], 0, I]``;
+    magnetometer, vector form (eq. 8): ``m_meas - C_bn m_n = -C_bn [m_n x] eps + v_m``
+        (the paper writes this ``[m_b x] dp`` with the error resolved in b; with eps in n and the sign
+        convention above, ``H = [-C_bn [m_n x], 0, 0] = [-[m_b x] C_bn, 0, 0]``);
+    magnetometer, heading form (beyond the paper, default): the horizontal direction of
+        ``C_nb m_meas`` against that of ``m_n``: ``psi_meas - psi_model = eps_D - m_D (m_N eps_N + m_E eps_E)/m_H^2``.
+        It keeps the magnetometer out of roll and pitch, where residual hard/soft iron would bias them.
+
+Every update is a Joseph-form update with a chi-square innovation gate; the gains come from linear solves.
+Settings (noise parameters, units in the names) are a frozen dataclass kept apart from the state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_normalize, skew
+
+DEG = np.pi / 180.0
+DEG_HR = DEG / 3600.0
+DEG_RTHR = DEG / 60.0  # deg/sqrt(h) in rad/sqrt(s)
+N_STATES = 9
+I_EPS, I_BIAS, I_ACC = slice(0, 3), slice(3, 6), slice(6, 9)
+
+
+@dataclasses.dataclass(frozen=True)
+class EkfSettings:
+    """What the filter assumes (not what the sensors inject).  Defaults: table 1/2 grade sensors, a fighter.
+
+    Physical grounds of the maneuver model: with the air velocity taken along body x, the air-data mean
+    acceleration ``a_bar`` misses ``omega x V`` terms of the angle of attack and sideslip (sin(12 deg) of the
+    centripetal acceleration in a 7 g pull) plus the lag of the TAS-rate tracker; that error follows the
+    maneuver with a correlation time of about a second (``maneuver_alpha_per_s``) and its size scales with the
+    centripetal acceleration (``maneuver_sigma_rel``) above a floor for gusts (``maneuver_sigma_base_mps2``).
+    """
+
+    filter_rate_hz: float = 25.0  # covariance propagation / accelerometer update rate
+    gyro_arw_deg_rthr: float = 0.01
+    gyro_bias_init_deg_hr: float = 1.2  # one-sigma of the turn-on bias (table 1, full temperature range)
+    gyro_bias_rw_deg_hr_rthr: float = 0.05  # bias instability modelled as a random walk
+    gyro_scale_factor_ppm: float = 600.0  # 3 x the 200 ppm of table 1: coherent accumulation over a roll
+    gyro_range_deg_s: float = 300.0  # table 1
+    gyro_saturated_rate_sigma_deg_s: float = 30.0  # assumed rate uncertainty while an axis is clipped
+    accel_noise_mps2: float = 0.03  # one-sigma of an interval-mean specific-force error (white + vibration)
+    accel_bias_mg: float = 0.5  # not a state: enters the initial tilt covariance
+    accel_range_g: float = 35.0  # table 2; beyond this |f| is a unit error, not a measurement
+    maneuver_alpha_per_s: float = 1.0  # maneuver frequency alpha of eq. 4
+    maneuver_sigma_base_mps2: float = 0.05
+    maneuver_sigma_rel: float = 0.3
+    mag_measurement: str = "heading"  # "heading" (default) or "vector" (eq. 8)
+    mag_noise_nT: float = 150.0  # one-sigma per axis after calibration (noise + residual deviation)
+    mag_heading_floor_deg: float = 0.3
+    mag_norm_tolerance: float = 0.15  # relative |m| mismatch beyond which a sample is a disturbance
+    gate_accel_chi2: float = 16.27  # 3 dof, 99.9 %
+    gate_mag_chi2: float = 10.83  # 1 dof, 99.9 % (16.27 used for the vector form)
+    airdata_bandwidth_rad_s: float = 1.5
+    align_duration_s: float = 3.0
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # IMU position from the CG, body FRD
+    gyro_bias_tc_deg_hr_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)  # temperature compensation
+    accel_bias_tc_mg_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    temp_ref_c: float = 25.0
+    coning_compensation: bool = True  # False for logs whose increments are already rotation vectors ("rotvec")
+
+
+@dataclasses.dataclass(frozen=True)
+class Model:
+    """Numeric filter model in SI built from :class:`EkfSettings` and a variant (see :mod:`ahrs.variants`)."""
+
+    q_arw: float  # gyro angle random walk PSD, rad^2/s
+    q_bias_rw: float  # gyro bias random-walk PSD, rad^2/s^3
+    sf: float  # gyro scale-factor uncertainty, dimensionless
+    alpha: float  # maneuver frequency, 1/s
+    sigma_man_base: float  # m/s^2
+    sigma_man_rel: float
+    r_accel: float  # accelerometer measurement variance, (m/s^2)^2
+    r_mag: float  # magnetometer variance per axis, T^2
+    r_heading_floor: float  # rad^2
+    gate_accel: float
+    gate_mag: float
+    mag_norm_tol: float
+    sat_rate: float  # rad/s
+    sat_sigma: float  # rad/s
+    f_max: float  # m/s^2
+    use_accel: bool = True
+    use_mag: bool = True
+    use_maneuver: bool = True
+    use_airdata_mean: bool = True
+    mag_vector: bool = False
+
+
+def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
+               sigma_man_base_mps2: float | None = None, sigma_man_rel: float | None = None) -> Model:
+    """Convert settings to SI and apply variant switches."""
+    s = settings
+    return Model(
+        q_arw=(s.gyro_arw_deg_rthr * DEG_RTHR) ** 2,
+        q_bias_rw=(s.gyro_bias_rw_deg_hr_rthr * DEG_HR / 60.0) ** 2,
+        sf=s.gyro_scale_factor_ppm * 1e-6,
+        alpha=s.maneuver_alpha_per_s,
+        sigma_man_base=s.maneuver_sigma_base_mps2 if sigma_man_base_mps2 is None else sigma_man_base_mps2,
+        sigma_man_rel=s.maneuver_sigma_rel if sigma_man_rel is None else sigma_man_rel,
+        r_accel=s.accel_noise_mps2**2,
+        r_mag=(s.mag_noise_nT * 1e-9) ** 2,
+        r_heading_floor=(s.mag_heading_floor_deg * DEG) ** 2,
+        gate_accel=s.gate_accel_chi2,
+        gate_mag=s.gate_mag_chi2 if s.mag_measurement == "heading" else 16.27,
+        mag_norm_tol=s.mag_norm_tolerance,
+        sat_rate=0.999 * s.gyro_range_deg_s * DEG,
+        sat_sigma=s.gyro_saturated_rate_sigma_deg_s * DEG,
+        f_max=s.accel_range_g * 9.80665,
+        use_accel=use_accel,
+        use_mag=use_mag,
+        use_maneuver=use_maneuver,
+        use_airdata_mean=use_airdata_mean,
+        mag_vector=s.mag_measurement == "vector",
+    )
+
+
+class EkfState(NamedTuple):
+    """Nominal state and error covariance.
+
+    q_nb: attitude body->NED (4,); bias_b: gyro bias, rad/s (3,); accel_b: estimate of da_b, m/s^2 (3,);
+    P: covariance of ``[eps_n, db_b, da_b]`` (9, 9) in rad^2, (rad/s)^2, (m/s^2)^2.
+    """
+
+    q_nb: np.ndarray
+    bias_b: np.ndarray
+    accel_b: np.ndarray
+    P: np.ndarray
+
+
+class Interval(NamedTuple):
+    """What the strapdown accumulated over one filter interval (the inputs of the covariance prediction).
+
+    T: length, s; C_int: integral of C_nb dt over it, s (3, 3); rot_abs_b: sum of |phi| per body axis, rad (3,);
+    omega_in_n: n-frame rate, rad/s (3,); sigma_man_b: one-sigma of the maneuver-acceleration error for
+    this interval, m/s^2 (3,); saturated_s: time any gyro axis was clipped, s.
+    """
+
+    T: float
+    C_int: np.ndarray
+    rot_abs_b: np.ndarray
+    omega_in_n: np.ndarray
+    sigma_man_b: np.ndarray
+    saturated_s: float
+
+
+class UpdateResult(NamedTuple):
+    state: EkfState
+    innovation: np.ndarray
+    nis: float
+    rejected: bool
+
+
+def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, model: Model) -> EkfState:
+    """State after alignment: zero bias and maneuver error, the alignment's attitude covariance."""
+    P = np.zeros((N_STATES, N_STATES))
+    P[I_EPS, I_EPS] = P_att_n
+    P[I_BIAS, I_BIAS] = np.eye(3) * (settings.gyro_bias_init_deg_hr * DEG_HR) ** 2
+    P[I_ACC, I_ACC] = np.eye(3) * (model.sigma_man_base**2 if model.use_maneuver else 0.0)
+    return EkfState(quat_normalize(np.asarray(q_nb, float)), np.zeros(3), np.zeros(3), P)
+
+
+def propagate_attitude(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, omega_in_n: np.ndarray,
+                       dt: float, coning: float = 1.0 / 12.0) -> tuple[EkfState, np.ndarray]:
+    """Strapdown step of the nominal attitude with the bias estimate removed (see :mod:`ahrs.strapdown`).
+
+    Returns the new state and the bias-corrected increment ``phi_b`` (rad, coning included).
+    ``dtheta_prev_b`` must already be bias-corrected.
+    """
+    dth = dtheta_b - state.bias_b * dt
+    phi = dth + coning * np.cross(dtheta_prev_b, dth)
+    q = quat_mul(state.q_nb, quat_from_rotvec(phi))
+    q = quat_normalize(quat_mul(quat_from_rotvec(-omega_in_n * dt), q))
+    return state._replace(q_nb=q), phi
+
+
+def transition(iv: Interval, model: Model) -> np.ndarray:
+    """State-transition matrix Phi (9, 9) over one interval (eq. 6 discretized to first order)."""
+    Phi = np.eye(N_STATES)
+    Phi[I_EPS, I_EPS] -= skew(iv.omega_in_n) * iv.T
+    Phi[I_EPS, I_BIAS] = iv.C_int
+    Phi[I_ACC, I_ACC] = np.eye(3) * np.exp(-model.alpha * iv.T) if model.use_maneuver else 0.0
+    return Phi
+
+
+def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
+    """Discrete process noise Q (9, 9) of one interval.
+
+    ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(sf * rot_abs_b)^2 C_bn``, clipped-rate
+    uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T`` and the Gauss-Markov
+    ``sigma_man^2 (1 - exp(-2 alpha T))``.
+    """
+    Q = np.zeros((N_STATES, N_STATES))
+    sf = (model.sf * iv.rot_abs_b) ** 2
+    Q[I_EPS, I_EPS] = np.eye(3) * (model.q_arw * iv.T + (model.sat_sigma * iv.saturated_s) ** 2) \
+        + C_nb @ np.diag(sf) @ C_nb.T
+    Q[I_BIAS, I_BIAS] = np.eye(3) * model.q_bias_rw * iv.T
+    if model.use_maneuver:
+        Q[I_ACC, I_ACC] = np.diag(iv.sigma_man_b**2) * (1.0 - np.exp(-2.0 * model.alpha * iv.T))
+    return Q
+
+
+def predict_covariance(state: EkfState, iv: Interval, model: Model) -> EkfState:
+    """``P <- Phi P Phi^T + Q``; ``da <- exp(-alpha T) da``; then each ``da`` variance is raised to at least
+    ``sigma_man^2`` (the current-statistical adaptation: the variance follows the present maneuver)."""
+    C_nb = dcm_from_quat(state.q_nb)
+    Phi = transition(iv, model)
+    P = Phi @ state.P @ Phi.T + process_noise(iv, C_nb, model)
+    idx = np.arange(6, 9)  # (the 6-state variant keeps sigma_man^2 here as extra accelerometer noise)
+    P[idx, idx] += np.maximum(iv.sigma_man_b**2 - P[idx, idx], 0.0)
+    P = 0.5 * (P + P.T)
+    accel = state.accel_b * np.exp(-model.alpha * iv.T) if model.use_maneuver else np.zeros(3)
+    return state._replace(P=P, accel_b=accel)
+
+
+def predict(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, dt: float, omega_in_n: np.ndarray,
+            sigma_man_b: np.ndarray, model: Model) -> EkfState:
+    """One-sample prediction (attitude and covariance), for use outside the decimated loop."""
+    new, phi = propagate_attitude(state, dtheta_b, dtheta_prev_b, omega_in_n, dt)
+    C = dcm_from_quat(new.q_nb)
+    iv = Interval(dt, C * dt, np.abs(phi), omega_in_n, sigma_man_b,
+                  dt if np.any(np.abs(dtheta_b) > model.sat_rate * dt) else 0.0)
+    return predict_covariance(new, iv, model)
+
+
+def accel_jacobian(q_nb: np.ndarray, g_n: np.ndarray) -> np.ndarray:
+    """H (3, 9) of eq. 7: ``[C_bn [g_n x], 0, I]``."""
+    H = np.zeros((3, N_STATES))
+    H[:, I_EPS] = dcm_from_quat(q_nb).T @ skew(g_n)
+    H[:, I_ACC] = np.eye(3)
+    return H
+
+
+def mag_jacobian(q_nb: np.ndarray, m_n: np.ndarray) -> np.ndarray:
+    """H (3, 9) of eq. 8 (vector form): ``[-C_bn [m_n x], 0, 0]``."""
+    H = np.zeros((3, N_STATES))
+    H[:, I_EPS] = -dcm_from_quat(q_nb).T @ skew(m_n)
+    return H
+
+
+def heading_jacobian(m_n: np.ndarray) -> np.ndarray:
+    """H (1, 9) of the magnetic-heading measurement: ``[-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1, 0...]``."""
+    mh2 = m_n[0] ** 2 + m_n[1] ** 2
+    H = np.zeros((1, N_STATES))
+    H[0, 0] = -m_n[2] * m_n[0] / mh2
+    H[0, 1] = -m_n[2] * m_n[1] / mh2
+    H[0, 2] = 1.0
+    return H
+
+
+def predicted_specific_force(state: EkfState, a_bar_b: np.ndarray, g_n: np.ndarray) -> np.ndarray:
+    """``f_pred = a_bar_b + da_b - C_bn g_n`` (m/s^2), eq. 7."""
+    return a_bar_b + state.accel_b - dcm_from_quat(state.q_nb).T @ g_n
+
+
+def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float) -> UpdateResult:
+    """Gated Joseph-form update for an innovation ``r = z - h(x)`` with ``r ~ H dx + v``, ``v ~ N(0, R)``.
+
+    Steps: innovation covariance ``S = H P H^T + R``; normalized innovation squared ``r^T S^-1 r`` (solve)
+    against ``gate``; gain ``K = P H^T S^-1`` (solve); correction ``dx = K r``; Joseph covariance
+    ``(I - K H) P (I - K H)^T + K R K^T``; reset of ``eps`` into ``q_nb``.
+    """
+    P = state.P
+    S = H @ P @ H.T + R
+    nis = float(r @ np.linalg.solve(S, r))
+    if not np.isfinite(nis) or nis > gate:
+        return UpdateResult(state, r, nis, True)
+    K = np.linalg.solve(S, H @ P).T
+    dx = K @ r
+    IKH = np.eye(N_STATES) - K @ H
+    P_new = IKH @ P @ IKH.T + K @ R @ K.T
+    return UpdateResult(apply_correction(state, dx, 0.5 * (P_new + P_new.T)), r, nis, False)
+
+
+def apply_correction(state: EkfState, dx: np.ndarray, P: np.ndarray) -> EkfState:
+    """Inject an error-state correction: ``q_nb <- exp(-eps/2) * q_nb``, ``b += db``, ``da += dda``."""
+    q = quat_normalize(quat_mul(quat_from_rotvec(-dx[I_EPS]), state.q_nb))
+    return EkfState(q, state.bias_b + dx[I_BIAS], state.accel_b + dx[I_ACC], P)
+
+
+def update_accel(state: EkfState, f_meas_b: np.ndarray, a_bar_b: np.ndarray, g_n: np.ndarray,
+                 model: Model) -> UpdateResult:
+    """Accelerometer update, eq. 7 (f in m/s^2, g_n normal gravity in NED)."""
+    r = f_meas_b - predicted_specific_force(state, a_bar_b, g_n)
+    H = accel_jacobian(state.q_nb, g_n)
+    if not model.use_maneuver:
+        H[:, I_ACC] = 0.0
+    R = np.eye(3) * model.r_accel
+    if not model.use_maneuver:  # the 6-state variant carries the maneuver error as measurement noise
+        R = R + np.diag(np.diag(state.P[I_ACC, I_ACC]))
+    return joseph_update(state, r, H, R, model.gate_accel)
+
+
+def update_mag(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> UpdateResult:
+    """Magnetometer vector update, eq. 8 (T): ``r = m_meas - C_bn m_n``."""
+    r = m_meas_b - dcm_from_quat(state.q_nb).T @ m_n
+    return joseph_update(state, r, mag_jacobian(state.q_nb, m_n), np.eye(3) * model.r_mag, model.gate_mag)
+
+
+def heading_residual(q_nb: np.ndarray, m_meas_b: np.ndarray, m_n: np.ndarray) -> float:
+    """``psi_meas - psi_model`` (rad, wrapped to (-pi, pi]) of the horizontal field direction in n."""
+    mm = dcm_from_quat(q_nb) @ m_meas_b
+    d = np.arctan2(mm[1], mm[0]) - np.arctan2(m_n[1], m_n[0])
+    return float(np.arctan2(np.sin(d), np.cos(d)))
+
+
+def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> UpdateResult:
+    """Magnetic-heading update (scalar): variance ``r_mag / m_H^2`` floored at ``r_heading_floor``."""
+    r = np.array([heading_residual(state.q_nb, m_meas_b, m_n)])
+    mh2 = m_n[0] ** 2 + m_n[1] ** 2
+    R = np.array([[model.r_mag / mh2 + model.r_heading_floor]])
+    return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag)
+
+
+def mag_plausible(m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> bool:
+    """False for a missing sample or one whose magnitude departs from the model's by more than the tolerance."""
+    if not np.all(np.isfinite(m_meas_b)):
+        return False
+    nm, nn = np.linalg.norm(m_meas_b), np.linalg.norm(m_n)
+    return bool(abs(nm - nn) <= model.mag_norm_tol * nn)

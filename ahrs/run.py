@@ -1,0 +1,408 @@
+"""Replay: run the AHRS over a whole sensor log (``run_ahrs``), numpy reference loop and numba kernel.
+
+Per IMU sample ``k`` (increments over ``(t[k-1], t[k]]``):
+
+1. air data: TAS and pressure altitude, sample-and-hold, each tracked with its rate by a second-order
+   tracker (:func:`ahrs.strapdown.track_second_order`);
+2. gyro: bias and temperature compensated increment, saturation check, two-sample coning;
+3. accelerometers: lever-arm compensation to the CG; rotation to the sample-mid body frame;
+4. the air-data mean acceleration ``a_bar_b`` (eq. 3) and the maneuver one-sigma
+   ``sigma_man = base + rel * |omega_nb x V_b|`` (plus ``|Vdot|``);
+5. accumulate ``Dv_n = sum C_nb dv``, ``Da_n = sum C_nb a_bar dt``, ``int C_nb dt``, ``sum |phi|``;
+6. attitude update with Earth and transport rate; dead-reckoned latitude/longitude from the air data.
+
+Every ``imu_rate / filter_rate`` samples (one filter interval): covariance prediction (eq. 6), the
+accelerometer update (eq. 7) with ``f = C_bn Dv_n / T`` against ``a_bar = C_bn Da_n / T``, and the
+magnetometer update (eq. 8 or the heading form) with the last sample of the interval rotated by the gyros
+to the interval's end.  The WMM field comes from a grid around the start point, interpolated along the
+dead-reckoned track, so that both loops need no callbacks.
+
+Bad rows (documented handling, never NaN output): a row whose increments are not finite keeps the
+previous rate for the attitude and counts as a clipped-gyro interval (covariance inflated), its
+accelerometer interval gets no update; a row with ``|f| > accel_range`` (a unit error or a spike) gets
+no accelerometer update; missing magnetometer / air-data values are simply absent samples.
+Non-increasing time raises ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from ahrs import earth, ekf, geomag
+from ahrs.alignment import Alignment, align
+from ahrs.compass_cal import MagCal
+from ahrs.ekf import EkfSettings, EkfState, Interval, Model
+from ahrs.estimate import Estimate
+from ahrs.rotations import dcm_from_quat
+from ahrs.sensor_log import SensorLog, SensorMeta
+from ahrs.strapdown import body_x_heading_dir, mean_accel_b, track_second_order
+from ahrs.variants import model_for
+
+
+class FieldGrid(NamedTuple):
+    """WMM field ``m_n`` (T) on a lat/lon/alt grid: ``B[i_lat, i_lon, i_alt, :]``; lat/lon in rad, alt in m."""
+
+    lat0: float
+    dlat: float
+    lon0: float
+    dlon: float
+    alts: np.ndarray
+    B: np.ndarray
+
+
+def field_grid(lat: float, lon: float, year: float, half_span_deg: float = 3.0, step_deg: float = 0.5,
+               alts_m: tuple[float, ...] = (0.0, 16000.0)) -> FieldGrid:
+    """Evaluate the WMM on a grid centred on (lat, lon) (rad); bilinear error is a few nT."""
+    n = int(round(2 * half_span_deg / step_deg)) + 1
+    lats = lat + np.radians(np.linspace(-half_span_deg, half_span_deg, n))
+    span_lon = half_span_deg / max(np.cos(lat), 0.2)
+    lons = lon + np.radians(np.linspace(-span_lon, span_lon, n))
+    B = np.empty((n, n, len(alts_m), 3))
+    for i, la in enumerate(lats):
+        for j, lo in enumerate(lons):
+            for m, al in enumerate(alts_m):
+                B[i, j, m] = geomag.field_n(la, lo, al, year)
+    return FieldGrid(float(lats[0]), float(lats[1] - lats[0]), float(lons[0]), float(lons[1] - lons[0]),
+                     np.asarray(alts_m, float), B)
+
+
+def field_at(grid: FieldGrid, lat: float, lon: float, alt: float) -> np.ndarray:
+    """Trilinear interpolation of the field grid, clamped at its edges."""
+    B = grid.B
+    x = min(max((lat - grid.lat0) / grid.dlat, 0.0), B.shape[0] - 1.000001)
+    y = min(max((lon - grid.lon0) / grid.dlon, 0.0), B.shape[1] - 1.000001)
+    i, j = int(x), int(y)
+    fx, fy = x - i, y - j
+    a0, a1 = grid.alts[0], grid.alts[-1]
+    fz = min(max((alt - a0) / (a1 - a0), 0.0), 1.0)
+    out = np.zeros(3)
+    for di, wx in ((0, 1 - fx), (1, fx)):
+        for dj, wy in ((0, 1 - fy), (1, fy)):
+            out += wx * wy * ((1 - fz) * B[i + di, j + dj, 0] + fz * B[i + di, j + dj, -1])
+    return out
+
+
+def gravity(lat: float, alt: float) -> float:
+    """Normal gravity (m/s^2), :func:`ahrs.earth.gravity_magnitude` for one point."""
+    return float(earth.gravity_magnitude(lat, alt))
+
+
+class LoopInputs(NamedTuple):
+    """Pre-processed arrays fed to both loops (SI, body FRD)."""
+
+    dt: np.ndarray  # (N,) s; dt[0] is nominal
+    dtheta: np.ndarray  # (N, 3) rad, temperature compensated; non-finite rows flagged in bad_gyro
+    dv: np.ndarray  # (N, 3) m/s
+    bad_gyro: np.ndarray  # (N,) bool
+    bad_accel: np.ndarray  # (N,) bool
+    mag: np.ndarray  # (N, 3) T, calibrated; NaN where no sample
+    tas: np.ndarray  # (N,) m/s, NaN where no sample
+    alt: np.ndarray  # (N,) m, NaN where no sample
+
+
+class LoopOutputs(NamedTuple):
+    q_nb: np.ndarray
+    P_att: np.ndarray
+    bias: np.ndarray
+    sigma_bias: np.ndarray
+    accel: np.ndarray
+    innov_accel: np.ndarray
+    innov_mag: np.ndarray
+    innov_heading: np.ndarray
+    rejected_accel: np.ndarray
+    rejected_mag: np.ndarray
+    saturated: np.ndarray
+
+
+def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float) -> np.ndarray:
+    """The flat float64 parameter vector shared by the numpy loop and the numba kernel."""
+    dec = max(int(round(imu_rate_hz / settings.filter_rate_hz)), 1)
+    return np.array([
+        dec, model.q_arw, model.q_bias_rw, model.sf, model.alpha, model.sigma_man_base, model.sigma_man_rel,
+        model.r_accel, model.r_mag, model.r_heading_floor, model.gate_accel, model.gate_mag, model.mag_norm_tol,
+        model.sat_rate, model.sat_sigma, model.f_max, float(model.use_accel), float(model.use_mag),
+        float(model.use_maneuver), float(model.use_airdata_mean), float(model.mag_vector),
+        settings.airdata_bandwidth_rad_s, *settings.lever_arm_m, 1.0 / 12.0 if settings.coning_compensation else 0.0,
+    ])
+
+
+def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: np.ndarray, grid: FieldGrid,
+               model: Model, params: np.ndarray) -> LoopOutputs:
+    """The reference filter loop built from the pure step functions of :mod:`ahrs.ekf` (module docstring).
+
+    ``aid0 = (V, Vdot, h, hdot)`` initial air-data tracker state.
+    """
+    n = inp.dt.shape[0]
+    dec = int(params[0])
+    bw = params[21]
+    r_arm = params[22:25]
+    out = _alloc_outputs(n)
+    st = st0
+    lat, lon = lat0, lon0
+    V, Vdot, h, hdot = aid0
+    t_tas = t_alt = 0.0
+    prev_dth = np.zeros(3)
+    prev_w = np.zeros(3)
+    hdir = body_x_heading_dir(dcm_from_quat(st.q_nb), np.array([1.0, 0.0]))
+    acc = _new_acc()
+    pend_mag = None
+    _store(out, 0, st, None, None, None, False, False, False)
+    t_now = 0.0
+    for k in range(1, n):
+        dt = inp.dt[k]
+        t_now += dt
+        # 1. air data
+        if np.isfinite(inp.tas[k]):
+            V, Vdot = track_second_order(V, Vdot, inp.tas[k], t_now - t_tas, bw)
+            t_tas = t_now
+        if np.isfinite(inp.alt[k]):
+            h, hdot = track_second_order(h, hdot, inp.alt[k], t_now - t_alt, bw)
+            t_alt = t_now
+        # 2. gyro
+        raw = inp.dtheta[k] if not inp.bad_gyro[k] else (prev_w + st.bias_b) * dt
+        sat = bool(inp.bad_gyro[k] or np.any(np.abs(raw) > model.sat_rate * dt))
+        # 5/6 first: velocity and n-frame rate from the attitude at the start of the sample
+        C0 = dcm_from_quat(st.q_nb)
+        vh = np.sqrt(max(V * V - hdot * hdot, 0.0))
+        v_n = np.array([vh * hdir[0], vh * hdir[1], -hdot])
+        r_n, r_e = earth.radii(lat)
+        w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+        w_en = np.array([v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * np.tan(lat) / (r_e + h)])
+        w_in = w_ie + w_en
+        st, phi = ekf.propagate_attitude(st, raw, prev_dth, w_in, dt, params[25])
+        dth = raw - st.bias_b * dt
+        w = dth / dt
+        if k == 1:
+            prev_w = w
+        # 3. accelerometers at the CG, rotated to the sample-mid frame
+        dv = inp.dv[k] - np.cross(w - prev_w, r_arm) - np.cross(w, np.cross(w, r_arm)) * dt
+        # 4. mean acceleration and maneuver sigma
+        if model.use_airdata_mean:
+            a_bar = mean_accel_b(C0, w, w_in, w_ie, V, Vdot, v_n)
+            w_nb = w - C0.T @ w_in
+            sig = model.sigma_man_base + model.sigma_man_rel * (V * np.hypot(w_nb[1], w_nb[2]) + abs(Vdot))
+        else:
+            a_bar = np.zeros(3)
+            sig = model.sigma_man_base + model.sigma_man_rel * abs(np.linalg.norm(dv) / dt - gravity(lat, h))
+        acc["dv_n"] += C0 @ (dv + 0.5 * np.cross(phi, dv))
+        acc["da_n"] += C0 @ (a_bar + 0.5 * np.cross(phi, a_bar)) * dt
+        acc["C_int"] += C0 * dt
+        acc["rot"] += np.abs(phi)
+        acc["T"] += dt
+        acc["sig"] = max(acc["sig"], sig)
+        acc["sat"] += dt if sat else 0.0
+        acc["bad_f"] = acc["bad_f"] or bool(inp.bad_accel[k])
+        C1 = dcm_from_quat(st.q_nb)
+        hdir = body_x_heading_dir(C1, hdir)
+        lat += v_n[0] / (r_n + h) * dt
+        lon += v_n[1] / ((r_e + h) * np.cos(lat)) * dt
+        prev_dth, prev_w = dth, w
+        if np.all(np.isfinite(inp.mag[k])):
+            pend_mag = C1 @ inp.mag[k]
+        acc["n"] += 1
+        r_f = r_m = r_h = None
+        rej_f = rej_m = False
+        if acc["n"] >= dec or k == n - 1:
+            # interval end: predict, accelerometer update, magnetometer update
+            m_n = field_at(grid, lat, lon, h)
+            g_n = np.array([0.0, 0.0, gravity(lat, h)])
+            iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, np.full(3, acc["sig"]), acc["sat"])
+            st = ekf.predict_covariance(st, iv, model)
+            if model.use_accel and acc["sat"] == 0.0 and not acc["bad_f"]:
+                C_bn = dcm_from_quat(st.q_nb).T
+                res = ekf.update_accel(st, C_bn @ acc["dv_n"] / acc["T"], C_bn @ acc["da_n"] / acc["T"], g_n, model)
+                st, r_f, rej_f = res.state, res.innovation, res.rejected
+            if model.use_mag and pend_mag is not None:
+                m_b = dcm_from_quat(st.q_nb).T @ pend_mag
+                if ekf.mag_plausible(m_b, m_n, model):
+                    r_m = m_b - dcm_from_quat(st.q_nb).T @ m_n
+                    if model.mag_vector:
+                        res = ekf.update_mag(st, m_b, m_n, model)
+                    else:
+                        res = ekf.update_mag_heading(st, m_b, m_n, model)
+                        r_h = float(res.innovation[0])
+                    st, rej_m = res.state, res.rejected
+                else:
+                    rej_m = True
+            pend_mag = None
+            acc = _new_acc()
+        _store(out, k, st, r_f, r_m, r_h, rej_f, rej_m, sat)
+    return out
+
+
+def _new_acc() -> dict:
+    return {"dv_n": np.zeros(3), "da_n": np.zeros(3), "C_int": np.zeros((3, 3)), "rot": np.zeros(3), "T": 0.0,
+            "sig": 0.0, "sat": 0.0, "bad_f": False, "n": 0}
+
+
+def _alloc_outputs(n: int) -> LoopOutputs:
+    nan3 = np.full((n, 3), np.nan)
+    return LoopOutputs(np.zeros((n, 4)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
+                       nan3.copy(), nan3.copy(), np.full(n, np.nan), np.zeros(n, bool), np.zeros(n, bool),
+                       np.zeros(n, bool))
+
+
+def _store(out: LoopOutputs, k: int, st: EkfState, r_f, r_m, r_h, rej_f, rej_m, sat) -> None:
+    out.q_nb[k] = st.q_nb
+    out.P_att[k] = st.P[:3, :3]
+    out.bias[k] = st.bias_b
+    out.sigma_bias[k] = np.sqrt(np.diag(st.P)[3:6])
+    out.accel[k] = st.accel_b
+    if r_f is not None:
+        out.innov_accel[k] = r_f
+    if r_m is not None:
+        out.innov_mag[k] = r_m
+    if r_h is not None:
+        out.innov_heading[k] = r_h
+    out.rejected_accel[k] = rej_f
+    out.rejected_mag[k] = rej_m
+    out.saturated[k] = sat
+
+
+def check_time(t_s: np.ndarray) -> None:
+    """ValueError unless time is finite and strictly increasing."""
+    t_s = np.asarray(t_s, float)
+    if t_s.size < 2:
+        raise ValueError("t_s: a log needs at least 2 samples")
+    if not np.all(np.isfinite(t_s)):
+        raise ValueError(f"t_s: not finite at row {int(np.flatnonzero(~np.isfinite(t_s))[0])}")
+    bad = np.flatnonzero(np.diff(t_s) <= 0.0)
+    if bad.size:
+        raise ValueError(f"t_s: not strictly increasing at row {int(bad[0]) + 1} "
+                         f"({t_s[bad[0]]!r} -> {t_s[bad[0] + 1]!r})")
+
+
+def prepare_inputs(log: SensorLog, meta: SensorMeta, settings: EkfSettings, model: Model,
+                   mag_cal: MagCal | None) -> LoopInputs:
+    """Validate time, apply temperature compensation and the deviation card, flag bad rows."""
+    check_time(log.t_s)
+    n = len(log)
+    dt = np.empty(n)
+    dt[0] = 1.0 / meta.imu_rate_hz
+    dt[1:] = np.diff(log.t_s)
+    dth = np.array(log.dtheta_b, float, copy=True)
+    dv = np.array(log.dv_b, float, copy=True)
+    temp = np.asarray(log.temp_c, float)
+    if np.any(np.isfinite(temp)):
+        idx = np.where(np.isfinite(temp), np.arange(n), 0)
+        np.maximum.accumulate(idx, out=idx)
+        first = np.flatnonzero(np.isfinite(temp))[0]
+        th = np.where(np.arange(n) < first, temp[first], temp[idx]) - settings.temp_ref_c
+        dth -= np.outer(th * dt, np.asarray(settings.gyro_bias_tc_deg_hr_per_c) * ekf.DEG_HR)
+        dv -= np.outer(th * dt, np.asarray(settings.accel_bias_tc_mg_per_c) * 1e-3 * earth.G0)
+    bad_gyro = ~np.all(np.isfinite(dth), axis=1)
+    fmag = np.linalg.norm(dv, axis=1) / dt
+    bad_accel = ~np.all(np.isfinite(dv), axis=1) | ~(fmag <= model.f_max)
+    dth[bad_gyro] = 0.0
+    dv[bad_accel] = 0.0
+    mag = np.asarray(log.mag_b, float)
+    mag = mag_cal.apply(mag) if mag_cal is not None else mag.copy()
+    return LoopInputs(dt, dth, dv, bad_gyro, bad_accel, mag, np.asarray(log.tas, float), np.asarray(log.alt, float))
+
+
+def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, model: Model,
+                      m_n: np.ndarray, g: float) -> tuple[Alignment, np.ndarray]:
+    """Align on the first ``align_duration_s``; returns the alignment and the tracker start (V, Vdot, h, hdot)."""
+    n_al = int(np.clip(round(settings.align_duration_s * meta.imu_rate_hz), 2, inp.dt.shape[0]))
+    t = np.cumsum(inp.dt[:n_al])
+    tas = inp.tas[:n_al]
+    ok = np.isfinite(tas)
+    se_vdot = 0.0
+    if ok.sum() >= 3:
+        Vdot, V0 = np.polyfit(t[ok], tas[ok], 1)
+        res = tas[ok] - (V0 + Vdot * t[ok])
+        span = t[ok][-1] - t[ok][0]
+        se_vdot = np.sqrt(12.0 / ok.sum()) * max(float(np.std(res)), 0.01) / max(span, 1e-3)
+    elif ok.sum() == 1:
+        V0, Vdot = float(tas[ok][0]), 0.0
+    else:
+        V0, Vdot = 0.0, 0.0
+    V = V0 + Vdot * t
+    alt = inp.alt[:n_al]
+    oka = np.isfinite(alt)
+    if oka.sum() >= 2:
+        hdot, h0 = np.polyfit(t[oka], alt[oka], 1)
+    else:
+        h0, hdot = (float(alt[oka][0]) if oka.any() else meta.alt_m), 0.0
+    w = inp.dtheta[:n_al] / inp.dt[:n_al, None]
+    a_bar = np.stack([np.full(n_al, Vdot), w[:, 2] * V, -w[:, 1] * V], axis=-1) if model.use_airdata_mean \
+        else np.zeros((n_al, 3))
+    cent = np.mean(np.hypot(w[:, 1], w[:, 2]) * V)
+    sigma_abar = float(np.hypot(model.sigma_man_base + model.sigma_man_rel * cent, se_vdot))
+    lat = np.radians(meta.lat_deg)
+    w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+    al = None
+    for _ in range(2):  # second pass: Coriolis term C_bn (omega_ie x v_n) with the first pass's attitude
+        cor = np.zeros(3)
+        if al is not None and model.use_airdata_mean:
+            C = dcm_from_quat(al.q_nb)
+            v_n = C[:, 0] * V0
+            cor = C.T @ np.cross(w_ie, v_n)
+        al = align(inp.dtheta[:n_al], inp.dv[:n_al], inp.dt[:n_al], inp.mag[:n_al], a_bar + cor, m_n, g,
+                   settings, sigma_abar, meta.start_heading_deg)
+    return al, np.array([V0 + Vdot * t[0], Vdot, h0 + hdot * t[0], hdot])
+
+
+@dataclasses.dataclass
+class RunContext:
+    """Everything ``run_ahrs`` derived before the loop (exposed for tests and the bench)."""
+
+    inputs: LoopInputs
+    state0: EkfState
+    alignment: Alignment
+    lat0: float
+    lon0: float
+    aid0: np.ndarray
+    grid: FieldGrid
+    model: Model
+    params: np.ndarray
+
+
+def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = "paper9",
+            mag_cal: MagCal | None = None, grid: FieldGrid | None = None) -> RunContext:
+    """Pre-processing, WMM grid and alignment: the loop's inputs."""
+    settings = EkfSettings() if settings is None else settings
+    model = model_for(variant, settings)
+    inp = prepare_inputs(log, meta, settings, model, mag_cal)
+    lat0, lon0 = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
+    year = geomag.decimal_year(meta.date)
+    grid = field_grid(lat0, lon0, year) if grid is None else grid
+    alt0 = float(inp.alt[np.isfinite(inp.alt)][0]) if np.any(np.isfinite(inp.alt)) else meta.alt_m
+    m_n = field_at(grid, lat0, lon0, alt0)
+    al, aid0 = initial_alignment(inp, meta, settings, model, m_n, gravity(lat0, alt0))
+    st0 = ekf.initial_state(al.q_nb, al.P_att_n, settings, model)
+    return RunContext(inp, st0, al, float(lat0), float(lon0), aid0, grid, model, loop_params(settings, model,
+                                                                                               meta.imu_rate_hz))
+
+
+def run_ahrs(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = "paper9",
+             mag_cal: MagCal | None = None, backend: str = "numba", grid: FieldGrid | None = None) -> Estimate:
+    """Run the AHRS over a log and return the :class:`ahrs.estimate.Estimate` (one row per IMU sample).
+
+    ``backend`` is ``"numba"`` (compiled :mod:`ahrs.kernel`) or ``"numpy"`` (the reference loop).
+    ``grid`` reuses a WMM grid (Monte Carlo over one site).  Raises ValueError on a malformed log.
+    """
+    ctx = prepare(log, meta, settings, variant, mag_cal, grid)
+    if backend == "numpy":
+        out = numpy_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.model, ctx.params)
+    elif backend == "numba":
+        from ahrs.kernel import kernel_loop
+
+        out = kernel_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
+    else:
+        raise ValueError(f"backend: {backend!r}; allowed: numba, numpy")
+    return to_estimate(log.t_s, out, variant)
+
+
+def to_estimate(t_s: np.ndarray, out: LoopOutputs, variant: str) -> Estimate:
+    """Pack loop outputs into an :class:`Estimate`."""
+    sig = np.sqrt(np.clip(np.einsum("nii->ni", out.P_att), 0.0, None))
+    return Estimate(
+        t_s=np.asarray(t_s, float), q_nb=out.q_nb, sigma_att_n=sig, P_att_n=out.P_att, gyro_bias_b=out.bias,
+        sigma_gyro_bias_b=out.sigma_bias, accel_maneuver_b=out.accel, innov_accel_b=out.innov_accel,
+        innov_mag_b=out.innov_mag, rejected_accel=out.rejected_accel, rejected_mag=out.rejected_mag,
+        variant=variant,
+    )

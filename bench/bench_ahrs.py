@@ -1,0 +1,53 @@
+"""Replay throughput of the compiled AHRS loop (IMU samples per second) and its ratio to imufusion.
+
+Run: ``.venv/bin/python bench/bench_ahrs.py``.  Prints ratios measured in this one run (no timed tests).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+
+def main() -> None:
+    import imufusion
+    from ahrs_synth import TABLE12, synth
+
+    from ahrs.kernel import kernel_loop
+    from ahrs.run import prepare
+
+    r = synth(errors=TABLE12, seed=0)
+    ctx = prepare(r.log, r.meta, grid=r.grid)
+    args = (ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
+    kernel_loop(*args)  # compile / load cache
+    n = len(r.log)
+    best = min(_timed(lambda: kernel_loop(*args)) for _ in range(5))
+    ahrs_rate = n / best
+    gyr = np.degrees(r.log.dtheta_b / 0.005)
+    acc = r.log.dv_b / 0.005 / 9.80665
+    mag = np.nan_to_num(r.log.mag_b * 1e6)
+
+    def fusion():
+        f = imufusion.Ahrs()
+        for k in range(n):
+            f.update(gyr[k], acc[k], mag[k])
+
+    fbest = min(_timed(fusion) for _ in range(3))
+    fus_rate = n / fbest
+    print(f"samples {n}: ahrs kernel {ahrs_rate:,.0f} samples/s, imufusion {fus_rate:,.0f} samples/s, "
+          f"per-sample cost ratio ahrs/imufusion = {fus_rate / ahrs_rate:.2f}")
+
+
+def _timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+if __name__ == "__main__":
+    main()

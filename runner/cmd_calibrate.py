@@ -1,0 +1,65 @@
+"""``ahrs-testbed calibrate SWING_LOG --meta META.yaml --out CAL.yaml``: compass swing (paper section 3).
+
+The swing starts level at the known true heading ``start_heading_deg`` of the metadata; the gyros carry the
+attitude round the swing (Earth rate compensated) and the 6-state Kalman filter of
+:func:`ahrs.compass_cal.calibrate_swing` estimates the eq. 2 coefficients.  Writes the deviation card (YAML,
+never overwriting) and prints a table like the paper's table 3.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from runner.cmd_replay import ReplayError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("calibrate", help="compass-swing calibration (6-state KF, paper section 3)")
+    p.add_argument("log", help="swing sensor log, CSV or Parquet")
+    p.add_argument("--meta", required=True, help="metadata YAML with start_heading_deg")
+    p.add_argument("--out", required=True, help="deviation card YAML (must not exist)")
+    p.add_argument("--headings", type=int, default=8, help="rows of the heading table (>= 6)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from ahrs.compass_cal import run_swing
+    from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
+
+    out = Path(args.out)
+    if out.exists():
+        raise ReplayError(f"{out}: exists; not overwritten (choose another --out)")
+    try:
+        log = read_sensor_log(args.log)
+        meta, increments = read_meta_full(args.meta)
+    except SensorLogError as exc:
+        raise ReplayError(str(exc)) from None
+    if meta.start_heading_deg is None:
+        raise ReplayError(f"{args.meta}: key 'start_heading_deg' is missing; a swing needs its start heading (deg)")
+    try:
+        res = run_swing(log, meta, coning=(increments == "raw"), n_table=max(args.headings, 6))
+    except ValueError as exc:
+        raise ReplayError(f"{args.log}: {exc}") from None
+    card = {"A": res.cal.A.tolist(), "c_nT": (res.cal.c * 1e9).tolist(),
+            "s": [[float(res.s[i, 0] * 1e9)] + [float(v) for v in res.s[i, 1:]] for i in range(2)],
+            "note": "m_b = A m_raw + c; s rows: offset (nT), soft-iron (eq. 2)"}
+    text = yaml.safe_dump(card, sort_keys=False)
+    fd, tmp = tempfile.mkstemp(dir=out.parent or ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.link(tmp, out)
+    finally:
+        os.unlink(tmp)
+    print("      compass_raw_deg  compass_cal_deg  ahrs_deg  residual_deg")
+    for i, (r, c, a) in enumerate(zip(res.heading_compass_raw_deg, res.heading_compass_cal_deg,
+                                      res.heading_ahrs_deg, strict=True)):
+        d = (c - a + 180.0) % 360.0 - 180.0
+        print(f"{i + 1:4d}  {r:15.2f}  {c:15.2f}  {a:8.2f}  {d:12.3f}")
+    print(f"calibrate: s = {np.array2string(res.s * np.array([[1e9, 1, 1]]), precision=4)} -> {out}")
+    return 0

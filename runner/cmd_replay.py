@@ -1,0 +1,153 @@
+"""``ahrs-testbed replay LOG --meta META.yaml [--mag-cal CAL.yaml] [--truth TRUTH.csv] --out EST.csv``.
+
+Runs the AHRS (:func:`ahrs.run.run_ahrs`) over a recorded sensor log (read and validated by
+:mod:`runner.sensor_io`) and writes ``t_s, roll_deg, pitch_deg, heading_deg`` (true heading, 0-360) plus the
+one-sigma columns ``sigma_n_deg, sigma_e_deg, sigma_d_deg`` of the NED attitude error and the rejection flags.
+With ``--truth`` (a CSV with the same four angle columns) it prints RMS and max errors.  Bad input: one line,
+exit 2; an existing ``--out`` is never overwritten.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ahrs.compass_cal import MagCal
+from ahrs.ekf import EkfSettings
+from ahrs.rotations import euler_from_quat
+from ahrs.variants import VARIANTS
+
+
+class ReplayError(Exception):
+    exit_code = 2
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("replay", help="run the AHRS over a recorded sensor log")
+    p.add_argument("log", help="sensor log, CSV or Parquet")
+    p.add_argument("--meta", required=True, help="metadata YAML")
+    p.add_argument("--mag-cal", help="deviation card YAML written by `calibrate`")
+    p.add_argument("--truth", help="CSV with t_s, roll_deg, pitch_deg, heading_deg")
+    p.add_argument("--variant", default="paper9", choices=VARIANTS)
+    p.add_argument("--lever-arm", nargs=3, type=float, metavar=("X", "Y", "Z"), default=(0.0, 0.0, 0.0),
+                   help="IMU position from the CG, body FRD, m")
+    p.add_argument("--out", required=True, help="estimate CSV (must not exist)")
+    p.set_defaults(func=main)
+
+
+def read_mag_cal(path: str | Path) -> MagCal:
+    """Read a deviation card YAML (``A``: 3 x 3, ``c_nT``: 3)."""
+    path = Path(path)
+    try:
+        d = yaml.safe_load(path.read_text())
+        A = np.asarray(d["A"], float)
+        c = np.asarray(d["c_nT"], float) * 1e-9
+    except FileNotFoundError:
+        raise ReplayError(f"{path}: no such file") from None
+    except (KeyError, TypeError, ValueError, yaml.YAMLError) as exc:
+        raise ReplayError(f"{path}: not a deviation card ({exc}); allowed: keys A (3x3) and c_nT (3)") from None
+    if A.shape != (3, 3) or c.shape != (3,) or not (np.all(np.isfinite(A)) and np.all(np.isfinite(c))):
+        raise ReplayError(f"{path}: A must be 3x3 and c_nT 3 finite numbers")
+    return MagCal(A, c)
+
+
+def write_csv_atomic(path: Path, header: list[str], cols: list[np.ndarray]) -> None:
+    """Write a CSV through a temporary file renamed into place; refuses to overwrite."""
+    if path.exists():
+        raise ReplayError(f"{path}: exists; not overwritten (choose another --out)")
+    data = np.column_stack(cols)
+    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(",".join(header) + "\n")
+            np.savetxt(fh, data, delimiter=",", fmt="%.9g")
+        os.link(tmp, path)
+    finally:
+        os.unlink(tmp)
+
+
+def read_truth_angles(path: Path) -> dict:
+    try:
+        import pyarrow.csv as pcsv
+
+        t = pcsv.read_csv(path)
+    except FileNotFoundError:
+        raise ReplayError(f"{path}: no such file") from None
+    except Exception as exc:  # pyarrow's parse errors
+        raise ReplayError(f"{path}: not a CSV ({str(exc).splitlines()[0]})") from None
+    out = {}
+    for c in ("t_s", "roll_deg", "pitch_deg", "heading_deg"):
+        if c not in t.column_names:
+            raise ReplayError(f"{path}: column {c!r} is missing; allowed: t_s, roll_deg, pitch_deg, heading_deg")
+        out[c] = t.column(c).cast("float64").to_numpy(zero_copy_only=False)
+    return out
+
+
+def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
+    """RMS and max roll/pitch/heading errors (deg) at the truth times; heading where |pitch| < 80 deg."""
+    tt = truth["t_s"]
+    sel = (tt >= t_s[0]) & (tt <= t_s[-1])
+    tt = tt[sel]
+    lines = ["error   rms_deg   max_deg"]
+    for name, est, tru in (("roll", roll, truth["roll_deg"]), ("pitch", pitch, truth["pitch_deg"]),
+                           ("heading", heading, truth["heading_deg"])):
+        e_rad = np.radians(est)
+        ei = np.degrees(np.arctan2(np.interp(tt, t_s, np.sin(e_rad)),
+                                   np.interp(tt, t_s, np.cos(e_rad))))
+        d = (ei - tru[sel] + 180.0) % 360.0 - 180.0
+        if name == "heading":
+            d = d[np.abs(truth["pitch_deg"][sel]) < 80.0]
+        if d.size == 0:
+            lines.append(f"{name:8s}      n/a       n/a")
+            continue
+        lines.append(f"{name:8s}{np.sqrt(np.mean(d**2)):9.4f}{np.max(np.abs(d)):10.4f}")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    from ahrs.run import run_ahrs
+    from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
+
+    out = Path(args.out)
+    if out.exists():
+        raise ReplayError(f"{out}: exists; not overwritten (choose another --out)")
+    try:
+        log = read_sensor_log(args.log)
+        meta, increments = read_meta_full(args.meta)
+    except SensorLogError as exc:
+        raise ReplayError(str(exc)) from None
+    cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
+    truth = read_truth_angles(Path(args.truth)) if args.truth else None
+    settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm),
+                                   coning_compensation=(increments == "raw"))
+    dt_rows = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
+    fmed = float(np.nanmedian(np.linalg.norm(log.dv_b, axis=1) / dt_rows))
+    if not 2.0 < fmed < 100.0:
+        raise ReplayError(f"{args.log}: columns 'dv_*_mps' have median |f| = {fmed:.4g} m/s^2; allowed: about "
+                          "9.8 m/s^2 (m/s per interval; wrong unit?)")
+    gaps = np.diff(log.t_s) > 2.5 / meta.imu_rate_hz
+    if np.any(gaps):
+        print(f"replay: {int(gaps.sum())} time gaps longer than 2.5 IMU periods; increments are taken to cover "
+              "each whole gap")
+    try:
+        est = run_ahrs(log, meta, settings, args.variant, cal)
+    except ValueError as exc:
+        raise ReplayError(f"{args.log}: {exc}") from None
+    e = euler_from_quat(est.q_nb)
+    roll, pitch, heading = np.degrees(e.roll), np.degrees(e.pitch), np.degrees(e.heading)
+    sig = np.degrees(est.sigma_att_n)
+    cols = [est.t_s, roll, pitch, heading, sig[:, 0], sig[:, 1], sig[:, 2],
+            est.rejected_accel.astype(float), est.rejected_mag.astype(float)]
+    if not all(np.all(np.isfinite(c)) for c in cols):
+        raise ReplayError(f"{args.log}: the filter produced non-finite output; nothing written")
+    write_csv_atomic(out, ["t_s", "roll_deg", "pitch_deg", "heading_deg", "sigma_n_deg", "sigma_e_deg",
+                           "sigma_d_deg", "rejected_accel", "rejected_mag"], cols)
+    print(f"replay: {len(est)} samples, variant {args.variant} -> {out}")
+    if truth is not None:
+        print(error_table(est.t_s, roll, pitch, heading, truth))
+    return 0

@@ -1,0 +1,175 @@
+"""``ahrs-testbed sense SCENARIO_OR_TRUTH --seed N --out DIR``: synthesize the AHRS's sensor log.
+
+The input is either a ``truth.parquet`` (as written by ``fly``) or a scenario YAML, which is flown first
+(``runner.flight.fly_scenario``).  The sensor specification is :class:`sensors.spec.SensorSpec`'s
+defaults (paper tables 1 and 2), updated by the scenario's ``sensors:`` section and then by
+``--sensors FILE.yaml``; the installation geometry (lever arms, mounting misalignments) comes from the
+scenario's aircraft YAML unless the sensor settings give it.  For a truth file, the scenario is the
+``scenario.yaml`` beside it when present (``fly`` puts it there); otherwise ``--date`` is required.
+
+Writes into DIR (refusing to overwrite anything): ``sensor_log.parquet``, ``sensor_log.csv``,
+``sensor_meta.yaml``, ``realized_errors.yaml`` and ``realized_series.parquet`` (docs/sensor-log.md).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from runner.config import ConfigError, load_yaml, validate
+from runner.sensor_io import SensorLogError, write_sense_outputs
+from sensors.spec import InstallationSpec, SensorSpec
+
+NOMINAL_CG_IN = (-193.0, 0.0, -5.1)  # the F-16 model's CG location (structural frame, in), aircraft/f16.xml
+
+
+class SenseError(Exception):
+    """Bad input to ``sense``: one line naming the file or option and what is allowed."""
+
+    exit_code = 2
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("sense", help="synthesize FOG / accelerometer / fluxgate / air-data outputs from truth")
+    p.add_argument("source", metavar="SCENARIO_OR_TRUTH", help="truth.parquet, or a scenario YAML to fly first")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's random generator (default 0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (files are never overwritten)")
+    p.add_argument("--sensors", metavar="FILE", help="YAML with sensor settings (keys of SensorSpec)")
+    p.add_argument("--date", metavar="YYYY-MM-DD", help="flight date for the WMM (truth input without a scenario)")
+    p.add_argument("--format", default="parquet,csv", help="log formats, comma separated: parquet, csv")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=main)
+
+
+def installation_from_aircraft(aircraft, cg_in=NOMINAL_CG_IN) -> InstallationSpec:
+    """Installation geometry of ``aircraft/<name>.yaml`` converted to body FRD about the CG."""
+    from runner.jsbsim_units import structural_in_to_body_m
+
+    def mount(m):
+        loc = m.location_structural_in
+        r = tuple(float(v) for v in structural_in_to_body_m((loc.x, loc.y, loc.z), cg_in))
+        mis = m.misalignment_deg
+        return r, (float(mis.roll), float(mis.pitch), float(mis.yaw))
+
+    r_imu, a_imu = mount(aircraft.installation.imu)
+    r_mag, a_mag = mount(aircraft.installation.magnetometer)
+    return InstallationSpec(
+        imu_lever_arm_m=r_imu, imu_misalignment_deg=a_imu, mag_lever_arm_m=r_mag, mag_misalignment_deg=a_mag
+    )
+
+
+def build_spec(
+    scenario_sensors: dict | None,
+    sensors_file: str | None,
+    installation: InstallationSpec | None,
+    source: str = "scenario",
+) -> SensorSpec:
+    """Defaults <- scenario ``sensors:`` <- ``--sensors`` file, validated (one-line errors)."""
+    data: dict = {}
+    if scenario_sensors:
+        data.update(scenario_sensors)
+    lines: dict = {}
+    file = source
+    if sensors_file:
+        extra, lines = load_yaml(sensors_file)
+        if extra is None:
+            extra = {}
+        if not isinstance(extra, dict):
+            raise SenseError(f"{sensors_file}: the document must be a mapping of SensorSpec keys")
+        data.update(extra)
+        file = sensors_file
+    if installation is not None and "installation" not in data:
+        data["installation"] = installation.model_dump()
+    return validate(SensorSpec, data, lines, file)  # type: ignore[return-value]
+
+
+def _load_input(args):
+    """(truth, date, scenario sensors dict, installation, start heading, source description)."""
+    src = Path(args.source)
+    if not src.is_file():
+        raise SenseError(f"{src}: no such file; allowed: a truth .parquet or a scenario .yaml")
+    scenario = aircraft = None
+    if src.suffix in (".yaml", ".yml"):
+        try:
+            from runner.flight import fly_scenario
+        except ImportError as exc:
+            raise SenseError(
+                f"{src}: flying a scenario needs runner.flight.fly_scenario, which is not available "
+                f"({exc}); pass a truth.parquet instead"
+            ) from None
+        result = fly_scenario(src, progress=not args.quiet)
+        truth, scenario, aircraft = result.truth, result.scenario, result.aircraft
+        cg = getattr(result, "cg_in", NOMINAL_CG_IN)
+    elif src.suffix == ".parquet":
+        from runner.truth_io import read_truth
+
+        truth = read_truth(src)
+        cg = NOMINAL_CG_IN
+        beside = src.parent / "scenario.yaml"
+        if beside.is_file():
+            from runner.scenario import load_scenario
+
+            scenario, aircraft = load_scenario(beside)
+    else:
+        raise SenseError(f"{src}: unknown input type {src.suffix!r}; allowed: .parquet (truth) or .yaml (scenario)")
+    date = None
+    if args.date:
+        try:
+            date = _dt.date.fromisoformat(args.date)
+        except ValueError:
+            raise SenseError(f"--date: {args.date!r} is not a date; allowed: YYYY-MM-DD") from None
+    elif scenario is not None:
+        date = scenario.start.date
+    if date is None:
+        raise SenseError(f"{src}: no scenario.yaml beside it to give the flight date; pass --date YYYY-MM-DD")
+    inst = installation_from_aircraft(aircraft, cg) if aircraft is not None else None
+    sensors = dict(scenario.sensors) if scenario is not None else None
+    heading = float(scenario.start.heading_deg) if scenario is not None and scenario.on_ground else None
+    return (
+        truth,
+        date,
+        sensors,
+        inst,
+        heading,
+        str(beside if scenario is not None and src.suffix == ".parquet" else src),
+    )
+
+
+def main(args) -> int:
+    from sensors.synthesize import SynthesisError, sensor_meta, synthesize
+
+    formats = tuple(f.strip() for f in args.format.split(",") if f.strip())
+    for f in formats:
+        if f not in ("parquet", "csv"):
+            raise SenseError(f"--format: {f!r} is not a log format; allowed: parquet, csv")
+    if not formats:
+        raise SenseError("--format: empty; allowed: parquet, csv")
+    if args.seed < 0:
+        raise SenseError(f"--seed: {args.seed} is negative; allowed: an integer >= 0")
+    try:
+        truth, date, sensors, inst, heading, source = _load_input(args)
+        spec = build_spec(sensors, args.sensors, inst, source)
+    except ConfigError as exc:
+        raise SenseError(str(exc)) from None
+    t0 = time.perf_counter()
+    try:
+        log, realized = synthesize(truth, spec, date, np.random.default_rng(args.seed))
+    except SynthesisError as exc:
+        raise SenseError(f"{args.source}: {exc}") from None
+    wall = time.perf_counter() - t0
+    meta = sensor_meta(truth, spec, date, start_heading_deg=heading)
+    try:
+        paths = write_sense_outputs(args.out, log, meta, realized, formats)
+    except (SensorLogError, FileExistsError) as exc:
+        raise SenseError(str(exc)) from None
+    if not args.quiet:
+        print(
+            f"sensed {len(log)} IMU samples ({log.t_s[-1] - log.t_s[0]:.0f} s) in {wall:.2f} s, seed {args.seed}"
+            f" -> {Path(args.out)} ({', '.join(p.name for p in paths.values())})",
+            file=sys.stdout,
+        )
+    return 0

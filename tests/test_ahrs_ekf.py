@@ -1,0 +1,129 @@
+"""EKF step functions: Jacobians against finite differences, the Joseph update against filterpy, gating."""
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from ahrs import ekf
+from ahrs.ekf import EkfSettings, EkfState, Interval
+from ahrs.rotations import Euler, dcm_from_quat, quat_from_euler, quat_from_rotvec, quat_mul
+from ahrs.variants import model_for
+
+RNG = np.random.default_rng(7)
+Q0 = quat_from_euler(Euler(0.4, -0.3, 2.0))
+G_N = np.array([0.0, 0.0, 9.81])
+M_N = np.array([20e-6, 1.5e-6, 43e-6])
+
+
+def _true_q(q_est, eps):
+    """C_true = exp(-[eps x]) C_est  (C_est = exp([eps x]) C_true)."""
+    return quat_mul(quat_from_rotvec(-eps), q_est)
+
+
+def _fd(fun, q, h=1e-7):
+    J = np.zeros((np.size(fun(q, np.zeros(3))), 3))
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = h
+        J[:, i] = (np.atleast_1d(fun(q, e)) - np.atleast_1d(fun(q, -e))) / (2 * h)
+    return J
+
+
+def test_accel_jacobian_matches_finite_difference():
+    def f(q, e):
+        return -dcm_from_quat(_true_q(q, e)).T @ G_N
+    H = ekf.accel_jacobian(Q0, G_N)
+    np.testing.assert_allclose(H[:, :3], _fd(f, Q0), atol=1e-6)
+    np.testing.assert_array_equal(H[:, 6:], np.eye(3))
+
+
+def test_mag_jacobian_matches_finite_difference():
+    def f(q, e):
+        return dcm_from_quat(_true_q(q, e)).T @ M_N
+    np.testing.assert_allclose(ekf.mag_jacobian(Q0, M_N)[:, :3], _fd(f, Q0), atol=1e-12)
+
+
+def test_heading_jacobian_matches_finite_difference():
+    m_b = dcm_from_quat(Q0).T @ M_N  # what a perfect magnetometer reads at the true attitude Q0
+
+    def f(q, e):  # estimate = exp(eps) true: residual of the estimate vs the model
+        return ekf.heading_residual(quat_mul(quat_from_rotvec(e), q), m_b, M_N)
+    np.testing.assert_allclose(ekf.heading_jacobian(M_N)[:, :3], _fd(f, Q0), atol=1e-6)
+
+
+def test_transition_bias_block_matches_strapdown():
+    """eps after T with a bias error db equals Phi_eps_b db (eq. 6)."""
+    model = model_for("paper9")
+    db = np.array([2e-4, -1e-4, 3e-4])
+    w = np.array([0.5, -0.2, 0.3])
+    dt, n = 0.005, 40
+    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(9))
+    st_est = EkfState(Q0, -db, np.zeros(3), np.eye(9))  # estimated bias off by db: omega_est = omega + db
+    C_int = np.zeros((3, 3))
+    for _ in range(n):
+        C_int += dcm_from_quat(st_est.q_nb) * dt
+        st_true, _ = ekf.propagate_attitude(st_true, w * dt, np.zeros(3), np.zeros(3), dt, 0.0)
+        st_est, _ = ekf.propagate_attitude(st_est, w * dt, np.zeros(3), np.zeros(3), dt, 0.0)
+    C_e, C_t = dcm_from_quat(st_est.q_nb), dcm_from_quat(st_true.q_nb)
+    E = C_e @ C_t.T
+    eps = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    Phi = ekf.transition(Interval(n * dt, C_int, np.zeros(3), np.zeros(3), np.zeros(3), 0.0), model)
+    np.testing.assert_allclose(eps, Phi[:3, 3:6] @ db, rtol=2e-3, atol=1e-9)
+
+
+def _random_state():
+    A = RNG.normal(size=(9, 9))
+    P = A @ A.T * 1e-4 + np.eye(9) * 1e-5
+    return EkfState(Q0, RNG.normal(size=3) * 1e-5, RNG.normal(size=3) * 0.1, P)
+
+
+def test_joseph_update_equals_filterpy():
+    st = _random_state()
+    H = ekf.accel_jacobian(st.q_nb, G_N)
+    R = np.eye(3) * 0.02
+    r = RNG.normal(size=3) * 0.05
+    res = ekf.joseph_update(st, r, H, R, gate=1e9)
+    kf = KalmanFilter(dim_x=9, dim_z=3)
+    kf.x, kf.P, kf.R, kf.H = np.zeros(9), st.P.copy(), R, H
+    kf.update(r)
+    np.testing.assert_allclose(res.state.P, kf.P, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(res.state.bias_b - st.bias_b, kf.x[3:6], rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(res.state.accel_b - st.accel_b, kf.x[6:9], rtol=1e-9, atol=1e-15)
+    eps = kf.x[:3]
+    np.testing.assert_allclose(res.state.q_nb, quat_mul(quat_from_rotvec(-eps), st.q_nb), atol=1e-14)
+    assert abs(res.nis - kf.y @ np.linalg.solve(kf.S, kf.y)) < 1e-9
+
+
+def test_gate_rejects_outlier_and_keeps_state():
+    st = _random_state()
+    model = model_for("paper9")
+    f_pred = ekf.predicted_specific_force(st, np.zeros(3), G_N)
+    res = ekf.update_accel(st, f_pred + np.array([50.0, 0, 0]), np.zeros(3), G_N, model)
+    assert res.rejected and res.nis > model.gate_accel
+    assert res.state is st
+    ok = ekf.update_accel(st, f_pred + 0.01, np.zeros(3), G_N, model)
+    assert not ok.rejected and np.trace(ok.state.P) < np.trace(st.P)
+
+
+def test_predict_lifts_maneuver_variance_and_keeps_symmetry():
+    model = model_for("paper9")
+    st = EkfState(Q0, np.zeros(3), np.ones(3), np.eye(9) * 1e-6)
+    iv = Interval(0.04, dcm_from_quat(Q0) * 0.04, np.array([0.1, 0, 0]), np.zeros(3), np.full(3, 5.0), 0.0)
+    new = ekf.predict_covariance(st, iv, model)
+    assert np.all(np.diag(new.P)[6:] >= 25.0 - 1e-12)
+    np.testing.assert_allclose(new.P, new.P.T)
+    np.testing.assert_allclose(new.accel_b, np.exp(-model.alpha * 0.04))
+    assert np.all(np.linalg.eigvalsh(new.P) > 0)
+
+
+def test_settings_are_frozen_and_variants_named():
+    s = EkfSettings()
+    try:
+        s.gyro_arw_deg_rthr = 1.0  # type: ignore[misc]
+        raise AssertionError("settings must be frozen")
+    except AttributeError:
+        pass
+    try:
+        model_for("nope")
+        raise AssertionError
+    except ValueError as exc:
+        assert "paper9" in str(exc)

@@ -1,0 +1,33 @@
+"""The numba kernel equals the numpy reference loop to 1e-9 (every variant, both magnetometer forms)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from ahrs_synth import TABLE12, synth
+
+from ahrs.ekf import EkfSettings
+from ahrs.kernel import kernel_loop
+from ahrs.run import numpy_loop, prepare
+
+PROFILE = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
+
+
+@pytest.mark.parametrize("variant,mag", [("paper9", "heading"), ("paper9", "vector"), ("no_maneuver_states", "heading"),
+                                         ("no_airdata_mean", "heading"), ("gyro_only", "heading")])
+def test_kernel_equals_numpy_reference(variant, mag):
+    r = synth(profile=PROFILE, errors=TABLE12, seed=3)
+    log = r.log
+    log.mag_b[3000:3500] = np.nan  # a magnetometer outage
+    settings = dataclasses.replace(EkfSettings(), mag_measurement=mag, lever_arm_m=(4.0, 0.1, 0.3))
+    ctx = prepare(log, r.meta, settings, variant, grid=r.grid)
+    a = numpy_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.model, ctx.params)
+    b = kernel_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
+    for name in a._fields:
+        x, y = getattr(a, name), getattr(b, name)
+        if x.dtype == bool:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+        else:
+            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
+            scale = {"P_att": 1e-6, "sigma_bias": 1e-9, "bias": 1e-9, "innov_mag": 1e-9}.get(name, 1.0)
+            np.testing.assert_allclose(np.nan_to_num(x), np.nan_to_num(y), rtol=0, atol=1e-9 * scale, err_msg=name)

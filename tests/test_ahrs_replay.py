@@ -1,0 +1,110 @@
+"""Replay CLI and malformed logs: one clear line and exit 2, or documented handling; never NaN output."""
+
+import argparse
+
+import numpy as np
+import pytest
+from ahrs_synth import TABLE12, synth
+
+from ahrs.run import run_ahrs
+from runner import cmd_replay
+from runner.sensor_io import write_meta, write_sensor_log
+
+
+@pytest.fixture(scope="module")
+def run():
+    return synth(profile=[(0, 4.0), (2, 6.0, 5.0), (0, 2.0)], errors=TABLE12, seed=5)
+
+
+def _args(tmp, log, **kw):
+    d = dict(log=str(log), meta=str(tmp / "m.yaml"), mag_cal=None, truth=None, variant="paper9",
+             lever_arm=(0.0, 0.0, 0.0), out=str(tmp / "est.csv"))
+    d.update(kw)
+    return argparse.Namespace(**d)
+
+
+def _write(tmp, r, name="log.csv"):
+    write_sensor_log(r.log, tmp / name)
+    if not (tmp / "m.yaml").exists():
+        write_meta(r.meta, tmp / "m.yaml", increments="raw")
+    return tmp / name
+
+
+def test_replay_writes_estimate_and_refuses_overwrite(tmp_path, run, capsys):
+    log = _write(tmp_path, run)
+    assert cmd_replay.main(_args(tmp_path, log)) == 0
+    est = np.genfromtxt(tmp_path / "est.csv", delimiter=",", names=True)
+    assert np.all(np.isfinite(est["heading_deg"])) and est.size == len(run.log)
+    with pytest.raises(cmd_replay.ReplayError, match="exists"):
+        cmd_replay.main(_args(tmp_path, log))
+
+
+def test_missing_column_is_one_line(tmp_path, run):
+    log = _write(tmp_path, run)
+    text = log.read_text().splitlines()
+    hdr = text[0].split(",")
+    i = hdr.index("dv_z_mps")
+    bad = [",".join(c for j, c in enumerate(line.split(",")) if j != i) for line in text]
+    p = tmp_path / "bad.csv"
+    p.write_text("\n".join(bad) + "\n")
+    with pytest.raises(Exception, match="dv_z_mps") as e:
+        cmd_replay.main(_args(tmp_path, p))
+    assert "\n" not in str(e.value) and getattr(e.value, "exit_code", 0) == 2
+    assert not (tmp_path / "est.csv").exists()
+
+
+def test_non_increasing_time_rejected_by_filter_api(run):
+    log = run.log
+    t = log.t_s.copy()
+    t[100] = t[99]
+    bad = type(log)(t, log.dtheta_b, log.dv_b, log.mag_b, log.tas, log.alt, log.temp_c)
+    with pytest.raises(ValueError, match="t_s: not strictly increasing at row 100"):
+        run_ahrs(bad, run.meta, grid=run.grid)
+
+
+def test_nan_rows_and_absurd_f_are_handled(run):
+    log = run.log
+    dth, dv = log.dtheta_b.copy(), log.dv_b.copy()
+    dth[500:503] = np.nan
+    dv[800:805] = np.nan
+    dv[1200] *= 1000.0  # a spike / unit error on one row: |f| absurd
+    bad = type(log)(log.t_s, dth, dv, log.mag_b, log.tas, log.alt, log.temp_c)
+    est = run_ahrs(bad, run.meta, grid=run.grid)
+    ref = run_ahrs(log, run.meta, grid=run.grid)
+    assert np.all(np.isfinite(est.q_nb)) and np.all(np.isfinite(est.P_att_n))
+    d = np.degrees(np.abs(est.sigma_att_n - ref.sigma_att_n)).max()
+    assert d > 0  # the lost gyro rows inflated the covariance
+    dq = np.abs(est.q_nb - ref.q_nb).max()
+    assert dq < 1e-3
+
+
+def test_wrong_unit_dv_in_g_is_one_line(tmp_path, run):
+    r = run
+    log = type(r.log)(r.log.t_s, r.log.dtheta_b, r.log.dv_b / 9.80665, r.log.mag_b, r.log.tas, r.log.alt,
+                      r.log.temp_c)
+    write_sensor_log(log, tmp_path / "g.csv")
+    write_meta(r.meta, tmp_path / "m.yaml", increments="raw")
+    with pytest.raises(cmd_replay.ReplayError, match="dv_"):
+        cmd_replay.main(_args(tmp_path, tmp_path / "g.csv"))
+
+
+def test_time_gap_is_reported_and_output_finite(tmp_path, run, capsys):
+    r = run
+    keep = np.ones(len(r.log), bool)
+    keep[1000:1040] = False
+    sl = type(r.log)(*(getattr(r.log, f)[keep] for f in ("t_s", "dtheta_b", "dv_b", "mag_b", "tas", "alt", "temp_c")))
+    write_sensor_log(sl, tmp_path / "gap.csv")
+    write_meta(r.meta, tmp_path / "m.yaml", increments="raw")
+    assert cmd_replay.main(_args(tmp_path, tmp_path / "gap.csv")) == 0
+    assert "gaps" in capsys.readouterr().out
+    est = np.genfromtxt(tmp_path / "est.csv", delimiter=",", names=True)
+    assert np.all(np.isfinite(est["roll_deg"]))
+
+
+def test_magnetometer_outage_keeps_running(run):
+    mag = run.log.mag_b.copy()
+    mag[200:] = np.nan
+    bad = type(run.log)(run.log.t_s, run.log.dtheta_b, run.log.dv_b, mag, run.log.tas, run.log.alt, run.log.temp_c)
+    est = run_ahrs(bad, run.meta, grid=run.grid)
+    assert np.all(np.isfinite(est.q_nb))
+    assert est.sigma_att_n[-1, 2] > run_ahrs(run.log, run.meta, grid=run.grid).sigma_att_n[-1, 2]

@@ -1,0 +1,139 @@
+"""Sensor-log files: exact columns, round trips, validation messages, no overwrite, same seed -> same bytes."""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+
+import numpy as np
+import pytest
+from test_sensors_truthgen import consistent_truth
+
+from runner import cmd_sense, sensor_io
+from runner.truth_io import write_truth
+from sensors.spec import SensorSpec
+from sensors.synthesize import sensor_meta, synthesize
+
+DATE = dt.date(2025, 6, 1)
+COLUMNS = ("t_s, dtheta_x_rad, dtheta_y_rad, dtheta_z_rad, dv_x_mps, dv_y_mps, dv_z_mps, mag_x_nT, mag_y_nT, "
+           "mag_z_nT, tas_mps, alt_m, temp_c").split(", ")
+
+
+@pytest.fixture(scope="module")
+def synth():
+    tr = consistent_truth(duration_s=4.0, coning_deg=0.02)
+    log, rz = synthesize(tr, SensorSpec(), DATE, np.random.default_rng(1))
+    return tr, log, rz
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_round_trip_with_exact_columns(tmp_path, synth, suffix):
+    _, log, rz = synth
+    p = tmp_path / f"log{suffix}"
+    sensor_io.write_sensor_log(log, p, rz.overrange)
+    back, over = sensor_io.read_sensor_log_full(p)
+    for name in ("t_s", "dtheta_b", "dv_b", "tas", "alt", "temp_c"):
+        assert np.array_equal(getattr(back, name), getattr(log, name), equal_nan=True)
+    assert np.allclose(back.mag_b, log.mag_b, rtol=1e-15, atol=0, equal_nan=True)
+    assert np.array_equal(over, rz.overrange)
+    if suffix == ".csv":
+        lines = p.read_text().splitlines()
+        assert lines[0].split(",") == COLUMNS + ["overrange"]
+        row = lines[1].split(",")
+        assert row[7] == "" and row[8] == "" and row[9] == ""  # no mag sample on the first row
+    with pytest.raises(FileExistsError):
+        sensor_io.write_sensor_log(log, p)
+
+
+def _csv(tmp_path, synth, edit):
+    _, log, _ = synth
+    text = sensor_io.csv_bytes(log).decode().splitlines()
+    text = edit(text)
+    p = tmp_path / "bad.csv"
+    p.write_text("\n".join(text) + "\n")
+    return p
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda t: [t[0].replace("mag_x_nT", "mag_x_uT")] + t[1:], "unknown column 'mag_x_uT'; allowed: t_s"),
+    (lambda t: [t[0].replace(",temp_c", "")] + [r.rsplit(",", 1)[0] for r in t[1:]], "column 'temp_c' is missing"),
+    (lambda t: t[:1] + [t[2], t[1]] + t[3:], "column 't_s', row 2: not increasing"),
+    (lambda t: t[:1] + ["x" + t[1]] + t[2:], "unreadable value"),
+    (lambda t: t[:1] + [",".join(r.split(",")[:1] + [str(float(v) * 57.3 * 1000) if v else v
+                                                    for v in r.split(",")[1:4]] + r.split(",")[4:]) for r in t[1:]],
+     "column 'dtheta_x_rad', row 1: .* implausible"),
+])
+def test_malformed_logs_give_one_line_errors(tmp_path, synth, edit, match):
+    p = _csv(tmp_path, synth, edit)
+    with pytest.raises(sensor_io.SensorLogError, match=match) as exc:
+        sensor_io.read_sensor_log(p)
+    assert "\n" not in str(exc.value) and str(p) in str(exc.value)
+
+
+def test_partial_magnetometer_row_is_rejected(tmp_path, synth):
+    _, log, _ = synth
+    m = log.mag_b.copy()
+    k = np.flatnonzero(~np.isnan(m[:, 0]))[0]
+    m[k, 1] = np.nan
+    bad = type(log)(**{**log.__dict__, "mag_b": m})
+    p = tmp_path / "l.parquet"
+    sensor_io.write_sensor_log(bad, p)
+    with pytest.raises(sensor_io.SensorLogError, match="mag_y_nT.*all three present or all three empty"):
+        sensor_io.read_sensor_log(p)
+
+
+def test_meta_round_trip_and_errors(tmp_path, synth):
+    tr, _, _ = synth
+    meta = sensor_meta(tr, SensorSpec(), DATE, start_heading_deg=90.0)
+    p = tmp_path / "m.yaml"
+    sensor_io.write_meta(meta, p, "raw")
+    back, inc = sensor_io.read_meta_full(p)
+    assert back == meta and inc == "raw"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("lat_deg: 95\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\n")
+    with pytest.raises(sensor_io.SensorLogError, match=r"bad.yaml:1: lat_deg"):
+        sensor_io.read_meta(bad)
+    bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\nimu_rate: 3\n")
+    with pytest.raises(sensor_io.SensorLogError, match="imu_rate"):
+        sensor_io.read_meta(bad)
+
+
+def _args(src, out, seed, **kw):
+    ns = dict(source=str(src), seed=seed, out=str(out), sensors=None, date="2025-06-01", format="parquet,csv",
+              quiet=True)
+    ns.update(kw)
+    return argparse.Namespace(**ns)
+
+
+def test_sense_command_is_deterministic_and_never_overwrites(tmp_path, synth):
+    tr, _, _ = synth
+    truth_path = tmp_path / "truth.parquet"
+    write_truth(tr, truth_path)
+    assert cmd_sense.main(_args(truth_path, tmp_path / "a", 5)) == 0
+    assert cmd_sense.main(_args(truth_path, tmp_path / "b", 5)) == 0
+    assert cmd_sense.main(_args(truth_path, tmp_path / "c", 6)) == 0
+    for name in sensor_io.SENSE_FILES.values():
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert (tmp_path / "a" / "sensor_log.csv").read_bytes() != (tmp_path / "c" / "sensor_log.csv").read_bytes()
+    before = (tmp_path / "a" / "sensor_log.csv").read_bytes()
+    with pytest.raises(cmd_sense.SenseError, match="already exists"):
+        cmd_sense.main(_args(truth_path, tmp_path / "a", 9))
+    assert (tmp_path / "a" / "sensor_log.csv").read_bytes() == before
+    assert not list((tmp_path / "a").glob(".*part"))
+    log = sensor_io.read_sensor_log(tmp_path / "a" / "sensor_log.parquet")
+    assert len(log) == 800
+
+
+def test_sense_command_bad_inputs(tmp_path, synth):
+    tr, _, _ = synth
+    truth_path = tmp_path / "truth.parquet"
+    write_truth(tr, truth_path)
+    with pytest.raises(cmd_sense.SenseError, match="--date"):
+        cmd_sense.main(_args(truth_path, tmp_path / "o", 1, date=None))
+    bad = tmp_path / "s.yaml"
+    bad.write_text("gyro:\n  arw_deg_rthr: -1\n")
+    with pytest.raises(cmd_sense.SenseError, match=r"s.yaml:2: gyro.arw_deg_rthr"):
+        cmd_sense.main(_args(truth_path, tmp_path / "o", 1, sensors=str(bad)))
+    with pytest.raises(cmd_sense.SenseError, match="--format"):
+        cmd_sense.main(_args(truth_path, tmp_path / "o", 1, format="xls"))
+    assert not (tmp_path / "o").exists()
