@@ -1,0 +1,111 @@
+"""One seed of a run, end to end in memory: sense the swing and the flight, calibrate, estimate, score.
+
+Truth, what the sensors inject and what the filter assumes stay separate objects here:
+``FlightResult.truth`` (exact), ``RealizedErrors`` (injected), and the AHRS's settings and deviation
+card (assumed/estimated).  The same seed draws the same unit and the same installation for the swing
+and the flight (hard and soft iron belong to the aircraft), so the card calibrated on the ground is
+the one that applies in the air.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+
+import numpy as np
+
+from ahrs.compass_cal import MagCal, SwingResult, run_swing
+from ahrs.estimate import Estimate
+from ahrs.run import run_ahrs
+from ahrs.sensor_log import SensorLog, SensorMeta
+from runner import jsbsim_units as u
+from runner.flight import FlightResult
+from runner.scenario import Aircraft, Scenario
+from runner.scoring import ErrorSeries, RunScore, ScoreConfig, score_run
+from sensors.errors import RealizedErrors
+from sensors.spec import InstallationSpec, SensorSpec
+from sensors.synthesize import sensor_meta, synthesize
+
+
+@functools.lru_cache(maxsize=8)
+def cg_structural_in(aircraft: Aircraft) -> tuple[float, float, float]:
+    """The CG (structural frame, inches) of the aircraft with its fuel load, as JSBSim computes it."""
+    os.environ.setdefault("JSBSIM_DEBUG", "0")
+    import jsbsim
+
+    fdm = jsbsim.FGFDMExec(None)
+    fdm.set_debug_level(0)
+    fdm.load_model(aircraft.jsbsim_model)
+    for tank in (0, 1):
+        fdm[f"propulsion/tank[{tank}]/contents-lbs"] = aircraft.fuel.internal_lbs / 2.0
+    fdm.run_ic()
+    cg = np.asarray(fdm.get_mass_balance().get_xyz_cg(), dtype=float).ravel()
+    return float(cg[0]), float(cg[1]), float(cg[2])
+
+
+def installation_spec(aircraft: Aircraft) -> InstallationSpec:
+    """Lever arms (body FRD about the CG, m) and misalignments of the aircraft YAML."""
+    cg = cg_structural_in(aircraft)
+    inst = aircraft.installation
+
+    def lever(mount):
+        p = mount.location_structural_in
+        return tuple(u.structural_in_to_body_m((p.x, p.y, p.z), cg))
+
+    def mis(mount):
+        m = mount.misalignment_deg
+        return (m.roll, m.pitch, m.yaw)
+
+    return InstallationSpec(imu_lever_arm_m=lever(inst.imu), imu_misalignment_deg=mis(inst.imu),
+                            mag_lever_arm_m=lever(inst.magnetometer), mag_misalignment_deg=mis(inst.magnetometer))
+
+
+def sensor_spec(scenario: Scenario, aircraft: Aircraft) -> SensorSpec:
+    """The scenario's ``sensors:`` block over the defaults, with the aircraft's installation geometry."""
+    spec = SensorSpec.model_validate(dict(scenario.sensors)) if scenario.sensors else SensorSpec()
+    if "installation" not in scenario.sensors:
+        spec = spec.model_copy(update={"installation": installation_spec(aircraft)})
+    return spec
+
+
+@dataclasses.dataclass
+class SeedResult:
+    """Everything one seed produced (arrays included; the campaign keeps only ``score`` for most seeds)."""
+
+    seed: int
+    log: SensorLog
+    meta: SensorMeta
+    realized: RealizedErrors
+    swing: SwingResult | None
+    mag_cal: MagCal | None
+    estimate: Estimate
+    score: RunScore
+    errors: ErrorSeries
+
+
+def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tuple[SwingResult, RealizedErrors]:
+    """Sense the ground swing with this seed's unit and calibrate the deviation card from it (paper 3)."""
+    truth = swing.truth
+    log, realized = synthesize(truth, spec, swing.scenario.start.date, np.random.default_rng(seed))
+    first = swing.scenario.segments[0]
+    meta = sensor_meta(truth, spec, swing.scenario.start.date, start_heading_deg=first.start_heading_deg)
+    incr = getattr(spec, "increments", "raw")
+    return run_swing(log, meta, coning=(incr == "raw")), realized
+
+
+def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = "paper9",
+             score_config: ScoreConfig | None = None, spec: SensorSpec | None = None) -> SeedResult:
+    """Sense, calibrate (when a swing is given), estimate and score one seed of a flight."""
+    spec = spec or sensor_spec(flight.scenario, flight.aircraft)
+    swing_result, mag_cal = None, None
+    if swing is not None:
+        swing_result, realized_swing = calibrate_on_swing(swing, spec, seed)
+        mag_cal = swing_result.cal
+    log, realized = synthesize(flight.truth, spec, flight.scenario.start.date, np.random.default_rng(seed))
+    if swing is not None:
+        assert np.array_equal(realized.mag.hard_iron_b, realized_swing.mag.hard_iron_b), "iron must match"
+    meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
+    estimate = run_ahrs(log, meta, variant=variant, mag_cal=mag_cal)
+    score, errors = score_run(flight.truth, estimate, score_config)
+    return SeedResult(seed, log, meta, realized, swing_result, mag_cal, estimate, score, errors)
