@@ -134,7 +134,8 @@ class Controller:
         """Roll-rate command that keeps the body y axis along ``normal_n`` (loop-plane keeping)."""
         x, y, _ = s.axes_n()
         err = _dot(_cross(y, normal_n), x)  # = -(roll away from the plane), small-angle
-        return self.ap.bank_gain_per_s * err
+        # and bank the lift back towards the plane when the nose has left it (like heading -> bank)
+        return self.ap.bank_gain_per_s * (err - 2.0 * _dot(x, normal_n))
 
     # ---- inner loops -----------------------------------------------------------------------
     def sticks(self, s: APState, cmd: Command) -> tuple[float, float, float, float]:
@@ -243,7 +244,10 @@ class Recover(Primitive):
             raise SegmentFailed("could not recover to wings-level flight")
         if abs(s.pitch) > math.radians(60):
             return Command(0.0, 2.5, 1.0)
-        return Command(c.bank_to(s, 0.0), c.level_nz(s, None, 0.0))
+        nz = c.level_nz(s, None, 0.0)
+        if abs(wrap_pi(s.roll)) > math.radians(15) and abs(wrap_pi(s.roll)) < math.radians(165):
+            nz = max(0.5, nz)  # no push while banked: it would turn the aircraft back
+        return Command(c.bank_to(s, 0.0), nz)
 
 
 class Roll(Primitive):
@@ -264,9 +268,9 @@ class Roll(Primitive):
         self.last_p = s.p
         sign = 1.0 if self.angle >= 0 else -1.0
         remaining = abs(self.angle) - sign * self.done
-        if remaining < math.radians(2.0):
+        if remaining < math.radians(1.0):
             return None
-        p_cmd = sign * min(self.rate, max(0.15, c.ap.bank_gain_per_s * 1.5 * remaining))
+        p_cmd = sign * min(self.rate, max(0.05, c.ap.bank_gain_per_s * 1.5 * remaining))
         nz = math.cos(s.pitch) * math.cos(s.roll)
         if self.extra_g is not None:
             # barrel roll: a constant pull on top of the gravity-cancelling load traces a closed helix
@@ -280,14 +284,20 @@ class Roll(Primitive):
 class Pull(Primitive):
     """Pull at ``g`` through ``angle`` (rad) of body-x rotation in the plane held at the start."""
 
-    def __init__(self, angle: float, g: float, throttle: float = 1.0):
+    def __init__(self, angle: float, g: float, throttle: float = 1.0, plane: list | None = None):
         self.angle, self.g, self.throttle = angle, g, throttle
+        self.plane = plane  # shared by the primitives of one figure: the first one fixes the vertical plane
 
     def start(self, s, c):
         x, y, z = s.axes_n()
+        self.normal = shared_normal(self.plane, s)
+        # in-plane basis: e1 along the nose, e2 the pull direction (body up, projected into the plane)
+        up = (-z[0], -z[1], -z[2])
+        k = _dot(up, self.normal)
+        e2 = (up[0] - k * self.normal[0], up[1] - k * self.normal[1], up[2] - k * self.normal[2])
+        m = math.sqrt(_dot(e2, e2))
         self.e1 = x
-        self.e2 = (-z[0], -z[1], -z[2])
-        self.normal = y
+        self.e2 = (e2[0] / m, e2[1] / m, e2[2] / m)
         self.prev = 0.0
         self.total = 0.0
 
@@ -303,14 +313,72 @@ class Pull(Primitive):
         return Command(c.plane_roll_rate(s, self.normal), g, self.throttle)
 
 
-class PitchTo(Primitive):
-    """Pull at ``g`` in the current plane until the pitch angle reaches ``pitch`` (rad)."""
+class PullTo(Pull):
+    """Pull at ``g`` in the vertical plane until the nose is ``target`` (rad) from the horizontal.
 
-    def __init__(self, pitch: float, g: float):
-        self.pitch, self.g = pitch, g
+    The angle is measured in the plane from the horizontal direction of the nose at the start, positive
+    in the pull direction (so from upright level flight 90 deg is straight up and 180 deg inverted level,
+    from a dive at -45 deg a target of 0 is the pull-out).  Figures built of several pulls (the Cuban
+    eight) end where they should however long the rolls between them took.
+    """
+
+    def __init__(self, target: float, g: float, throttle: float = 1.0, plane: list | None = None):
+        super().__init__(0.0, g, throttle, plane)
+        self.target = target
 
     def start(self, s, c):
-        self.normal = s.axes_n()[1]
+        super().start(s, c)
+        x = s.axes_n()[0]
+        h = math.hypot(x[0], x[1])
+        h0 = (x[0] / h, x[1] / h, 0.0)
+        up = (0.0, 0.0, -1.0) if self.e2[2] <= 0.0 else (0.0, 0.0, 1.0)  # world up, or down when inverted
+        self.angle = self.target - math.atan2(_dot(x, up), _dot(x, h0))
+
+
+def vertical_plane_normal(x, y):
+    """Unit normal of the vertical plane that contains the nose ``x`` (NED), on the side of the wing ``y``.
+
+    Loop-type figures are flown in a vertical plane even when they start with a little bank; near the
+    vertical (nose within ~12 deg of up or down) the plane is taken from the wing instead.
+    """
+    n = (x[1], -x[0], 0.0)  # x cross down
+    m = math.hypot(n[0], n[1])
+    if m < 0.2:
+        return y
+    n = (n[0] / m, n[1] / m, 0.0)
+    return n if _dot(n, y) >= 0.0 else (-n[0], -n[1], 0.0)
+
+
+def shared_normal(plane: list | None, s: APState):
+    """The figure's vertical plane (fixed by the first primitive that asks), signed to the current wing."""
+    x, y, _ = s.axes_n()
+    if plane is None:
+        return vertical_plane_normal(x, y)
+    if not plane:
+        plane.append(vertical_plane_normal(x, y))
+    n = plane[0]
+    return n if _dot(n, y) >= 0.0 else (-n[0], -n[1], -n[2])
+
+
+class CapturePlane(Primitive):
+    """Fix a figure's vertical plane at the figure's entry (before any roll can yaw the aircraft)."""
+
+    def __init__(self, plane: list):
+        self.plane = plane
+
+    def step(self, s, c):
+        shared_normal(self.plane, s)
+        return None
+
+
+class PitchTo(Primitive):
+    """Pull at ``g`` in the (figure's) vertical plane until the pitch angle reaches ``pitch`` (rad)."""
+
+    def __init__(self, pitch: float, g: float, plane: list | None = None):
+        self.pitch, self.g, self.plane = pitch, g, plane
+
+    def start(self, s, c):
+        self.normal = shared_normal(self.plane, s)
 
     def step(self, s, c):
         if s.pitch >= self.pitch - math.radians(1.0):
@@ -321,12 +389,12 @@ class PitchTo(Primitive):
 class HoldLine(Primitive):
     """Hold the current flight line (no pitch rate) for a time: zero-lift-rate along the path."""
 
-    def __init__(self, duration: float):
-        self.duration = duration
+    def __init__(self, duration: float, plane: list | None = None):
+        self.duration, self.plane = duration, plane
 
     def start(self, s, c):
         self.t0 = s.t
-        self.normal = s.axes_n()[1]
+        self.normal = shared_normal(self.plane, s)
         self.pitch0 = s.pitch
 
     def step(self, s, c):
@@ -370,11 +438,15 @@ class Turn(Primitive):
         return self.g + (self.g_end - self.g) * f
 
     def step(self, s, c):
-        self.turned += abs(wrap_pi(s.heading - self.last_psi))
+        # heading turned in the commanded direction (a wobble the other way counts against it)
+        self.turned += self.sign * wrap_pi(s.heading - self.last_psi)
         self.last_psi = s.heading
         if self.duration is not None and s.t - self.t0 >= self.duration:
             return None
-        if self.dpsi is not None and self.turned >= self.dpsi - math.radians(2.0):
+        # lead the roll-out: a first-order roll-out at the bank gain still turns rate / gain
+        turn_rate = G0 * math.tan(min(abs(s.roll), 1.4)) / max(s.tas, 1.0)
+        lead = turn_rate / c.ap.bank_gain_per_s
+        if self.dpsi is not None and self.turned >= self.dpsi - lead:
             c.heading_ref = s.heading
             return None
         if self.g is not None:
@@ -390,7 +462,8 @@ class Turn(Primitive):
             nz = c.level_nz(s, c.alt_ref)
         else:
             nz = c.level_nz(s, None, self.gamma)
-        return Command(c.bank_to(s, bank), nz, None)
+        # never push in a turn: negative g at bank reverses the turn (a pilot eases off, no more)
+        return Command(c.bank_to(s, bank), max(0.5, nz), None)
 
 
 class SpeedTo(Primitive):
@@ -464,29 +537,31 @@ def primitives_for(seg, c: Controller) -> list[Primitive]:
             Roll(side * math.pi, r(seg.rate_deg_s), hold_alt=True),
             Recover(),
         ]
+    plane: list = []  # loop-type figures are flown in the vertical plane of their entry
     if t == "loop":
         return [Pull(TWO_PI, seg.g), Recover()]
     if t == "immelmann":
-        return [Pull(math.pi, seg.g), Roll(math.pi, r(seg.rate_deg_s)), Recover()]
+        return [PullTo(math.pi, seg.g, plane=plane), Roll(math.pi, r(seg.rate_deg_s)), Recover()]
     if t == "split_s":
         # power back for the half loop down, as a pilot would, or the dive ends far above the entry speed
-        return [Roll(math.pi, r(seg.rate_deg_s), hold_alt=True), Pull(math.pi, seg.g, throttle=0.2), Recover()]
+        return [CapturePlane(plane), Roll(math.pi, r(seg.rate_deg_s), hold_alt=True),
+                PullTo(math.pi, seg.g, throttle=0.2, plane=plane), Recover()]
     if t == "cuban_eight":
         rate = r(seg.rate_deg_s)
         return [
-            Pull(r(225), seg.g),
+            PullTo(r(225), seg.g, plane=plane),
             Roll(math.pi, rate),
-            Pull(r(270), seg.g),
+            PullTo(r(225), seg.g, plane=plane),
             Roll(math.pi, rate),
-            Pull(r(45), seg.g),
+            PullTo(0.0, seg.g, plane=plane),
             Recover(),
         ]
     if t == "barrel_roll":
         return [Roll(side * TWO_PI * seg.rolls, r(seg.rate_deg_s), extra_g=seg.g - 1.0), Recover()]
     if t == "vertical_climb":
         return [
-            PitchTo(r(seg.pitch_deg), seg.g),
-            HoldLine(seg.hold_s),
+            PitchTo(r(seg.pitch_deg), seg.g, plane=plane),
+            HoldLine(seg.hold_s, plane=plane),
             Pull(r(180 - seg.pitch_deg), seg.g),
             Roll(math.pi, r(seg.rate_deg_s)),
             Recover(),
@@ -548,6 +623,7 @@ class ManeuverAutopilot:
                     self._next_segment(s)
                     continue
                 self.current = self.queue.pop(0)
+                c.p_int = 0.0  # each primitive starts its roll loop afresh (no wind-up carried over)
                 self.current.start(s, c)
             cmd = self.current.step(s, c)
             if cmd is not None:

@@ -51,11 +51,15 @@ def test_wrong_rate_timing_is_detected():
 
 
 def test_specific_force_in_trimmed_level_flight():
+    """Trimmed, wings-level cruise: the accelerometers feel only the reaction to gravity, (0, 0, -g) in
+    the level frame (in body axes it is tilted by the trim pitch attitude)."""
     truth = flown("flight1").truth
     m = (truth.segment == 0) & (truth.t_s > 20.0)
     g = earth.gravity_magnitude(truth.lat[m], truth.alt[m])
     expected = np.stack([np.zeros_like(g), np.zeros_like(g), -g], axis=-1)
-    assert np.abs(truth.f_b[m] - expected).max() < 0.01 * earth.G0
+    f_n = rotate(truth.q_nb[m], truth.f_b[m])
+    assert np.abs(f_n - expected).max() < 0.01 * earth.G0
+    assert np.abs(np.linalg.norm(truth.f_b[m], axis=1) - g).max() < 0.01 * earth.G0
 
 
 def test_specific_force_matches_velocity_change():
