@@ -40,6 +40,12 @@ _TIMESTAMP = re.compile(r"^\d{4}-\d{2}-\d{2}$")
 def _construct(node: yaml.Node, path: tuple, lines: dict[tuple, int], file: str) -> Any:
     """Build plain Python data from a composed YAML node, recording the line of every path."""
     lines.setdefault(path, node.start_mark.line + 1)
+    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)) and node.tag not in (
+        "tag:yaml.org,2002:map", "tag:yaml.org,2002:seq"
+    ):
+        raise ConfigError(
+            f"{file}:{node.start_mark.line + 1}: {_path_str(path)}: tag {node.tag!r} is not allowed (data only)"
+        )
     if isinstance(node, yaml.MappingNode):
         out: dict[str, Any] = {}
         for key_node, value_node in node.value:
@@ -136,9 +142,8 @@ def _describe(err: dict) -> str:
     if kind in {"literal_error", "enum"}:
         return f"{shown} is not allowed; allowed: {ctx.get('expected', '?')}"
     if kind == "union_tag_invalid":
-        return (
-            f"unknown {ctx.get('discriminator', 'type')} {ctx.get('tag', shown)}; allowed: {ctx.get('expected_tags')}"
-        )
+        allowed = str(ctx.get("expected_tags", "?")).replace("'", "")
+        return f"{ctx.get('tag', shown)!r} is not allowed; allowed: {allowed}"
     if kind == "union_tag_not_found":
         return f"missing the key {ctx.get('discriminator', 'type')} that says which kind of entry this is"
     msg = err.get("msg", "invalid")
@@ -159,6 +164,8 @@ def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: s
         err = max(errs, key=lambda e: len(e.get("loc", ())))
         loc = tuple(p for p in err.get("loc", ()) if not (isinstance(p, str) and p[:1].isupper() and "_" not in p))
         loc = tuple(p for p in loc if p not in _TAGS)
+        if err.get("type") in ("union_tag_invalid", "union_tag_not_found"):
+            loc = loc + (str((err.get("ctx") or {}).get("discriminator", "type")).strip("'"),)
         line = _line_for(loc, lines)
         where = f":{line}" if line else ""
         raise ConfigError(f"{file}{where}: {_path_str(loc)}: {_describe(err)}") from None

@@ -91,6 +91,7 @@ class FlightResult:
     aircraft: Aircraft
     wall_s: float
     jsbsim_steps: int
+    controls: np.ndarray | None = None  # (ticks, 5): step index, aileron, elevator, throttle, speedbrake
 
 
 def pressure_altitude(p_pa: np.ndarray) -> np.ndarray:
@@ -169,7 +170,8 @@ def _state_from_row(row, t: float) -> APState:
     )
 
 
-def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool = False) -> FlightResult:
+def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool = False,
+        record_controls: bool = False) -> FlightResult:
     """Fly a scenario (or build the kinematic ground swing) and return exact truth.
 
     Raises :class:`FlightError` naming ``source`` (the scenario file), the segment and why when a
@@ -197,6 +199,7 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
     n_sub = max(1, int(round(scenario.rates.sim_hz / aircraft.autopilot.rate_hz)))
     ap = ManeuverAutopilot(scenario.segments, aircraft)
     buf = array.array("d")
+    controls = array.array("d")
     extend = buf.extend
     run = fdm.run
     extend([g() for g in getters])
@@ -232,6 +235,8 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
                 elevator.set_double_value(elev)
                 throttle.set_double_value(thr)
                 speedbrake.set_double_value(sb)
+                if record_controls:
+                    controls.extend((k, ail, elev, thr, sb))
                 if bar is not None and k % (n_sub * 50) == 0:
                     bar.update(k * dt)
             run()
@@ -246,7 +251,8 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
         segment[start:] = idx
     names = [segment_name(i, s) for i, s in enumerate(scenario.segments)]
     truth = _to_truth(raw, dt, segment, names)
-    return FlightResult(truth, scenario, aircraft, time.perf_counter() - t_start, k)
+    ctl = np.frombuffer(controls, dtype=float).reshape(-1, 5).copy() if record_controls else None
+    return FlightResult(truth, scenario, aircraft, time.perf_counter() - t_start, k, ctl)
 
 
 def _to_truth(raw: np.ndarray, dt: float, segment: np.ndarray, names: list[str]) -> Truth:

@@ -65,7 +65,7 @@ class Truth:
         """The (uniform) simulation step, s."""
         return float(self.t_s[1] - self.t_s[0]) if len(self) > 1 else 0.0
 
-    def slice(self, start: int, stop: int) -> "Truth":
+    def slice(self, start: int, stop: int) -> Truth:
         """Samples ``start:stop`` as a new Truth (arrays are views)."""
         kw = {}
         for f in dataclasses.fields(self):

@@ -1,0 +1,141 @@
+"""Scenario files are data: every bad input gets one clear line, exit status 2, and nothing is written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from runner.cli import main
+from runner.config import ConfigError
+from runner.scenario import MANEUVERS, load_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+GOOD = """\
+name: t1
+aircraft: f16
+start: {lat_deg: 40, lon_deg: 116, alt_m: 6000, tas_mps: 250, heading_deg: 30, date: 2026-06-15}
+segments:
+  - {type: cruise, duration_s: 10}
+  - type: level_turn
+    bank_deg: 60
+    duration_s: 10
+"""
+
+
+def _write(tmp_path, text, name="s.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.name)
+def test_shipped_scenarios_validate(path, capsys):
+    assert main(["validate", str(path)]) == 0
+    assert "ok" in capsys.readouterr().out
+
+
+# (document text, expected fragment of the one-line message: the line and the key path)
+BAD = [
+    (GOOD.replace("bank_deg: 60", "bank_deg: 95"), r":7: segments\[1\]\.bank_deg: 95 is out of range; allowed <= 85"),
+    (GOOD.replace("duration_s: 10}", "duration_s: -5}"),
+     r":5: segments\[0\]\.duration_s: -5 is out of range; allowed > 0"),
+    (GOOD.replace("type: cruise", "type: cobra"),
+     r":5: segments\[0\]\.type: 'cobra' is not allowed; allowed: cruise, level_turn"),
+    (GOOD.replace("aircraft: f16", "aircraft: mig29"), r":2: aircraft: unknown aircraft 'mig29'; allowed: f16"),
+    (GOOD.replace("bank_deg: 60", "bank_deg: sixty"), r":7: segments\[1\]\.bank_deg: 'sixty'"),
+    (GOOD.replace("name: t1", "name: t1\nwind: 3"), r":2: wind: unknown key"),
+    (GOOD.replace("bank_deg: 60", "bank_dg: 60"), r":7: segments\[1\]\.bank_dg: unknown key"),
+    (GOOD.replace("date: 2026-06-15", "date: 2031-06-15"), r":3: start: date must be within"),
+    (GOOD.replace("name: t1", "name: ../../etc"), r":1: name: "),
+    (GOOD.replace("segments:", "segments: !!python/object:os.system\n"), r"tag .* is not allowed"),
+    ("name: [unclosed\n", r":\d+: malformed YAML"),
+    ("- just\n- a list\n", r":1: \(document\): expected a mapping"),
+    (GOOD + "name: again\n", r":9: name: duplicate key"),
+    (GOOD.replace("    bank_deg: 60\n", ""), r"give exactly one of bank_deg"),
+    (GOOD.replace("{type: cruise, duration_s: 10}", "{type: loop, g: 12}"), r"segments\[0\]\.g: 12"),
+    ("", r"expected exactly one YAML document"),
+]
+
+
+@pytest.mark.parametrize("text,pattern", BAD, ids=[f"bad{i}" for i in range(len(BAD))])
+def test_bad_input_is_one_clear_line(tmp_path, capsys, text, pattern):
+    path = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert msg.startswith(str(path)), msg
+    assert re.search(pattern, msg), msg
+    # the command line: exit 2, one line on stderr, nothing written
+    results = tmp_path / "results"
+    assert main(["fly", str(path), "--results", str(results), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0]
+    assert not results.exists()
+    assert main(["validate", str(path)]) == 2
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        load_scenario(tmp_path / "nope.yaml")
+
+
+def test_unflyable_segment_names_file_and_segment(tmp_path, capsys):
+    text = GOOD.replace("alt_m: 6000", "alt_m: 1100")
+    text = text.replace("{type: cruise, duration_s: 10}", "{type: split_s, g: 4}")
+    path = _write(tmp_path, text)
+    results = tmp_path / "results"
+    assert main(["fly", str(path), "--results", str(results), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert str(path) in err and "segment 0 (0:split_s)" in err and "floor" in err
+    assert not results.exists() or not any(results.rglob("truth.parquet"))
+
+
+# --- property-based: random documents never raise anything but ConfigError ---------------------
+scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+                    st.text(max_size=12), st.sampled_from(MANEUVERS + ["f16", "right", "2026-06-15"]))
+keys = st.sampled_from(["name", "aircraft", "start", "segments", "type", "bank_deg", "g", "duration_s", "lat_deg",
+                        "date", "rolls", "rate_deg_s", "direction", "sensors", "gates", "x"]) | st.text(max_size=6)
+docs = st.recursive(scalars, lambda inner: st.lists(inner, max_size=4) | st.dictionaries(keys, inner, max_size=6),
+                    max_leaves=25)
+
+
+def _valid_like():
+    seg = st.fixed_dictionaries({"type": st.sampled_from(MANEUVERS)},
+                                optional={"duration_s": scalars, "bank_deg": scalars, "g": scalars, "rolls": scalars})
+    return st.fixed_dictionaries({
+        "name": st.sampled_from(["a", "../x", "ok_1"]), "aircraft": st.sampled_from(["f16", "x"]),
+        "start": st.dictionaries(st.sampled_from(["lat_deg", "lon_deg", "alt_m", "tas_mps", "heading_deg", "date"]),
+                                 scalars, max_size=6),
+        "segments": st.lists(seg, max_size=3),
+    })
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(doc=st.one_of(docs, _valid_like()))
+def test_validator_raises_only_its_own_error(tmp_path, doc):
+    path = tmp_path / "h.yaml"
+    try:
+        path.write_text(yaml.safe_dump(doc))
+    except yaml.YAMLError:
+        return
+    try:
+        load_scenario(path)
+    except ConfigError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(str(path))
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(text=st.text(max_size=200))
+def test_random_text_raises_only_its_own_error(tmp_path, text):
+    path = tmp_path / "t.yaml"
+    path.write_text(text)
+    try:
+        load_scenario(path)
+    except ConfigError as exc:
+        assert "\n" not in str(exc)
