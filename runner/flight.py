@@ -104,7 +104,15 @@ def pressure_altitude(p_pa: np.ndarray) -> np.ndarray:
     return np.where(p_pa >= p11, h_trop, h_strat)
 
 
+def _wind_ned_fps(scenario: Scenario) -> tuple[float, float]:
+    """The scenario's steady wind (air relative to Earth) as JSBSim's north/east components, ft/s."""
+    w = scenario.atmosphere.wind
+    to_rad = math.radians(w.from_deg + 180.0)  # wind "from" 0 deg blows towards the south
+    return u.m_to_ft(w.speed_mps * math.cos(to_rad)), u.m_to_ft(w.speed_mps * math.sin(to_rad))
+
+
 def _new_fdm(scenario: Scenario, aircraft: Aircraft):
+    """A trimmed JSBSim F-16 at the scenario's start, with the exact-truth integrators and the atmosphere."""
     os.environ.setdefault("JSBSIM_DEBUG", "0")
     import jsbsim
 
@@ -120,20 +128,10 @@ def _new_fdm(scenario: Scenario, aircraft: Aircraft):
     fdm["ic/lat-geod-deg"] = st.lat_deg
     fdm["ic/long-gc-deg"] = st.lon_deg
     fdm["ic/h-sl-ft"] = u.m_to_ft(st.alt_m)
+    atm = scenario.atmosphere
     fdm["ic/vt-fps"] = u.m_to_ft(st.tas_mps)
     fdm["ic/psi-true-deg"] = st.heading_deg
     fdm["ic/gamma-deg"] = 0.0
-    atm = scenario.atmosphere
-    if atm.wind is not None:
-        to_rad = math.radians(atm.wind.from_deg + 180.0)
-        fdm["atmosphere/wind-north-fps"] = u.m_to_ft(atm.wind.speed_mps * math.cos(to_rad))
-        fdm["atmosphere/wind-east-fps"] = u.m_to_ft(atm.wind.speed_mps * math.sin(to_rad))
-    if atm.turbulence is not None:
-        severity, w20_kt = _TURBULENCE[atm.turbulence.severity]
-        fdm["atmosphere/randomseed"] = atm.turbulence.seed
-        fdm["atmosphere/turb-type"] = 3  # MIL-F-8785C / MIL-HDBK-1797 Dryden
-        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = u.m_to_ft(u.kt_to_mps(w20_kt))
-        fdm["atmosphere/turbulence/milspec/severity"] = severity
     fdm["propulsion/set-running"] = -1
     fdm["gear/gear-cmd-norm"] = 0.0
     for tank in (0, 1):
@@ -149,6 +147,18 @@ def _new_fdm(scenario: Scenario, aircraft: Aircraft):
             f"could not trim the {aircraft.name} at {st.alt_m:.0f} m, {st.tas_mps:.0f} m/s: {exc}"
         ) from exc
     fdm["propulsion/fuel_freeze"] = 1.0 if aircraft.fuel.freeze else 0.0
+    if atm.wind is not None:
+        # set after the trim (JSBSim's full trim does not solve for a crab in a crosswind): the aircraft
+        # meets the wind at t = 0 and weathervanes into it within a few seconds of the first segment
+        n_fps, e_fps = _wind_ned_fps(scenario)
+        fdm["atmosphere/wind-north-fps"] = n_fps
+        fdm["atmosphere/wind-east-fps"] = e_fps
+    if atm.turbulence is not None:  # after the trim, which needs still air
+        severity, w20_kt = _TURBULENCE[atm.turbulence.severity]
+        fdm["atmosphere/randomseed"] = atm.turbulence.seed
+        fdm["atmosphere/turb-type"] = 3  # MIL-F-8785C / MIL-HDBK-1797 Dryden
+        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = u.m_to_ft(u.kt_to_mps(w20_kt))
+        fdm["atmosphere/turbulence/milspec/severity"] = severity
     return fdm
 
 

@@ -1,0 +1,84 @@
+"""`ahrs-testbed fly`: run directories, no overwrite, atmosphere options."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from runner.cli import main
+from runner.flight import fly
+from runner.results import RunDir
+from runner.scenario import load_scenario
+from runner.truth_io import read_truth
+
+SHORT = """\
+name: short
+aircraft: f16
+start: {lat_deg: 40, lon_deg: 116, alt_m: 5000, tas_mps: 250, heading_deg: 90, date: 2026-06-15}
+segments:
+  - {type: cruise, duration_s: 4}
+  - {type: aileron_roll, rolls: 1, rate_deg_s: 150}
+"""
+
+
+def test_fly_writes_a_complete_run_and_never_overwrites(tmp_path, capsys):
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    results = tmp_path / "results"
+    assert main(["fly", str(scen), "--results", str(results), "--quiet"]) == 0
+    assert main(["fly", str(scen), "--results", str(results), "--quiet"]) == 0
+    runs = sorted(p for p in (results / "short").iterdir())
+    assert len(runs) == 2 and all(not p.name.startswith(".") for p in runs)
+    for run in runs:
+        assert {p.name for p in run.iterdir()} == {"truth.parquet", "scenario.yaml", "flight.json"}
+        summary = json.loads((run / "flight.json").read_text())
+        assert summary["segments"] == ["0:cruise", "1:aileron_roll"]
+    truth = read_truth(runs[0] / "truth.parquet")
+    assert abs(truth.t_s[-1] - summary["duration_s"]) < 1e-9
+    assert (runs[0] / "scenario.yaml").read_text() == SHORT
+
+
+def test_failed_run_leaves_nothing_that_looks_complete(tmp_path):
+    root = tmp_path / "results"
+    try:
+        with RunDir(root, "x") as run:
+            (run.path / "truth.parquet").write_text("half")
+            raise RuntimeError("boom")
+    except RuntimeError:
+        pass
+    assert list((root / "x").iterdir()) == []
+
+
+def test_wind_separates_air_and_ground_velocity():
+    # flying east into a 20 m/s wind from the east: the wind blows west, (0, -20, 0) in NED
+    wind = "atmosphere: {wind: {speed_mps: 20, from_deg: 90}}\nsegments:"
+    truth = fly(*load_scenario_text(SHORT.replace("segments:", wind))).truth
+    np.testing.assert_allclose(truth.wind_n[-1], [0.0, -20.0, 0.0], atol=1e-6)
+    late = truth.t_s > 2.0
+    v_air_n = truth.v_n - truth.wind_n
+    np.testing.assert_allclose(np.linalg.norm(v_air_n, axis=1)[late], truth.tas[late], rtol=3e-3)
+    ground = np.linalg.norm(truth.v_n, axis=1)[late]
+    assert np.abs(ground - (truth.tas[late] - 20.0)).max() < 1.0
+
+
+def test_turbulence_is_seeded():
+    base = SHORT.replace("segments:", "atmosphere: {turbulence: {severity: moderate, seed: SEED}}\nsegments:")
+    runs = [fly(*load_scenario_text(base.replace("SEED", str(s)))).truth for s in (1, 1, 2)]
+    np.testing.assert_array_equal(runs[0].omega_ib_b, runs[1].omega_ib_b)
+    assert not np.array_equal(runs[0].omega_ib_b, runs[2].omega_ib_b)
+    calm = fly(*load_scenario_text(SHORT)).truth
+    assert np.std(runs[0].nz_g[: 3000]) > 3 * np.std(calm.nz_g[: 3000]) + 1e-6
+    assert math.isfinite(float(runs[2].q_nb.sum()))
+
+
+def load_scenario_text(text, _n=[0]):  # noqa: B006 - a counter for unique temp names
+    import tempfile
+    from pathlib import Path
+
+    _n[0] += 1
+    d = Path(tempfile.mkdtemp())
+    p = d / f"s{_n[0]}.yaml"
+    p.write_text(text)
+    return load_scenario(p)
