@@ -21,6 +21,7 @@ from ahrs.compass_cal import MagCal
 from ahrs.ekf import EkfSettings
 from ahrs.rotations import euler_from_quat
 from ahrs.variants import VARIANTS
+from runner import log_import
 
 
 class ReplayError(Exception):
@@ -29,14 +30,15 @@ class ReplayError(Exception):
 
 def add_parser(sub) -> None:
     p = sub.add_parser("replay", help="run the AHRS over a recorded sensor log")
-    p.add_argument("log", help="sensor log, CSV or Parquet")
-    p.add_argument("--meta", required=True, help="metadata YAML")
+    p.add_argument("log", help="sensor log (CSV or Parquet), or an autopilot log (.bin, .tlog, .ulg)")
+    p.add_argument("--meta", help="metadata YAML (required for CSV/Parquet; optional for autopilot logs)")
     p.add_argument("--mag-cal", help="deviation card YAML written by `calibrate`")
     p.add_argument("--truth", help="CSV with t_s, roll_deg, pitch_deg, heading_deg")
     p.add_argument("--variant", default="paper9", choices=VARIANTS)
     p.add_argument("--lever-arm", nargs=3, type=float, metavar=("X", "Y", "Z"), default=(0.0, 0.0, 0.0),
                    help="IMU position from the CG, body FRD, m")
     p.add_argument("--out", required=True, help="estimate CSV (must not exist)")
+    log_import.add_replay_args(p)
     p.set_defaults(func=main)
 
 
@@ -110,6 +112,11 @@ def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
 
 
 def main(args) -> int:
+    # autopilot logs (.bin/.tlog/.ulg): runner/log_import.py (docs/log-formats.md)
+    if log_import.is_autopilot_log(args.log):
+        return log_import.replay_main(args)
+    if not args.meta:
+        raise ReplayError(f"{args.log}: --meta META.yaml is required for a CSV/Parquet sensor log")
     from ahrs.run import run_ahrs
     from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
 

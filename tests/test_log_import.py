@@ -1,0 +1,202 @@
+"""Import of real autopilot logs (../shared/logs, read in place) and the replay against the autopilot's attitude.
+
+Figures measured on the two shared logs (MEMS settings ``mems`` of runner.log_import, fixed a priori; the
+filter is not tuned to these logs), estimate - autopilot after the 3 s alignment, RMS deg:
+
+=====================  ================  =====  =====  =======
+log                    variant           roll   pitch  heading
+=====================  ================  =====  =====  =======
+ArduCopter .bin (ATT)  paper9            4.9    8.9    23.2
+ArduCopter .bin (ATT)  no_maneuver_st.   2.9    2.5    8.6
+PX4 .ulg               paper9            3.1    1.9    4.6
+PX4 .ulg               no_maneuver_st.   0.6    0.3    1.8
+=====================  ================  =====  =====  =======
+
+The gates below sit about 1.5x above these figures: they catch a broken import (axis, unit, sign or time
+error gives tens of degrees), not a tenth of a degree.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runner import cli
+from runner.log_import import LogImportError, detect_format, import_log, replay_log
+from runner.sensor_io import read_meta
+
+LOGS = Path(__file__).resolve().parents[1] / ".." / "shared" / "logs"
+BIN = LOGS / "arducopter-3.3-log171.bin"
+ULG = LOGS / "px4-sample.ulg"
+pytestmark = pytest.mark.skipif(not (BIN.is_file() and ULG.is_file()), reason="../shared/logs not present")
+
+# The PX4 sample has no GPS: a position must be given.  Its measured field (48 uT, dip 65 deg) matches central
+# Europe; the heading comparison is with the autopilot's magnetic heading (ATT_MAG_DECL = 0), so the location
+# only moves the heading mean by the declination (about 2 deg).
+PX4_META = "lat_deg: 47.37\nlon_deg: 8.54\ndate: '2016-06-01'\nimu_rate_hz: 250.0\nalt_m: 500.0\n"
+
+
+@pytest.fixture(scope="module")
+def px4_meta(tmp_path_factory):
+    p = tmp_path_factory.mktemp("meta") / "px4.yaml"
+    p.write_text(PX4_META)
+    return read_meta(p)
+
+
+@pytest.fixture(scope="module")
+def ap_runs():
+    return {v: replay_log(BIN, variant=v) for v in ("paper9", "no_maneuver_states")}
+
+
+@pytest.fixture(scope="module")
+def px4_runs(px4_meta):
+    return {v: replay_log(ULG, meta=px4_meta, variant=v) for v in ("paper9", "no_maneuver_states")}
+
+
+def test_dataflash_import_model():
+    imp = import_log(BIN)
+    log, rep = imp.log, imp.report
+    assert rep.format == "dataflash" and rep.imu.startswith("IMU ")
+    assert set(rep.imu_health) == {"IMU", "IMU2", "IMU3"}
+    assert rep.reference.startswith("ATT")
+    # boot clock, 50 Hz, about 242 s
+    assert 11.0 < log.t_s[0] < 12.0 and 250.0 < log.t_s[-1] < 256.0
+    assert abs(imp.meta.imu_rate_hz - 50.0) < 1.0
+    # on the ground before take-off: |f| = g along -z body (FRD), rates small
+    dt = np.diff(log.t_s)
+    f = log.dv_b[1:] / dt[:, None]
+    ground = (log.t_s[1:] > 15.0) & (log.t_s[1:] < 60.0)
+    assert abs(np.median(np.linalg.norm(f[ground], axis=1)) - 9.8) < 0.3
+    assert np.median(f[ground, 2]) < -9.0
+    assert np.median(np.linalg.norm(log.dtheta_b[1:][ground] / dt[ground, None], axis=1)) < 0.02
+    # magnetometer in tesla, about the WMM's 58 uT at Canberra, on 10 Hz rows only
+    m = log.mag_b[np.isfinite(log.mag_b[:, 0])]
+    assert 40e-6 < np.median(np.linalg.norm(m, axis=1)) < 75e-6
+    assert 0.15 < np.isfinite(log.mag_b[:, 0]).mean() < 0.25
+    # barometer as ISA pressure altitude near the GPS altitude (590 m); position and date from GPS
+    assert abs(np.nanmedian(log.alt[:500]) - 530.0) < 60.0
+    assert abs(imp.meta.lat_deg + 35.36) < 0.01 and abs(imp.meta.lon_deg - 149.17) < 0.01
+    assert imp.meta.date.year == 2015
+    # the crash: saturation detected from the data, gyro at full scale near 239 s
+    sat = rep.saturation
+    assert sat and sat[0].sensor == "gyro" and 236.0 < sat[0].t_start_s < 241.0
+    assert np.degrees(sat[0].peak) > 1800.0
+    assert any("SATURATION" in ln for ln in rep.lines())
+    assert imp.overrange.shape == log.t_s.shape and imp.overrange[log.t_s < 230.0].max() == 0
+
+
+def test_ulog_import_model(px4_meta):
+    imp = import_log(ULG, px4_meta)
+    log = imp.log
+    assert imp.report.format == "ulog" and "sensor_combined" in imp.report.imu
+    assert abs(imp.meta.imu_rate_hz - 250.0) < 5.0
+    assert 112.0 < log.t_s[0] < 113.0  # PX4 boot clock, s
+    f = log.dv_b[1:] / np.diff(log.t_s)[:, None]
+    assert abs(np.median(np.linalg.norm(f, axis=1)) - 9.8) < 0.3
+    m = log.mag_b[np.isfinite(log.mag_b[:, 0])]
+    assert 30e-6 < np.median(np.linalg.norm(m, axis=1)) < 70e-6  # gauss -> tesla
+    assert np.all(np.isnan(log.alt))  # the sample's barometer was missing (logged as invalid)
+    assert imp.report.saturation == []
+
+
+def test_ulog_without_gps_needs_meta():
+    with pytest.raises(LogImportError, match="no GPS fix.*--meta"):
+        import_log(ULG)
+
+
+def test_dataflash_follows_autopilot(ap_runs):
+    for v, r in ap_runs.items():
+        est = r.estimate
+        assert np.all(np.isfinite(est.q_nb)) and np.all(np.isfinite(est.sigma_att_n)), v  # survived the crash
+        assert est.t_s[0] == r.imported.log.t_s[0]  # the log's boot clock
+    six = ap_runs["no_maneuver_states"].errors
+    assert six["roll"].rms_deg < 4.5 and six["pitch"].rms_deg < 4.0 and six["heading"].rms_deg < 13.0
+    clean = ap_runs["no_maneuver_states"].errors_clean  # before the crash
+    assert clean["pitch"].rms_deg < 2.0 and clean["roll"].rms_deg < 4.0
+    nine = ap_runs["paper9"].errors
+    assert nine["roll"].rms_deg < 7.5 and nine["pitch"].rms_deg < 13.0 and nine["heading"].rms_deg < 35.0
+    # the heading before arming is the autopilot's magnetic heading: excluded, and said so
+    assert r.imported.reference.heading_from_s > 70.0
+    assert any("declination" in n for n in r.imported.report.notes)
+
+
+def test_dataflash_recovers_after_crash(ap_runs):
+    """After the crash the vehicle lies inverted: the filter keeps running and ends near roll 180 deg."""
+    r = ap_runs["no_maneuver_states"]
+    from runner.log_import import compare_attitude
+
+    after = compare_attitude(r.estimate.t_s, r.estimate.q_nb, r.imported.reference, t_from=248.0)
+    assert after["roll"].n > 0 and after["roll"].rms_deg < 10.0 and after["pitch"].rms_deg < 10.0
+
+
+def test_ulog_follows_autopilot(px4_runs):
+    six = px4_runs["no_maneuver_states"].errors
+    assert six["roll"].rms_deg < 1.0 and six["pitch"].rms_deg < 0.6 and six["heading"].rms_deg < 3.0
+    nine = px4_runs["paper9"].errors
+    assert nine["roll"].rms_deg < 5.0 and nine["pitch"].rms_deg < 3.0 and nine["heading"].rms_deg < 7.0
+
+
+@pytest.mark.parametrize("src,frac", [(BIN, 0.5), (BIN, 0.02), (ULG, 0.6), (ULG, 0.05)])
+def test_truncated_logs(tmp_path, px4_meta, src, frac):
+    """A truncated copy imports what it holds (documented partial import) or fails with one clear line."""
+    data = src.read_bytes()
+    p = tmp_path / src.name
+    p.write_bytes(data[: int(len(data) * frac)])
+    try:
+        imp = import_log(p, None if src == BIN else px4_meta)
+    except LogImportError as exc:
+        msg = str(exc)
+        assert str(p) in msg and "\n" not in msg
+        return
+    assert len(imp.log) > 10 and np.all(np.diff(imp.log.t_s) > 0)
+    full_end = 254.0 if src == BIN else 181.0
+    assert imp.log.t_s[-1] < full_end
+
+
+@pytest.mark.parametrize("suffix", [".bin", ".ulg", ".tlog"])
+def test_random_bytes(tmp_path, suffix):
+    p = tmp_path / f"noise{suffix}"
+    p.write_bytes(np.random.default_rng(6).bytes(50_000))
+    with pytest.raises(LogImportError) as exc:
+        import_log(p)
+    assert str(p) in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_empty_and_mislabelled(tmp_path):
+    e = tmp_path / "empty.bin"
+    e.write_bytes(b"")
+    with pytest.raises(LogImportError, match="empty"):
+        detect_format(e)
+    m = tmp_path / "px4.bin"
+    m.write_bytes(ULG.read_bytes()[:4096])
+    with pytest.raises(LogImportError, match="not an ArduPilot DataFlash"):
+        detect_format(m)
+
+
+def test_replay_command_on_bin(tmp_path, capsys):
+    out = tmp_path / "EST.csv"
+    assert cli.main(["replay", str(BIN), "--out", str(out), "--variant", "no_maneuver_states"]) == 0
+    text = capsys.readouterr().out
+    assert "SATURATION" in text and "estimate - autopilot" in text and "heading" in text
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert rows.shape[1] == 9 and np.all(np.isfinite(rows)) and rows[0, 0] > 11.0
+    # never overwrites
+    assert cli.main(["replay", str(BIN), "--out", str(out)]) == 2
+
+
+def test_replay_csv_still_requires_meta(tmp_path, capsys):
+    p = tmp_path / "log.csv"
+    p.write_text("t_s\n")
+    assert cli.main(["replay", str(p), "--out", str(tmp_path / "e.csv")]) == 2
+    assert "--meta" in capsys.readouterr().err
+
+
+def test_logs_not_copied_into_repo():
+    repo = Path(__file__).resolve().parents[1]
+    names = {BIN.name, ULG.name}
+    for root, dirs, files in os.walk(repo):
+        dirs[:] = [d for d in dirs if d not in (".venv", ".git")]
+        assert not names & set(files), root
