@@ -248,12 +248,14 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
                 if record_controls:
                     controls.extend((k, ail, elev, thr, sb))
                 if bar is not None and k % (n_sub * 50) == 0:
-                    bar.update(k * dt)
+                    bar.update(ap.segment, k * dt)
             run()
             extend([g() for g in getters])
             k += 1
     finally:
         if bar is not None:
+            if ap.finished:
+                bar.update(len(scenario.segments), k * dt)
             bar.close()
     raw = np.frombuffer(buf, dtype=float).reshape(-1, NCOL)[: k + 1]
     segment = np.zeros(k + 1, dtype=np.int32)
@@ -404,32 +406,27 @@ def q_ib_of(truth: Truth) -> np.ndarray:
 
 
 class _Bar:
-    def __init__(self, total_s: float, name: str):
-        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    """Progress of a flight by segment (their durations are not known before they are flown)."""
 
-        self.progress = Progress(
-            TextColumn("[bold]fly[/] {task.description}"),
-            BarColumn(),
-            TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
-            TimeRemainingColumn(),
-        )
+    def __init__(self, scenario: Scenario):
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.names = [segment_name(i, s) for i, s in enumerate(scenario.segments)]
+        self.progress = Progress(TextColumn("[bold]fly[/] {task.description}"), BarColumn(), MofNCompleteColumn(),
+                                 TextColumn("segments"), TimeElapsedColumn())
         self.progress.start()
-        self.task = self.progress.add_task(name, total=total_s)
+        self.task = self.progress.add_task(scenario.name, total=len(self.names))
 
-    def update(self, t: float) -> None:
-        self.progress.update(self.task, completed=min(t, self.progress.tasks[0].total))
+    def update(self, segment: int, t: float) -> None:
+        name = self.names[min(max(segment, 0), len(self.names) - 1)]
+        self.progress.update(self.task, completed=max(segment, 0), description=f"{name:<22} t = {t:6.0f} s")
 
     def close(self) -> None:
         self.progress.stop()
 
 
 def _progress(enabled: bool, scenario: Scenario):
-    if not enabled:
-        return None
-    from runner.autopilot import expected_duration
-
-    nominal = sum(min(expected_duration(s), getattr(s, "duration_s", None) or 60.0) for s in scenario.segments)
-    return _Bar(nominal, scenario.name)
+    return _Bar(scenario) if enabled else None
 
 
 def fly_scenario(path: str | Path, progress: bool = False) -> FlightResult:
