@@ -39,6 +39,8 @@ autopilot:
   speed_kp_per_mps: 0.05
   speed_ki_per_m: 0.01
   heading_gain: 1.5         # bank command per radian of heading error
+  g_onset_g_per_s: 6.0      # load-factor command slew limit (a test pilot's g onset)
+  roll_accel_deg_s2: 400    # roll-rate command slew limit
   max_cruise_bank_deg: 45
 envelope:
   g_max: 9.0

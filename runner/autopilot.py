@@ -91,6 +91,8 @@ class Controller:
         self.g_int = 0.0
         self.v_int = 0.0
         self.p_max = math.radians(self.env.roll_rate_max_deg_s)
+        self.p_last: float | None = None
+        self.nz_last: float = 1.0
         # targets shared across segments: altitude, heading, speed to hold between maneuvers
         self.alt_ref = 0.0
         self.heading_ref = 0.0
@@ -143,6 +145,13 @@ class Controller:
         ap, dt = self.ap, self.dt
         p_cmd = max(-self.p_max, min(self.p_max, cmd.p_cmd))
         nz_cmd = max(self.env.g_min, min(self.env.g_max, cmd.nz_cmd))
+        # onset limits: commands slew, as a pilot's hands do, so segment switches give no g steps
+        dp = math.radians(ap.roll_accel_deg_s2) * dt
+        dg = ap.g_onset_g_per_s * dt
+        if self.p_last is not None:
+            p_cmd = max(self.p_last - dp, min(self.p_last + dp, p_cmd))
+            nz_cmd = max(self.nz_last - dg, min(self.nz_last + dg, nz_cmd))
+        self.p_last, self.nz_last = p_cmd, nz_cmd
         e_p = p_cmd - s.p
         ail = p_cmd / math.pi + ap.roll_rate_kp * e_p + self.p_int
         if -1.0 < ail < 1.0:

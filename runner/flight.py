@@ -346,8 +346,8 @@ def ground_swing_truth(scenario: Scenario) -> Truth:
     segment = np.concatenate(pieces_seg)
     n = psi.size
     t_s = np.arange(n) * dt
-    wob = np.radians(np.array([s.gear_wobble_deg for s in segs]))[segment]
-    pitch0 = np.radians(np.array([s.pitch_deg for s in segs]))[segment]
+    wob = _smooth_steps(np.radians(np.array([s.gear_wobble_deg for s in segs])), segment, segs, dt)
+    pitch0 = _smooth_steps(np.radians(np.array([s.pitch_deg for s in segs])), segment, segs, dt)
     pitch = pitch0 + wob * np.sin(psi + 0.7)
     roll = 0.6 * wob * np.sin(2.0 * psi)
     q_nb = quat_from_euler(Euler(roll=roll, pitch=pitch, heading=np.mod(psi, 2 * np.pi)))
@@ -383,6 +383,19 @@ def ground_swing_truth(scenario: Scenario) -> Truth:
         segment_names=[segment_name(i, s) for i, s in enumerate(segs)],
         on_ground=np.ones(n, dtype=bool),
     )
+
+
+def _smooth_steps(values: np.ndarray, segment: np.ndarray, segs, dt: float) -> np.ndarray:
+    """Per-sample value of each swing segment, blended from the previous one over the first 80 % of the
+    segment's settling time (the aircraft is towed onto the next pad; no step in attitude)."""
+    out = values[segment].astype(float)
+    for i in range(1, len(segs)):
+        start = int(np.argmax(segment == i))
+        n = max(1, int(0.8 * segs[i].settle_s / dt))
+        k = np.arange(min(n, out.size - start))
+        w = 0.5 - 0.5 * np.cos(np.pi * k / n)
+        out[start:start + k.size] = values[i - 1] + (values[i] - values[i - 1]) * w
+    return out
 
 
 def _cumtrapz(y: np.ndarray, dt: float) -> np.ndarray:

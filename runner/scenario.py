@@ -64,6 +64,8 @@ class AutopilotGains(_Strict):
     speed_kp_per_mps: float = Field(ge=0)
     speed_ki_per_m: float = Field(ge=0)
     heading_gain: float = Field(ge=0)
+    g_onset_g_per_s: float = Field(gt=0, le=30)
+    roll_accel_deg_s2: float = Field(gt=0, le=2000)
     max_cruise_bank_deg: float = Field(gt=0, le=80)
 
 
@@ -251,7 +253,7 @@ class GroundSwing(_Seg):
     rate_deg_s: float = Field(3.0, gt=0, le=30)
     turns: float = Field(1.0, gt=0, le=5)
     direction: Direction = "right"
-    settle_s: float = Field(30.0, ge=0, le=600)
+    settle_s: float = Field(30.0, ge=5, le=600)
     pitch_deg: float = Field(0.6, ge=-5, le=5)
     gear_wobble_deg: float = Field(0.05, ge=0, le=1)
 
@@ -337,6 +339,15 @@ class Scenario(_Strict):
         kinds = {s.type for s in self.segments}
         if "ground_swing" in kinds and kinds != {"ground_swing"}:
             raise ValueError("a ground_swing scenario contains only ground_swing segments (it is flown on the ground)")
+        if kinds == {"ground_swing"}:
+            heading = self.segments[0].start_heading_deg
+            for i, seg in enumerate(self.segments):
+                if abs((seg.start_heading_deg - heading + 180.0) % 360.0 - 180.0) > 0.01:
+                    raise ValueError(
+                        f"segments[{i}].start_heading_deg must be {heading % 360.0:.2f}, where the previous "
+                        "swing ends (the aircraft is not turned between swings)"
+                    )
+                heading = seg.start_heading_deg + 360.0 * seg.turns * (1 if seg.direction == "right" else -1)
         if "ground_swing" not in kinds and self.start.tas_mps < 100:
             raise ValueError("start.tas_mps must be at least 100 for an airborne start")
         return self

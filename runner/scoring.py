@@ -2,9 +2,11 @@
 
 Error conventions (frames and quaternions as in :mod:`ahrs`):
 
-* Euler errors are ``estimate - truth`` of the ZYX angles, wrapped to (-pi, pi].  Heading is scored
-  only where the true ``|pitch| < heading_pitch_limit`` (80 deg by default): near gimbal lock the
-  Euler heading is ill-defined.  These are the paper's table-4 quantities.
+* Euler errors are ``estimate - truth`` of the ZYX angles, wrapped to (-pi, pi].  Heading and roll are
+  scored only where the true ``|pitch| < heading_pitch_limit`` (80 deg by default): near gimbal lock
+  both are ill-defined (only their sum or difference is), and a 0.01 deg attitude error at 89 deg pitch
+  reads as a degree of roll.  These are the paper's table-4 quantities; the singularity-free tilt and
+  heading errors below are scored everywhere.
 * The singularity-free NED attitude error vector ``eps_n = (eps_N, eps_E, eps_D)`` of eq. 5 is defined by
   ``C_nb_est @ C_nb_true.T = exp(-[eps_n x]) ~= I - [eps_n x]``; the tilt error is
   ``|(eps_N, eps_E)|`` and the heading error is ``eps_D``.  With this sign a pure heading offset of the
@@ -267,10 +269,10 @@ def compute_errors(
     tr = truth_at(truth, estimate.t_s, method=method)
     et = euler_from_quat(tr.q_nb)
     ee = euler_from_quat(estimate.q_nb)
-    d_roll = wrap_pi(ee.roll - et.roll)
+    euler_ok = np.abs(et.pitch) < heading_pitch_limit
+    d_roll = np.where(euler_ok, wrap_pi(ee.roll - et.roll), np.nan)
     d_pitch = np.asarray(ee.pitch - et.pitch, dtype=float)
-    d_head = wrap_pi(ee.heading - et.heading)
-    d_head = np.where(np.abs(et.pitch) < heading_pitch_limit, d_head, np.nan)
+    d_head = np.where(euler_ok, wrap_pi(ee.heading - et.heading), np.nan)
     eps = attitude_error_n(tr.q_nb, estimate.q_nb)
     on_ground = np.asarray(tr.on_ground, dtype=bool)
     scored = ~on_ground if np.any(~on_ground) else np.ones_like(on_ground)
@@ -529,10 +531,11 @@ def paper_recorder(
     ee = euler_from_quat(estimate.q_nb[k])
     on_ground = np.asarray(ref.on_ground, dtype=bool)
     air = ~on_ground if np.any(~on_ground) else np.ones_like(on_ground)
+    euler_ok = np.abs(et.pitch) < heading_pitch_limit
     d = {
-        "roll": wrap_pi(ee.roll - et.roll),
+        "roll": np.where(euler_ok, wrap_pi(ee.roll - et.roll), np.nan),
         "pitch": np.asarray(ee.pitch - et.pitch, dtype=float),
-        "heading": np.where(np.abs(et.pitch) < heading_pitch_limit, wrap_pi(ee.heading - et.heading), np.nan),
+        "heading": np.where(euler_ok, wrap_pi(ee.heading - et.heading), np.nan),
     }
     stats = {ax: error_stats(v[air]) for ax, v in d.items()}
     excess, ratio = {}, {}

@@ -148,7 +148,10 @@ def test_injected_constant_roll_error_gives_its_rms(truth):
     assert s["roll"].std_deg == pytest.approx(0.0, abs=1e-9)
     assert s["pitch"].rms_deg == pytest.approx(0.0, abs=1e-9)
     assert s["heading"].rms_deg == pytest.approx(0.0, abs=1e-9)
-    assert s["roll"].n == len(est)
+    # roll, like heading, is scored only away from gimbal lock (the synthetic pull-up passes 80 deg)
+    euler_ok = np.abs(err.truth_euler.pitch) < 80 * DEG
+    assert 0 < euler_ok.sum() < len(est)
+    assert s["roll"].n == euler_ok.sum() and s["pitch"].n == len(est)
 
 
 def test_sinusoidal_error_rms_and_percentile(truth):
@@ -196,7 +199,7 @@ def test_per_segment_stats(truth):
     seg = truth.segment[::EST_DECIM]
     d_roll = np.select([seg == 1, seg == 2], [0.2 * DEG, 0.3 * DEG], 0.05 * DEG)
     est = estimate_euler_offset(truth, d_roll=d_roll)
-    score, _ = S.score_run(truth, est)
+    score, err = S.score_run(truth, est)
     names = [s.name for s in score.segments]
     assert names == ["level", "roll", "turn", "pullup", "level"]
     want = {0: 0.05, 1: 0.2, 2: 0.3, 3: 0.05, 4: 0.05}
@@ -204,7 +207,8 @@ def test_per_segment_stats(truth):
         assert s.stats["roll"].rms_deg == pytest.approx(want[s.index], abs=1e-9)
     turn = score.segments[2]
     assert turn.t_start_s == pytest.approx(20.0) and turn.t_end_s == pytest.approx(50.0 - 0.005)
-    assert len(t) == sum(s.stats["roll"].n for s in score.segments)
+    assert len(t) == sum(s.stats["pitch"].n for s in score.segments)
+    assert np.sum(np.abs(err.truth_euler.pitch) < 80 * DEG) == sum(s.stats["roll"].n for s in score.segments)
 
 
 def test_recovery_time_of_an_exponential_decay(truth):
