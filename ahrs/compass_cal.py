@@ -55,21 +55,38 @@ def calibrate_swing(m_raw_b: np.ndarray, C_nb_gyro: np.ndarray, m_n: np.ndarray,
     State ``X = (s11..s13, s21..s23)`` of eq. 2, ``X' = 0`` (F = I, Q = 0).  Observation at each magnetometer
     sample: ``z = m_b`` (x, y of ``C_bn_gyro m_n``, the body field predicted by the gyro-propagated attitude of
     the swing), ``H = swing_observation(m_raw)``; ``R = sigma^2 I``.  Inputs in T; rows with NaN are skipped.
-    Returns ``(s, P)`` with ``s`` in eq. 2 form (offset column in T).
+    ``m_n`` is one field vector (3,) or one per row (N, 3).  Returns ``(s, P)`` with ``s`` in eq. 2 form
+    (offset column in T).
+
+    Vectorized: with ``X' = 0`` and ``Q = 0`` the sequence of updates equals one update with all observations
+    stacked, and that equals one update with their sufficient statistic: with the information
+    ``I = sum H^T R^-1 H = L L^T`` (Cholesky) the 6-dimensional measurement ``z' = L^-1 sum H^T R^-1 z``,
+    ``H' = L^T``, ``R' = I`` gives the identical posterior.  filterpy's ``update`` applies it.
     """
     from filterpy.kalman import KalmanFilter
 
-    kf = KalmanFilter(dim_x=6, dim_z=2)
+    ok = np.all(np.isfinite(m_raw_b), axis=1)
+    mr = m_raw_b[ok, :2] / UT
+    mn = np.broadcast_to(np.asarray(m_n, float), m_raw_b.shape)[ok]
+    mb = np.einsum("nji,nj->ni", C_nb_gyro[ok], mn)[:, :2] / UT
+    X = np.hstack([np.ones((mr.shape[0], 1)), mr])  # rows of H for either output component
+    r_inv = 1.0 / (sigma_nT * 1e-3) ** 2
+    info = np.zeros((6, 6))
+    b = np.zeros(6)
+    xtx = X.T @ X * r_inv
+    info[:3, :3] = xtx
+    info[3:, 3:] = xtx
+    b[:3] = X.T @ mb[:, 0] * r_inv
+    b[3:] = X.T @ mb[:, 1] * r_inv
+    kf = KalmanFilter(dim_x=6, dim_z=6)
     kf.x = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
     kf.P = np.diag([(prior_sigma_offset_nT * 1e-3) ** 2, prior_sigma_soft**2, prior_sigma_soft**2] * 2)
     kf.F = np.eye(6)
     kf.Q = np.zeros((6, 6))
-    kf.R = np.eye(2) * (sigma_nT * 1e-3) ** 2
-    for k in range(m_raw_b.shape[0]):
-        if not np.all(np.isfinite(m_raw_b[k])):
-            continue
-        m_b = C_nb_gyro[k].T @ m_n
-        kf.update(m_b[:2] / UT, H=swing_observation(m_raw_b[k, :2]))
+    if mr.shape[0]:
+        L = np.linalg.cholesky(info + 1e-12 * np.eye(6))
+        kf.R = np.eye(6)
+        kf.update(np.linalg.solve(L, b), H=L.T)
     s = kf.x.reshape(2, 3).copy()
     s[:, 0] *= UT
     return s, kf.P.copy()
@@ -87,6 +104,90 @@ def card_from_s(s: np.ndarray) -> MagCal:
 def horizontal_heading_deg(m_xy: np.ndarray, declination: float) -> np.ndarray:
     """Compass heading (deg, true, [0, 360)) of a level aircraft from body x/y field components."""
     return np.mod(np.degrees(np.arctan2(-m_xy[..., 1], m_xy[..., 0])) + np.degrees(declination), 360.0)
+
+
+def tilt_compensated_heading_deg(m_b: np.ndarray, roll: np.ndarray, pitch: np.ndarray,
+                                 m_n: np.ndarray) -> np.ndarray:
+    """True heading (deg, [0, 360)) from body fields (T, (N, 3)) levelled with roll and pitch (rad), as in
+    :func:`ahrs.alignment.mag_heading`: ``m_l = Ry(pitch) Rx(roll) m_b``, ``psi = atan2(m_nE, m_nN) -
+    atan2(m_lE, m_lN)`` (``m_n`` the WMM field, so the declination is included)."""
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    x, y, z = m_b[..., 0], m_b[..., 1], m_b[..., 2]
+    y1 = cr * y - sr * z
+    z1 = sr * y + cr * z
+    xl = cp * x + sp * z1
+    return np.mod(np.degrees(np.arctan2(m_n[1], m_n[0]) - np.arctan2(y1, xl)), 360.0)
+
+
+def swing_attitude(log, meta, m_window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Attitude through a ground swing, vectorized (no per-sample loop): ``(roll, pitch, heading, q_nb)``.
+
+    On the ground the CG barely accelerates, so the accelerometers give roll and pitch at every sample
+    (specific force averaged over ``m_window_s`` by a centred running mean, which removes pulse
+    quantization and noise); the heading is the start heading plus the integral of the Euler heading rate
+    ``psi' = (sin(roll) w_y + cos(roll) w_z) / cos(pitch)`` of the Earth-rate compensated gyro rates (the
+    Earth rate resolved with a first-pass heading).  A gyro that clips in a jolt between two swings (the
+    nose raised onto the run-up pad) costs tilt, which the accelerometers restore, and hardly any heading.
+    """
+    from ahrs.earth import earth_rate_n
+    from ahrs.rotations import Euler, quat_from_euler
+
+    t = np.asarray(log.t_s, float)
+    n = t.size
+    dt = np.empty(n)
+    dt[1:] = np.diff(t)
+    dt[0] = 1.0 / meta.imu_rate_hz
+    dv = np.nan_to_num(np.asarray(log.dv_b, float))
+    dth = np.nan_to_num(np.asarray(log.dtheta_b, float))
+    half = max(int(round(0.5 * m_window_s * meta.imu_rate_hz)), 1)
+    cs = np.vstack([np.zeros((1, 3)), np.cumsum(dv, axis=0)])
+    ct = np.concatenate([[0.0], np.cumsum(dt)])
+    lo = np.clip(np.arange(n) - half, 0, n)
+    hi = np.clip(np.arange(n) + half + 1, 0, n)
+    f = (cs[hi] - cs[lo]) / (ct[hi] - ct[lo])[:, None]
+    roll = np.arctan2(-f[:, 1], -f[:, 2])
+    pitch = np.arctan2(f[:, 0], np.hypot(f[:, 1], f[:, 2]))
+    w = dth / dt[:, None]
+    lat = np.radians(meta.lat_deg)
+    w_ie_n = earth_rate_n(np.float64(lat))
+    psi0 = np.radians(meta.start_heading_deg or 0.0)
+    heading = np.full(n, psi0)
+    for _ in range(2):
+        C = dcm_from_euler_arrays(roll, pitch, heading)
+        w_nb = w - np.einsum("nji,j->ni", C, w_ie_n)
+        rate = (np.sin(roll) * w_nb[:, 1] + np.cos(roll) * w_nb[:, 2]) / np.cos(pitch)
+        inc = rate * dt
+        inc[0] = 0.0
+        heading = psi0 + np.cumsum(inc)
+    q = quat_from_euler(Euler(roll=roll, pitch=pitch, heading=np.mod(heading, 2 * np.pi)))
+    return roll, pitch, heading, q
+
+
+def dcm_from_euler_arrays(roll: np.ndarray, pitch: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """``C_nb`` (N, 3, 3) of ZYX Euler arrays (rad)."""
+    from ahrs.rotations import Euler, dcm_from_euler
+
+    return dcm_from_euler(Euler(roll=roll, pitch=pitch, heading=heading))
+
+
+def swing_segments(log, meta, min_gap_s: float = 5.0) -> list[np.ndarray]:
+    """Row indices of each swing in a log: a swing is a run of turning (|yaw rate| > 0.3 deg/s, smoothed
+    over 1 s) with the standstill around it; a log of two swings (level, then nose-up) gives two."""
+    t = np.asarray(log.t_s, float)
+    dt = np.diff(t, prepend=t[0] - 1.0 / meta.imu_rate_hz)
+    wz = np.nan_to_num(np.asarray(log.dtheta_b, float))[:, 2] / dt
+    k = max(int(meta.imu_rate_hz), 1)
+    sm = np.convolve(wz, np.ones(k) / k, mode="same")
+    turning = np.abs(sm) > np.radians(0.3)
+    idx = np.flatnonzero(turning)
+    if idx.size == 0:
+        return [np.arange(t.size)]
+    breaks = np.flatnonzero(np.diff(t[idx]) > min_gap_s)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    ends = np.concatenate([idx[breaks], [idx[-1]]])
+    # split the standstill between two swings at its middle
+    cuts = [0] + [int((ends[i] + starts[i + 1]) // 2) for i in range(len(starts) - 1)] + [t.size]
+    return [np.arange(cuts[i], cuts[i + 1]) for i in range(len(cuts) - 1)]
 
 
 def estimate_vertical_terms(m_raw_b: np.ndarray, C_nb: np.ndarray, m_n: np.ndarray, base: MagCal,
@@ -115,42 +216,44 @@ def estimate_vertical_terms(m_raw_b: np.ndarray, C_nb: np.ndarray, m_n: np.ndarr
 
 def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float = 100.0) -> SwingResult:
     """Calibrate from a ground swing log (:class:`ahrs.sensor_log.SensorLog`, metadata with the true start
-    heading): level from the first second of accelerometer data, gyro-propagate (Earth rate compensated),
-    run :func:`calibrate_swing`, and tabulate compass heading (raw and calibrated) against the AHRS heading
-    at ``n_table`` evenly spaced samples of the swing (the paper's table 3)."""
+    heading), vectorized throughout.
+
+    1. Attitude through the swing(s) from the accelerometers (tilt) and the gyros (heading),
+       :func:`swing_attitude`.
+    2. The first swing (level) calibrates the paper's 2-D model (eq. 2) with the 6-state KF,
+       :func:`calibrate_swing`.
+    3. With a second swing (nose-up on a slope, which tilts the field into the body z axis by a few
+       degrees) the full 3-D card ``m_b = A m_raw + c`` (the vertical hard/soft-iron terms included) is fitted
+       on both swings by :func:`estimate_vertical_terms`, regularized toward the 2-D card.  With one swing
+       the card is the 2-D one.
+    4. The heading table (the paper's table 3) compares the tilt-compensated compass heading (raw and
+       calibrated) with the AHRS heading at ``n_table`` evenly spaced magnetometer samples of the swings.
+
+    ``coning`` is accepted for compatibility (the heading integral does not need it on the ground).
+    """
     from ahrs import geomag
-    from ahrs.alignment import level
-    from ahrs.earth import earth_rate_n
-    from ahrs.rotations import Euler, dcm_from_quat, euler_from_quat, quat_from_euler
     from ahrs.run import check_time
-    from ahrs.strapdown import attitude_update
 
     check_time(log.t_s)
-    n = len(log)
     lat, lon = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
     year = geomag.decimal_year(meta.date)
     m_n = geomag.field_n(lat, lon, meta.alt_m, year)
-    n1 = int(min(max(meta.imu_rate_hz, 2), n))
-    dt = np.diff(log.t_s[:n1]).sum()
-    roll, pitch = level(np.nansum(log.dv_b[1:n1], axis=0) / dt)
-    q0 = quat_from_euler(Euler(roll, pitch, np.radians(meta.start_heading_deg or 0.0)))
-    dth = np.nan_to_num(np.asarray(log.dtheta_b, float))
-    w_ie = earth_rate_n(np.float64(lat))
-    q = np.empty((n, 4))
-    q[0] = q0
-    for k in range(1, n):
-        phi = dth[k] + (np.cross(dth[k - 1], dth[k]) / 12.0 if coning and k > 1 else 0.0)
-        q[k] = attitude_update(q[k - 1], phi, w_ie, log.t_s[k] - log.t_s[k - 1])
-    C = dcm_from_quat(q)
-    s, P = calibrate_swing(np.asarray(log.mag_b, float), C, m_n, sigma_nT)
-    cal = card_from_s(s)
-    rows = np.flatnonzero(np.all(np.isfinite(log.mag_b), axis=1))
+    mag = np.asarray(log.mag_b, float)
+    rows = np.flatnonzero(np.all(np.isfinite(mag), axis=1))
     if rows.size == 0:
         raise ValueError("columns 'mag_*_nT' are empty on every row; a swing needs the magnetometer")
+    roll, pitch, heading, q = swing_attitude(log, meta)
+    C = dcm_from_euler_arrays(roll, pitch, heading)
+    segs = swing_segments(log, meta)
+    first = segs[0]
+    m1 = np.full_like(mag, np.nan)
+    m1[first] = mag[first]
+    s, P = calibrate_swing(m1, C, m_n, sigma_nT)
+    cal = card_from_s(s)
+    if len(segs) > 1:
+        cal = estimate_vertical_terms(mag, C, m_n, cal, ridge=1e-6)
     pick = rows[np.linspace(0, rows.size - 1, n_table).astype(int)]
-    decl = float(np.arctan2(m_n[1], m_n[0]))
-    ahrs_h = np.degrees(euler_from_quat(q[pick]).heading)
-    raw_h = horizontal_heading_deg(log.mag_b[pick, :2], decl)
-    cal_h = horizontal_heading_deg(cal.apply(log.mag_b[pick])[:, :2], decl)
+    ahrs_h = np.mod(np.degrees(heading[pick]), 360.0)
+    raw_h = tilt_compensated_heading_deg(mag[pick], roll[pick], pitch[pick], m_n)
+    cal_h = tilt_compensated_heading_deg(cal.apply(mag[pick]), roll[pick], pitch[pick], m_n)
     return SwingResult(s, P, cal, ahrs_h, raw_h, cal_h)
-

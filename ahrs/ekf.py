@@ -49,32 +49,70 @@ I_EPS, I_BIAS, I_ACC = slice(0, 3), slice(3, 6), slice(6, 9)
 
 @dataclasses.dataclass(frozen=True)
 class EkfSettings:
-    """What the filter assumes (not what the sensors inject).  Defaults: table 1/2 grade sensors, a fighter.
+    """What the filter assumes (not what the sensors inject).  Defaults: table 1/2 grade sensors, an F-16.
 
-    Physical grounds of the maneuver model: with the air velocity taken along body x, the air-data mean
-    acceleration ``a_bar`` misses ``omega x V`` terms of the angle of attack and sideslip (sin(12 deg) of the
-    centripetal acceleration in a 7 g pull) plus the lag of the TAS-rate tracker; that error follows the
-    maneuver with a correlation time of about a second (``maneuver_alpha_per_s``) and its size scales with the
-    centripetal acceleration (``maneuver_sigma_rel``) above a floor for gusts (``maneuver_sigma_base_mps2``).
+    Physical grounds of the noise parameters:
+
+    * ``gyro_arw_deg_rthr`` 0.02 deg/sqrt(h): a 0.5 deg/h class closed-loop FOG (table 1 implies it).
+    * ``gyro_bias_init_deg_hr`` 1.2: one-sigma of the turn-on bias over the full temperature range (table 1).
+    * ``gyro_bias_rw_deg_hr_rthr`` 0.3: the residual of the temperature compensation follows the warm-up of
+      the block (up to ~1 deg/h over the first tens of minutes) plus bias instability and rate random walk;
+      a random walk of 0.3 deg/h/sqrt(h) lets the bias move by that much in a sortie.
+    * ``gyro_scale_factor_ppm`` 400: repeatability (200 ppm) and nonlinearity (200 ppm at full scale)
+      combined with the axis misalignment (0.1 mrad): the attitude error a rotation of angle ``theta``
+      leaves behind is ``sf * theta`` per axis, accumulated coherently over a roll.
+    * ``accel_noise_mps2`` 0.03: one-sigma of an interval-mean specific force error beyond the model:
+      white noise and pulse quantization (1e-4 m/s per pulse over a 40 ms interval = 2.5e-3 m/s^2), the
+      residual of the lever-arm compensation with rates from the gyro increments, and vibration.
+    * ``accel_bias_mg`` 0.8: room bias 0.3, repeatability 0.5 and temperature residual 0.5 mg (table 2) in
+      quadrature; it is not a state (not separable from tilt without maneuvers), it bounds the tilt.
+    * ``mag_noise_nT`` 1000: not the fluxgate's noise (5 nT) but the deviation left after a ground swing:
+      the vertical soft-iron row is fitted from a few degrees of nose-up tilt only, so about 1 % of the
+      45 microtesla vertical field (450 nT) remains per axis, and it moves with the bank angle; with the
+      tail's own disturbances this is about 1 microtesla per axis in manoeuvres.
+
+    Air-data mean acceleration (eq. 3).  The air velocity in body axes is
+    ``V_b = V (cos a cos b, sin b, sin a cos b)`` with the angle of attack ``a`` and the sideslip ``b`` from
+    the lift and side-force equations of the airframe, ``a = a0 + (W/S)/CL_a * (-f_z) / q``,
+    ``b = (W/S)/CY_b * f_y / q`` (``q = rho(h) V^2 / 2`` from the ISA density at the pressure altitude,
+    ``f`` the measured specific force, low-passed with ``aero_filter_s``).  The defaults are F-16 airframe
+    data for the lift model are optional: ``wing_loading_kg_m2`` (F-16: 416 kg/m^2 at 11.7 t over 27.9 m^2,
+    lift-curve slope 4.2 /rad, side-force derivative -0.9 /rad, zero-lift angle -1.5 deg); the default 0
+    takes ``a = b = 0`` (velocity along body x): measured on JSBSim flights, the flow-angle rate that the
+    lift model needs amplifies the accelerometer pulse quantization (1e-4 m/s) into ~0.1 m/s^2 of
+    interval noise, which costs more than the better direction buys.  What the model misses (flaps,
+    Mach, pitch-rate lift, the lag of the TAS-rate tracker) is the maneuvering-acceleration error ``da``
+    of eq. 4: one-sigma ``base + rel * V |omega_nb| + vdot_rel * |Vdot| + udot_rel * V |u_dot|``
+    (``rel`` 0.035 rad = 2 deg of angle-of-attack error turned by the rotation; ``vdot_rel`` the tracker's
+    lag error; ``udot_rel`` the error of the modelled rate of change of the flow angles) with a correlation
+    time of about a second (``maneuver_alpha_per_s``, the short-period mode).
     """
 
     filter_rate_hz: float = 25.0  # covariance propagation / accelerometer update rate
-    gyro_arw_deg_rthr: float = 0.01
-    gyro_bias_init_deg_hr: float = 1.2  # one-sigma of the turn-on bias (table 1, full temperature range)
-    gyro_bias_rw_deg_hr_rthr: float = 0.05  # bias instability modelled as a random walk
-    gyro_scale_factor_ppm: float = 600.0  # 3 x the 200 ppm of table 1: coherent accumulation over a roll
+    gyro_arw_deg_rthr: float = 0.02
+    gyro_bias_init_deg_hr: float = 1.2
+    gyro_bias_rw_deg_hr_rthr: float = 0.3
+    gyro_scale_factor_ppm: float = 400.0
     gyro_range_deg_s: float = 300.0  # table 1
     gyro_saturated_rate_sigma_deg_s: float = 30.0  # assumed rate uncertainty while an axis is clipped
-    accel_noise_mps2: float = 0.03  # one-sigma of an interval-mean specific-force error (white + vibration)
-    accel_bias_mg: float = 0.5  # not a state: enters the initial tilt covariance
+    accel_noise_mps2: float = 0.03
+    accel_bias_mg: float = 0.8
     accel_range_g: float = 35.0  # table 2; beyond this |f| is a unit error, not a measurement
     maneuver_alpha_per_s: float = 1.0  # maneuver frequency alpha of eq. 4
-    maneuver_sigma_base_mps2: float = 0.05
-    maneuver_sigma_rel: float = 0.3
+    maneuver_sigma_base_mps2: float = 0.03
+    maneuver_sigma_rel: float = 0.035
+    maneuver_sigma_vdot_rel: float = 0.3
+    maneuver_sigma_udot_rel: float = 0.3
+    wing_loading_kg_m2: float = 0.0
+    lift_curve_slope_per_rad: float = 4.2
+    sideforce_slope_per_rad: float = -0.9
+    alpha_zero_lift_deg: float = -1.5
+    aero_filter_s: float = 0.05
     mag_measurement: str = "heading"  # "heading" (default) or "vector" (eq. 8)
-    mag_noise_nT: float = 150.0  # one-sigma per axis after calibration (noise + residual deviation)
+    mag_noise_nT: float = 1000.0  # one-sigma per axis after calibration (see the docstring)
     mag_heading_floor_deg: float = 0.3
     mag_norm_tolerance: float = 0.15  # relative |m| mismatch beyond which a sample is a disturbance
+    mag_latency_s: float = 0.0  # serial latency of the fluxgate (sample time = arrival - latency), s
     gate_accel_chi2: float = 16.27  # 3 dof, 99.9 %
     gate_mag_chi2: float = 10.83  # 1 dof, 99.9 % (16.27 used for the vector form)
     airdata_bandwidth_rad_s: float = 1.5
@@ -83,7 +121,8 @@ class EkfSettings:
     gyro_bias_tc_deg_hr_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)  # temperature compensation
     accel_bias_tc_mg_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
     temp_ref_c: float = 25.0
-    coning_compensation: bool = True  # False for logs whose increments are already rotation vectors ("rotvec")
+    # coning/sculling compensation: None follows the log's metadata (``increments`` "raw" -> on, "rotvec" -> off)
+    coning_compensation: bool | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,12 +149,19 @@ class Model:
     use_maneuver: bool = True
     use_airdata_mean: bool = True
     mag_vector: bool = False
+    sigma_man_vdot: float = 0.3
+    sigma_man_udot: float = 0.3
+    k_alpha: float = 0.0  # rad per (m/s^2 / Pa): (W/S) / CL_alpha
+    k_beta: float = 0.0  # (W/S) / CY_beta
+    alpha0: float = 0.0  # rad
+    tau_aero: float = 0.05  # s
 
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
                sigma_man_base_mps2: float | None = None, sigma_man_rel: float | None = None) -> Model:
     """Convert settings to SI and apply variant switches."""
     s = settings
+    ws = s.wing_loading_kg_m2
     return Model(
         q_arw=(s.gyro_arw_deg_rthr * DEG_RTHR) ** 2,
         q_bias_rw=(s.gyro_bias_rw_deg_hr_rthr * DEG_HR / 60.0) ** 2,
@@ -137,6 +183,12 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         use_maneuver=use_maneuver,
         use_airdata_mean=use_airdata_mean,
         mag_vector=s.mag_measurement == "vector",
+        sigma_man_vdot=s.maneuver_sigma_vdot_rel,
+        sigma_man_udot=s.maneuver_sigma_udot_rel,
+        k_alpha=ws / s.lift_curve_slope_per_rad if ws > 0 and s.lift_curve_slope_per_rad != 0 else 0.0,
+        k_beta=ws / s.sideforce_slope_per_rad if ws > 0 and s.sideforce_slope_per_rad != 0 else 0.0,
+        alpha0=s.alpha_zero_lift_deg * DEG if ws > 0 else 0.0,
+        tau_aero=s.aero_filter_s,
     )
 
 
@@ -316,10 +368,16 @@ def update_accel(state: EkfState, f_meas_b: np.ndarray, a_bar_b: np.ndarray, g_n
     return joseph_update(state, r, H, R, model.gate_accel)
 
 
-def update_mag(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> UpdateResult:
-    """Magnetometer vector update, eq. 8 (T): ``r = m_meas - C_bn m_n``."""
+def update_mag(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model,
+               timing_var: float = 0.0) -> UpdateResult:
+    """Magnetometer vector update, eq. 8 (T): ``r = m_meas - C_bn m_n``.
+
+    ``timing_var`` (rad^2): variance of the rotation over the uncertain sample instant (``(|omega| sigma_t)^2``),
+    added as ``|m|^2 timing_var`` per axis.
+    """
     r = m_meas_b - dcm_from_quat(state.q_nb).T @ m_n
-    return joseph_update(state, r, mag_jacobian(state.q_nb, m_n), np.eye(3) * model.r_mag, model.gate_mag)
+    R = np.eye(3) * (model.r_mag + float(m_n @ m_n) * timing_var)
+    return joseph_update(state, r, mag_jacobian(state.q_nb, m_n), R, model.gate_mag)
 
 
 def heading_residual(q_nb: np.ndarray, m_meas_b: np.ndarray, m_n: np.ndarray) -> float:
@@ -329,11 +387,13 @@ def heading_residual(q_nb: np.ndarray, m_meas_b: np.ndarray, m_n: np.ndarray) ->
     return float(np.arctan2(np.sin(d), np.cos(d)))
 
 
-def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> UpdateResult:
-    """Magnetic-heading update (scalar): variance ``r_mag / m_H^2`` floored at ``r_heading_floor``."""
+def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model,
+                       timing_var: float = 0.0) -> UpdateResult:
+    """Magnetic-heading update (scalar): variance ``r_mag / m_H^2 + r_heading_floor + timing_var``
+    (``timing_var``, rad^2: the rotation over the uncertain sample instant, see :func:`update_mag`)."""
     r = np.array([heading_residual(state.q_nb, m_meas_b, m_n)])
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
-    R = np.array([[model.r_mag / mh2 + model.r_heading_floor]])
+    R = np.array([[model.r_mag / mh2 + model.r_heading_floor + timing_var]])
     return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag)
 
 

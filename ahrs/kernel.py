@@ -12,10 +12,11 @@ import numpy as np
 
 from ahrs import earth
 from ahrs.ekf import EkfState
-from ahrs.run import FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
+from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
 
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
+_HIST = HIST
 
 
 @numba.njit(cache=True)
@@ -108,6 +109,13 @@ def _joseph(q, b, a, P, r, H, R, gate):
 
 
 @numba.njit(cache=True)
+def _density(h):
+    if h < 11000.0:
+        return 1.225 * (1.0 - 2.25577e-5 * h) ** 4.2559
+    return 0.36392 * np.exp(-(h - 11000.0) / 6341.62)
+
+
+@numba.njit(cache=True)
 def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, acc_b, P, lat, lon, aid0,
           g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm,
           o_q, o_P, o_b, o_sb, o_a, o_rf, o_rm, o_rh, o_jf, o_jm, o_sat):
@@ -119,13 +127,23 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
     use_acc, use_mag, use_man, use_air, mag_vec = prm[16] > 0.5, prm[17] > 0.5, prm[18] > 0.5, prm[19] > 0.5, \
         prm[20] > 0.5
     bw = prm[21]
-    r_arm = prm[22:25].copy()
-    con = prm[25]
+    con, rot, scul = prm[22], prm[23], prm[24]
+    a0, k_a, k_b, tau_f, s_vdot, s_udot = prm[25], prm[26], prm[27], prm[28], prm[29], prm[30]
+    mag_lag = int(prm[31])
+    mag_ts = prm[32]
     V, Vdot, h, hdot = aid0[0], aid0[1], aid0[2], aid0[3]
     t_tas = 0.0
     t_alt = 0.0
     prev_dth = np.zeros(3)
+    prev_dv = np.zeros(3)
     prev_w = np.zeros(3)
+    k1 = min(1, n - 1)
+    f_lp = dvs[k1] / dts[k1]
+    u_prev = np.zeros(3)
+    have_u = False
+    hist = np.empty((_HIST, 4))
+    for i in range(_HIST):
+        hist[i] = q
     C = _dcm(q)
     hx, hy = 1.0, 0.0
     nh = np.hypot(C[0, 0], C[1, 0])
@@ -134,7 +152,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
     dv_n = np.zeros(3)
     da_n = np.zeros(3)
     C_int = np.zeros((3, 3))
-    rot = np.zeros(3)
+    rot_abs = np.zeros(3)
     T = 0.0
     sig_max = 0.0
     sat_s = 0.0
@@ -142,6 +160,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
     cnt = 0
     have_mag = False
     pend = np.zeros(3)
+    pend_w = 0.0
     o_q[0] = q
     o_P[0] = P[0:3, 0:3]
     o_b[0] = bias
@@ -182,25 +201,41 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
         w = dth / dt
         if k == 1:
             prev_w = w
-        dv = dvs[k] - _cross(w - prev_w, r_arm) - _cross(w, _cross(w, r_arm)) * dt
+        dv = dvs[k].copy()
         if use_air:
-            vb = np.array([V, 0.0, 0.0])
-            a_bar = np.array([Vdot, 0.0, 0.0]) + _cross(w, vb) + C0.T @ _cross(w_ie, v_n)
+            f_lp = f_lp + (dv / dt - f_lp) * (1.0 - np.exp(-dt / tau_f))
+            al = 0.0
+            be = 0.0
+            if V >= 40.0 and (k_a != 0.0 or k_b != 0.0):
+                qb = 0.5 * _density(h) * V * V
+                al = min(max(a0 + k_a * (-f_lp[2]) / qb, -0.35), 0.35)
+                be = min(max(k_b * f_lp[1] / qb, -0.175), 0.175)
+            u = np.array([np.cos(al) * np.cos(be), np.sin(be), np.sin(al) * np.cos(be)])
+            if have_u:
+                u_dot = (u - u_prev) / dt
+            else:
+                u_dot = np.zeros(3)
+            u_prev = u
+            have_u = True
+            a_bar = Vdot * u + V * u_dot + _cross(w, V * u) + C0.T @ _cross(w_ie, v_n)
             w_nb = w - C0.T @ w_in
-            sig = s_base + s_rel * (V * np.hypot(w_nb[1], w_nb[2]) + abs(Vdot))
+            sig = s_base + s_rel * V * np.sqrt(w_nb[0] ** 2 + w_nb[1] ** 2 + w_nb[2] ** 2) + s_vdot * abs(Vdot) \
+                + s_udot * V * np.sqrt(u_dot[0] ** 2 + u_dot[1] ** 2 + u_dot[2] ** 2)
         else:
             a_bar = np.zeros(3)
             sig = s_base + s_rel * abs(np.sqrt(dv[0] ** 2 + dv[1] ** 2 + dv[2] ** 2) / dt - _gravity(lat, h))
-        dv_n += C0 @ (dv + 0.5 * _cross(phi, dv))
+        dv_c = dv + rot * _cross(dth, dv) + scul * (_cross(prev_dth, dv) + _cross(prev_dv, dth))
+        dv_n += C0 @ dv_c
         da_n += C0 @ (a_bar + 0.5 * _cross(phi, a_bar)) * dt
         C_int += C0 * dt
-        rot += np.abs(phi)
+        rot_abs += np.abs(phi)
         T += dt
         sig_max = max(sig_max, sig)
         if sat:
             sat_s += dt
         bad_f = bad_f or bad_accel[k]
         C1 = _dcm(q)
+        hist[k % _HIST] = q
         nh = np.hypot(C1[0, 0], C1[1, 0])
         if nh > 1e-3:
             hx, hy = C1[0, 0] / nh, C1[1, 0] / nh
@@ -208,9 +243,11 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
         lon += v_n[1] / ((r_e + h) * np.cos(lat)) * dt
         prev_dth = dth
         prev_w = w
+        prev_dv = dv
         m = mags[k]
         if np.isfinite(m[0]) and np.isfinite(m[1]) and np.isfinite(m[2]):
-            pend = C1 @ m
+            pend = _dcm(hist[(k - mag_lag) % _HIST]) @ m
+            pend_w = np.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
             have_mag = True
         cnt += 1
         rej_f = False
@@ -227,7 +264,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
             for i in range(3):
                 Phi[6 + i, 6 + i] = ea if use_man else 0.0
             Q = np.zeros((9, 9))
-            sfd = np.diag((sf * rot) ** 2)
+            sfd = np.diag((sf * rot_abs) ** 2)
             Q[0:3, 0:3] = np.eye(3) * (q_arw * T + (sat_sig * sat_s) ** 2) + Cq @ sfd @ Cq.T
             for i in range(3):
                 Q[3 + i, 3 + i] = q_brw * T
@@ -263,13 +300,15 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
                 m_b = C_bn @ pend
                 nm = np.sqrt(m_b[0] ** 2 + m_b[1] ** 2 + m_b[2] ** 2)
                 nn = np.sqrt(m_n[0] ** 2 + m_n[1] ** 2 + m_n[2] ** 2)
+                tv = (pend_w * mag_ts) ** 2
                 if np.isfinite(nm) and abs(nm - nn) <= mtol * nn:
                     rm = m_b - C_bn @ m_n
                     o_rm[k] = rm
                     if mag_vec:
                         H = np.zeros((3, 9))
                         H[:, 0:3] = -C_bn @ _skew(m_n)
-                        q, bias, acc_b, P, _nis, rej_m = _joseph(q, bias, acc_b, P, rm, H, np.eye(3) * r_mag, gate_m)
+                        R = np.eye(3) * (r_mag + nn * nn * tv)
+                        q, bias, acc_b, P, _nis, rej_m = _joseph(q, bias, acc_b, P, rm, H, R, gate_m)
                     else:
                         mm = C_bn.T @ m_b
                         dpsi = np.arctan2(mm[1], mm[0]) - np.arctan2(m_n[1], m_n[0])
@@ -279,7 +318,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
                         H[0, 0] = -m_n[2] * m_n[0] / mh2
                         H[0, 1] = -m_n[2] * m_n[1] / mh2
                         H[0, 2] = 1.0
-                        R = np.array([[r_mag / mh2 + r_hfl]])
+                        R = np.array([[r_mag / mh2 + r_hfl + tv]])
                         o_rh[k] = rh[0]
                         q, bias, acc_b, P, _nis, rej_m = _joseph(q, bias, acc_b, P, rh, H, R, gate_m)
                 else:
@@ -288,7 +327,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
             dv_n = np.zeros(3)
             da_n = np.zeros(3)
             C_int = np.zeros((3, 3))
-            rot = np.zeros(3)
+            rot_abs = np.zeros(3)
             T = 0.0
             sig_max = 0.0
             sat_s = 0.0

@@ -4,17 +4,22 @@ Per IMU sample ``k`` (increments over ``(t[k-1], t[k]]``):
 
 1. air data: TAS and pressure altitude, sample-and-hold, each tracked with its rate by a second-order
    tracker (:func:`ahrs.strapdown.track_second_order`);
-2. gyro: bias and temperature compensated increment, saturation check, two-sample coning;
-3. accelerometers: lever-arm compensation to the CG; rotation to the sample-mid body frame;
-4. the air-data mean acceleration ``a_bar_b`` (eq. 3) and the maneuver one-sigma
-   ``sigma_man = base + rel * |omega_nb x V_b|`` (plus ``|Vdot|``);
+2. gyro: bias and temperature compensated increment, saturation check, two-sample coning (``raw``
+   increments only: the metadata's ``increments`` decides, :func:`increments_raw`);
+3. accelerometers: lever-arm compensation to the CG (vectorized, in :func:`prepare_inputs`); rotation and
+   sculling compensation (``raw`` only, :mod:`ahrs.strapdown`);
+4. the air-data mean acceleration ``a_bar_b`` (eq. 3) with the flow angles of the airframe's lift and
+   side-force equations, and the maneuver one-sigma
+   ``sigma_man = base + rel V |omega_nb| + vdot_rel |Vdot| + udot_rel V |u_dot|`` (:class:`ahrs.ekf.EkfSettings`);
 5. accumulate ``Dv_n = sum C_nb dv``, ``Da_n = sum C_nb a_bar dt``, ``int C_nb dt``, ``sum |phi|``;
 6. attitude update with Earth and transport rate; dead-reckoned latitude/longitude from the air data.
 
 Every ``imu_rate / filter_rate`` samples (one filter interval): covariance prediction (eq. 6), the
 accelerometer update (eq. 7) with ``f = C_bn Dv_n / T`` against ``a_bar = C_bn Da_n / T``, and the
-magnetometer update (eq. 8 or the heading form) with the last sample of the interval rotated by the gyros
-to the interval's end.  The WMM field comes from a grid around the start point, interpolated along the
+magnetometer update (eq. 8 or the heading form) with the last sample of the interval, rotated to n with
+the attitude of its measurement instant (arrival minus ``mag_latency_s``, from a ring buffer of attitudes);
+the residual timing uncertainty (half an IMU period) enters its variance as ``(|omega| T_imu / 2)^2``.
+The WMM field comes from a grid around the start point, interpolated along the
 dead-reckoned track, so that both loops need no callbacks.
 
 Bad rows (documented handling, never NaN output): a row whose increments are not finite keeps the
@@ -38,7 +43,14 @@ from ahrs.ekf import EkfSettings, EkfState, Interval, Model
 from ahrs.estimate import Estimate
 from ahrs.rotations import dcm_from_quat
 from ahrs.sensor_log import SensorLog, SensorMeta
-from ahrs.strapdown import body_x_heading_dir, mean_accel_b, track_second_order
+from ahrs.strapdown import (
+    body_x_heading_dir,
+    flow_angles,
+    flow_direction,
+    lever_arm_dv_series,
+    mean_accel_b,
+    track_second_order,
+)
 from ahrs.variants import model_for
 
 
@@ -117,15 +129,33 @@ class LoopOutputs(NamedTuple):
     saturated: np.ndarray
 
 
-def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float) -> np.ndarray:
-    """The flat float64 parameter vector shared by the numpy loop and the numba kernel."""
+def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
+    """True when the strapdown must compensate coning and sculling: the settings' explicit choice, else the
+    log's metadata (``increments: raw``)."""
+    if settings.coning_compensation is not None:
+        return bool(settings.coning_compensation)
+    return getattr(meta, "increments", "raw") == "raw"
+
+
+# index of each entry of the flat parameter vector (shared by the numpy loop and the numba kernel)
+P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P_GATEA, P_GATEM, P_MTOL, \
+    P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
+    P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS = range(33)
+HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
+
+
+def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bool = True) -> np.ndarray:
+    """The flat float64 parameter vector shared by the numpy loop and the numba kernel (indices ``P_*``)."""
     dec = max(int(round(imu_rate_hz / settings.filter_rate_hz)), 1)
+    lag = min(max(settings.mag_latency_s * imu_rate_hz + 0.5, 0.0), HIST - 1.0)
     return np.array([
         dec, model.q_arw, model.q_bias_rw, model.sf, model.alpha, model.sigma_man_base, model.sigma_man_rel,
         model.r_accel, model.r_mag, model.r_heading_floor, model.gate_accel, model.gate_mag, model.mag_norm_tol,
         model.sat_rate, model.sat_sigma, model.f_max, float(model.use_accel), float(model.use_mag),
         float(model.use_maneuver), float(model.use_airdata_mean), float(model.mag_vector),
-        settings.airdata_bandwidth_rad_s, *settings.lever_arm_m, 1.0 / 12.0 if settings.coning_compensation else 0.0,
+        settings.airdata_bandwidth_rad_s, 1.0 / 12.0 if raw else 0.0, 0.5 if raw else 0.0,
+        1.0 / 12.0 if raw else 0.0, model.alpha0, model.k_alpha, model.k_beta, model.tau_aero,
+        model.sigma_man_vdot, model.sigma_man_udot, float(round(lag)), 0.5 / imu_rate_hz,
     ])
 
 
@@ -136,19 +166,25 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
     ``aid0 = (V, Vdot, h, hdot)`` initial air-data tracker state.
     """
     n = inp.dt.shape[0]
-    dec = int(params[0])
-    bw = params[21]
-    r_arm = params[22:25]
+    dec = int(params[P_DEC])
+    bw = params[P_BW]
+    con, rot, scul = params[P_CON], params[P_ROT], params[P_SCUL]
+    mag_lag = int(params[P_MAGLAG])
     out = _alloc_outputs(n)
     st = st0
     lat, lon = lat0, lon0
     V, Vdot, h, hdot = aid0
     t_tas = t_alt = 0.0
     prev_dth = np.zeros(3)
+    prev_dv = np.zeros(3)
     prev_w = np.zeros(3)
+    f_lp = inp.dv[min(1, n - 1)] / inp.dt[min(1, n - 1)]
+    u_prev = None
+    hist = np.tile(st.q_nb, (HIST, 1))
     hdir = body_x_heading_dir(dcm_from_quat(st.q_nb), np.array([1.0, 0.0]))
     acc = _new_acc()
     pend_mag = None
+    pend_w = 0.0
     _store(out, 0, st, None, None, None, False, False, False)
     t_now = 0.0
     for k in range(1, n):
@@ -172,22 +208,29 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
         w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
         w_en = np.array([v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * np.tan(lat) / (r_e + h)])
         w_in = w_ie + w_en
-        st, phi = ekf.propagate_attitude(st, raw, prev_dth, w_in, dt, params[25])
+        st, phi = ekf.propagate_attitude(st, raw, prev_dth, w_in, dt, con)
         dth = raw - st.bias_b * dt
         w = dth / dt
         if k == 1:
             prev_w = w
-        # 3. accelerometers at the CG, rotated to the sample-mid frame
-        dv = inp.dv[k] - np.cross(w - prev_w, r_arm) - np.cross(w, np.cross(w, r_arm)) * dt
+        # 3. accelerometers (at the CG: lever arm removed in prepare_inputs)
+        dv = inp.dv[k]
         # 4. mean acceleration and maneuver sigma
         if model.use_airdata_mean:
-            a_bar = mean_accel_b(C0, w, w_in, w_ie, V, Vdot, v_n)
+            f_lp = f_lp + (dv / dt - f_lp) * (1.0 - np.exp(-dt / model.tau_aero))
+            al, be = flow_angles(f_lp, V, h, model.k_alpha, model.k_beta, model.alpha0)
+            u = flow_direction(al, be)
+            u_dot = np.zeros(3) if u_prev is None else (u - u_prev) / dt
+            u_prev = u
+            a_bar = mean_accel_b(C0, w, w_ie, V, Vdot, u, u_dot, v_n)
             w_nb = w - C0.T @ w_in
-            sig = model.sigma_man_base + model.sigma_man_rel * (V * np.hypot(w_nb[1], w_nb[2]) + abs(Vdot))
+            sig = model.sigma_man_base + model.sigma_man_rel * V * np.linalg.norm(w_nb) \
+                + model.sigma_man_vdot * abs(Vdot) + model.sigma_man_udot * V * np.linalg.norm(u_dot)
         else:
             a_bar = np.zeros(3)
             sig = model.sigma_man_base + model.sigma_man_rel * abs(np.linalg.norm(dv) / dt - gravity(lat, h))
-        acc["dv_n"] += C0 @ (dv + 0.5 * np.cross(phi, dv))
+        dv_c = dv + rot * np.cross(dth, dv) + scul * (np.cross(prev_dth, dv) + np.cross(prev_dv, dth))
+        acc["dv_n"] += C0 @ dv_c
         acc["da_n"] += C0 @ (a_bar + 0.5 * np.cross(phi, a_bar)) * dt
         acc["C_int"] += C0 * dt
         acc["rot"] += np.abs(phi)
@@ -196,12 +239,15 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
         acc["sat"] += dt if sat else 0.0
         acc["bad_f"] = acc["bad_f"] or bool(inp.bad_accel[k])
         C1 = dcm_from_quat(st.q_nb)
+        hist[k % HIST] = st.q_nb
         hdir = body_x_heading_dir(C1, hdir)
         lat += v_n[0] / (r_n + h) * dt
         lon += v_n[1] / ((r_e + h) * np.cos(lat)) * dt
-        prev_dth, prev_w = dth, w
+        prev_dth, prev_w, prev_dv = dth, w, dv
         if np.all(np.isfinite(inp.mag[k])):
-            pend_mag = C1 @ inp.mag[k]
+            # the sample was measured mag_latency earlier: rotate it with the attitude of that time
+            pend_mag = dcm_from_quat(hist[(k - mag_lag) % HIST]) @ inp.mag[k]
+            pend_w = float(np.linalg.norm(w))
         acc["n"] += 1
         r_f = r_m = r_h = None
         rej_f = rej_m = False
@@ -219,10 +265,11 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
                 m_b = dcm_from_quat(st.q_nb).T @ pend_mag
                 if ekf.mag_plausible(m_b, m_n, model):
                     r_m = m_b - dcm_from_quat(st.q_nb).T @ m_n
+                    timing = (pend_w * params[P_MAGTS]) ** 2
                     if model.mag_vector:
-                        res = ekf.update_mag(st, m_b, m_n, model)
+                        res = ekf.update_mag(st, m_b, m_n, model, timing)
                     else:
-                        res = ekf.update_mag_heading(st, m_b, m_n, model)
+                        res = ekf.update_mag_heading(st, m_b, m_n, model, timing)
                         r_h = float(res.innovation[0])
                     st, rej_m = res.state, res.rejected
                 else:
@@ -298,6 +345,8 @@ def prepare_inputs(log: SensorLog, meta: SensorMeta, settings: EkfSettings, mode
     bad_accel = ~np.all(np.isfinite(dv), axis=1) | ~(fmag <= model.f_max)
     dth[bad_gyro] = 0.0
     dv[bad_accel] = 0.0
+    dv = lever_arm_dv_series(dth, dv, dt, np.asarray(settings.lever_arm_m, float), bad_gyro)
+    dv[bad_accel] = 0.0
     mag = np.asarray(log.mag_b, float)
     mag = mag_cal.apply(mag) if mag_cal is not None else mag.copy()
     return LoopInputs(dt, dth, dv, bad_gyro, bad_accel, mag, np.asarray(log.tas, float), np.asarray(log.alt, float))
@@ -328,9 +377,14 @@ def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, 
     else:
         h0, hdot = (float(alt[oka][0]) if oka.any() else meta.alt_m), 0.0
     w = inp.dtheta[:n_al] / inp.dt[:n_al, None]
-    a_bar = np.stack([np.full(n_al, Vdot), w[:, 2] * V, -w[:, 1] * V], axis=-1) if model.use_airdata_mean \
-        else np.zeros((n_al, 3))
-    cent = np.mean(np.hypot(w[:, 1], w[:, 2]) * V)
+    if model.use_airdata_mean:
+        f_mean = np.sum(inp.dv[1:n_al], axis=0) / max(float(np.sum(inp.dt[1:n_al])), 1e-9)
+        al_, be_ = flow_angles(f_mean, float(V0), float(h0), model.k_alpha, model.k_beta, model.alpha0)
+        u = flow_direction(al_, be_)
+        a_bar = Vdot * u[None, :] + np.cross(w, V[:, None] * u[None, :])
+    else:
+        a_bar = np.zeros((n_al, 3))
+    cent = np.mean(np.linalg.norm(w, axis=1) * V)
     sigma_abar = float(np.hypot(model.sigma_man_base + model.sigma_man_rel * cent, se_vdot))
     lat = np.radians(meta.lat_deg)
     w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
@@ -339,7 +393,7 @@ def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, 
         cor = np.zeros(3)
         if al is not None and model.use_airdata_mean:
             C = dcm_from_quat(al.q_nb)
-            v_n = C[:, 0] * V0
+            v_n = C @ (u * V0)
             cor = C.T @ np.cross(w_ie, v_n)
         al = align(inp.dtheta[:n_al], inp.dv[:n_al], inp.dt[:n_al], inp.mag[:n_al], a_bar + cor, m_n, g,
                    settings, sigma_abar, meta.start_heading_deg)
@@ -374,8 +428,8 @@ def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = Non
     m_n = field_at(grid, lat0, lon0, alt0)
     al, aid0 = initial_alignment(inp, meta, settings, model, m_n, gravity(lat0, alt0))
     st0 = ekf.initial_state(al.q_nb, al.P_att_n, settings, model)
-    return RunContext(inp, st0, al, float(lat0), float(lon0), aid0, grid, model, loop_params(settings, model,
-                                                                                               meta.imu_rate_hz))
+    params = loop_params(settings, model, meta.imu_rate_hz, increments_raw(settings, meta))
+    return RunContext(inp, st0, al, float(lat0), float(lon0), aid0, grid, model, params)
 
 
 def run_ahrs(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = "paper9",

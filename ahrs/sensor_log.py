@@ -24,6 +24,7 @@ class SensorMeta:
     imu_rate_hz: float
     start_heading_deg: float | None = None  # for a compass swing: the heading it started at
     alt_m: float = 0.0
+    increments: str = "raw"  # "raw" pulse sums (the strapdown compensates coning/sculling) or "rotvec"
 
 
 @dataclasses.dataclass

@@ -14,13 +14,24 @@ The paper (section 4.2) neglects ``omega_in``; at 0.5 deg/h gyro bias the Earth'
 velocity ``v_n`` is not measured: it is formed from the air data, ``v_n = (V_h cos psi, V_h sin psi, -hdot)``
 with ``V_h = sqrt(TAS^2 - hdot^2)`` and ``psi`` the heading of the body x axis (wind is neglected).
 
-Lever arm: the accelerometers sit at ``r_b`` (m, body FRD) from the CG, so
-``f_imu = f_cg + omega_dot x r + omega x (omega x r)``; over one sample
-``dv_cg = dv_imu - (omega_k - omega_{k-1}) x r - omega_k x (omega_k x r) dt``.
+Increments.  With ``raw`` increments (plain pulse sums, the default of the paper's FPGA counters) the
+strapdown compensates coning (above) and rotation plus sculling of the velocity increment, resolved in the
+body frame at the start of the sample (two-sample algorithm)::
 
-Mean (air-data) acceleration of the CG in body axes, the ``a_bar`` of eq. 3: with the air velocity taken
-along body x, ``V_b = (V, 0, 0)`` (angle of attack and sideslip unknown),
-``a_bar_b = (Vdot, 0, 0) + omega_ib_b x V_b + C_bn (omega_ie_n x v_n)``
+    dv'_k = dv_k + 1/2 dtheta_k x dv_k + 1/12 (dtheta_{k-1} x dv_k + dv_{k-1} x dtheta_k)
+
+With ``rotvec`` increments (an IMU with its own coning/sculling processor) both corrections are off, so
+nothing is corrected twice.
+
+Lever arm: the accelerometers sit at ``r_b`` (m, body FRD) from the CG, so
+``f_imu = f_cg + omega_dot x r + omega x (omega x r)``; over sample ``k`` (rates ``w_k = dtheta_k / dt``)
+``dv_cg = dv_imu - (w_{k+1} - w_{k-1}) / 2 x r - w_k x (w_k x r) dt`` (the central difference is the change of
+the instantaneous rate over the sample; :func:`lever_arm_dv_series`).
+
+Mean (air-data) acceleration of the CG in body axes, the ``a_bar`` of eq. 3: the air velocity is
+``V_b = V u_b``, ``u_b = (cos a cos b, sin b, sin a cos b)`` with the flow angles from the airframe's lift and
+side-force equations (:func:`flow_angles`; ``a = b = 0`` without airframe data), and
+``a_bar_b = Vdot u_b + V u_b' + omega_ib_b x V_b + C_bn (omega_ie_n x v_n)``
 (``= Vdot_b + omega_nb x V_b + C_bn ((2 omega_ie + omega_en) x v_n)``, the Coriolis term included) so that
 ``f_b = a_bar_b + delta_a_b - C_bn g_n`` (eq. 7; ``g_n`` is normal gravity, centrifugal included;
 the inertial rate ``omega_ib`` already carries ``omega_in x v``).
@@ -52,6 +63,60 @@ def lever_arm_dv(dv_imu_b: np.ndarray, omega_b: np.ndarray, omega_prev_b: np.nda
     return dv_imu_b - np.cross(omega_b - omega_prev_b, r_b) - np.cross(omega_b, np.cross(omega_b, r_b)) * dt
 
 
+def lever_arm_dv_series(dtheta_b: np.ndarray, dv_b: np.ndarray, dt: np.ndarray, r_b: np.ndarray,
+                        bad: np.ndarray | None = None) -> np.ndarray:
+    """Velocity increments (m/s, (N, 3)) at the CG from those at the IMU at ``r_b`` (m), vectorized.
+
+    Rates ``w_k = dtheta_k / dt_k`` (rad/s); ``omega_dot x r`` integrated over a sample is the change of the
+    instantaneous rate, ``(w_{k+1} - w_{k-1}) / 2`` (one-sided at the ends and next to ``bad`` rows).
+    """
+    r = np.asarray(r_b, float)
+    if not np.any(r):
+        return np.array(dv_b, float, copy=True)
+    w = dtheta_b / dt[:, None]
+    n = w.shape[0]
+    dw = np.zeros_like(w)
+    if n >= 3:
+        dw[1:-1] = 0.5 * (w[2:] - w[:-2])
+    if n >= 2:
+        dw[0] = w[1] - w[0]
+        dw[-1] = w[-1] - w[-2]
+    if bad is not None and np.any(bad):
+        near = bad.copy()
+        near[1:] |= bad[:-1]
+        near[:-1] |= bad[1:]
+        dw[near] = 0.0
+    return dv_b - np.cross(dw, r) - np.cross(w, np.cross(w, r)) * dt[:, None]
+
+
+def isa_density(h: float) -> float:
+    """ISA air density (kg/m^3) at pressure altitude ``h`` (m): troposphere and the lower stratosphere."""
+    if h < 11000.0:
+        return 1.225 * (1.0 - 2.25577e-5 * h) ** 4.2559
+    return 0.36392 * np.exp(-(h - 11000.0) / 6341.62)
+
+
+def flow_angles(f_b: np.ndarray, tas: float, h: float, k_alpha: float, k_beta: float,
+                alpha0: float) -> tuple[float, float]:
+    """Angle of attack and sideslip (rad) from the lift and side-force equations of the airframe.
+
+    ``a = alpha0 + k_alpha (-f_z) / q``, ``b = k_beta f_y / q`` with ``q = rho(h) V^2 / 2`` (Pa), ``f_b`` the
+    specific force (m/s^2) and ``k = (W/S) / C_L_alpha`` (kg/m^2 per rad) (:class:`ahrs.ekf.EkfSettings`).
+    Clipped to +-20 deg / +-10 deg; zero below 40 m/s (on the ground no lift model applies).
+    """
+    if tas < 40.0 or (k_alpha == 0.0 and k_beta == 0.0):
+        return 0.0, 0.0
+    q = 0.5 * isa_density(h) * tas * tas
+    a = min(max(alpha0 + k_alpha * (-f_b[2]) / q, -0.35), 0.35)
+    b = min(max(k_beta * f_b[1] / q, -0.175), 0.175)
+    return float(a), float(b)
+
+
+def flow_direction(alpha: float, beta: float) -> np.ndarray:
+    """Unit air-velocity direction in body axes ``u_b = (cos a cos b, sin b, sin a cos b)``."""
+    return np.array([np.cos(alpha) * np.cos(beta), np.sin(beta), np.sin(alpha) * np.cos(beta)])
+
+
 def body_x_heading_dir(C_nb: np.ndarray, prev: np.ndarray) -> np.ndarray:
     """Unit horizontal direction (N, E) of the body x axis; ``prev`` when the nose points vertically."""
     u = np.array([C_nb[0, 0], C_nb[1, 0]])
@@ -72,11 +137,15 @@ def nav_rate_n(lat: float, alt: float, v_n: np.ndarray) -> tuple[np.ndarray, np.
     return w_ie, w_ie + w_en
 
 
-def mean_accel_b(C_nb: np.ndarray, omega_ib_b: np.ndarray, omega_in_n: np.ndarray, omega_ie_n: np.ndarray,
-                 tas: float, tas_rate: float, v_n: np.ndarray) -> np.ndarray:
-    """Air-data mean acceleration ``a_bar_b`` (m/s^2) of eq. 3 with ``V_b = (TAS, 0, 0)`` (module docstring)."""
-    v_b = np.array([tas, 0.0, 0.0])
-    return np.array([tas_rate, 0.0, 0.0]) + np.cross(omega_ib_b, v_b) + C_nb.T @ np.cross(omega_ie_n, v_n)
+def mean_accel_b(C_nb: np.ndarray, omega_ib_b: np.ndarray, omega_ie_n: np.ndarray, tas: float, tas_rate: float,
+                 u_b: np.ndarray, u_b_rate: np.ndarray, v_n: np.ndarray) -> np.ndarray:
+    """Air-data mean acceleration ``a_bar_b`` (m/s^2) of eq. 3 with ``V_b = TAS u_b`` (module docstring).
+
+    ``u_b`` the flow direction (:func:`flow_direction`), ``u_b_rate`` its rate (1/s), ``v_n`` (m/s) for the
+    Coriolis term.
+    """
+    v_b = tas * u_b
+    return tas_rate * u_b + tas * u_b_rate + np.cross(omega_ib_b, v_b) + C_nb.T @ np.cross(omega_ie_n, v_n)
 
 
 def dead_reckon(lat: float, lon: float, alt: float, v_n: np.ndarray, dt: float) -> tuple[float, float]:
@@ -123,7 +192,11 @@ __all__ = [
     "dcm_from_quat",
     "dead_reckon",
     "gyro_only",
+    "flow_angles",
+    "flow_direction",
+    "isa_density",
     "lever_arm_dv",
+    "lever_arm_dv_series",
     "mean_accel_b",
     "nav_rate_n",
     "track_second_order",

@@ -1,8 +1,10 @@
 """``ahrs-testbed calibrate SWING_LOG --meta META.yaml --out CAL.yaml``: compass swing (paper section 3).
 
-The swing starts level at the known true heading ``start_heading_deg`` of the metadata; the gyros carry the
-attitude round the swing (Earth rate compensated) and the 6-state Kalman filter of
-:func:`ahrs.compass_cal.calibrate_swing` estimates the eq. 2 coefficients.  Writes the deviation card (YAML,
+The swing starts at the known true heading ``start_heading_deg`` of the metadata; the accelerometers give
+the tilt and the gyros carry the heading round the swing (Earth rate compensated); the 6-state Kalman
+filter of :func:`ahrs.compass_cal.calibrate_swing` estimates the eq. 2 coefficients from the first (level)
+swing, and a second (nose-up) swing in the same log adds the vertical terms
+(:func:`ahrs.compass_cal.run_swing`).  Writes the deviation card (YAML,
 never overwriting) and prints a table like the paper's table 3.
 """
 
@@ -36,13 +38,13 @@ def main(args) -> int:
         raise ReplayError(f"{out}: exists; not overwritten (choose another --out)")
     try:
         log = read_sensor_log(args.log)
-        meta, increments = read_meta_full(args.meta)
+        meta, _increments = read_meta_full(args.meta)
     except SensorLogError as exc:
         raise ReplayError(str(exc)) from None
     if meta.start_heading_deg is None:
         raise ReplayError(f"{args.meta}: key 'start_heading_deg' is missing; a swing needs its start heading (deg)")
     try:
-        res = run_swing(log, meta, coning=(increments == "raw"), n_table=max(args.headings, 6))
+        res = run_swing(log, meta, n_table=max(args.headings, 6))
     except ValueError as exc:
         raise ReplayError(f"{args.log}: {exc}") from None
     card = {"A": res.cal.A.tolist(), "c_nT": (res.cal.c * 1e9).tolist(),

@@ -130,8 +130,9 @@ def main(args) -> int:
         raise ReplayError(str(exc)) from None
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
-    settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm),
-                                   coning_compensation=(increments == "raw"))
+    # the metadata's increments convention decides coning/sculling (ahrs.run.increments_raw)
+    meta = dataclasses.replace(meta, increments=increments)
+    settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm))
     dt_rows = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
     fmed = float(np.nanmedian(np.linalg.norm(log.dv_b, axis=1) / dt_rows))
     if not 2.0 < fmed < 100.0:

@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from ahrs.compass_cal import MagCal, SwingResult, run_swing
+from ahrs.ekf import EkfSettings
 from ahrs.estimate import Estimate
 from ahrs.run import run_ahrs
 from ahrs.sensor_log import SensorLog, SensorMeta
@@ -90,13 +91,27 @@ def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tupl
     log, realized = synthesize(truth, spec, swing.scenario.start.date, np.random.default_rng(seed))
     first = swing.scenario.segments[0]
     meta = sensor_meta(truth, spec, swing.scenario.start.date, start_heading_deg=first.start_heading_deg)
-    incr = getattr(spec, "increments", "raw")
-    return run_swing(log, meta, coning=(incr == "raw")), realized
+    return run_swing(log, meta), realized
+
+
+def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:
+    """The AHRS's settings for an installation: the IMU lever arm of the aircraft (what the installer
+    measured on the drawings) and the fluxgate's serial latency (its interface document) over the given or
+    default settings.  Sensor errors are not passed: the filter knows only its datasheet figures
+    (:class:`ahrs.ekf.EkfSettings`)."""
+    base = settings or EkfSettings()
+    return dataclasses.replace(base, lever_arm_m=tuple(float(x) for x in spec.installation.imu_lever_arm_m),
+                               mag_latency_s=float(spec.mag.latency_s))
 
 
 def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = "paper9",
-             score_config: ScoreConfig | None = None, spec: SensorSpec | None = None) -> SeedResult:
-    """Sense, calibrate (when a swing is given), estimate and score one seed of a flight."""
+             score_config: ScoreConfig | None = None, spec: SensorSpec | None = None,
+             settings: EkfSettings | None = None, grid=None) -> SeedResult:
+    """Sense, calibrate (when a swing is given), estimate and score one seed of a flight.
+
+    ``settings`` overrides the AHRS's assumptions (the lever arm always comes from the installation);
+    ``grid`` reuses a WMM grid (:func:`ahrs.run.field_grid`) across seeds of one site.
+    """
     spec = spec or sensor_spec(flight.scenario, flight.aircraft)
     swing_result, mag_cal = None, None
     if swing is not None:
@@ -106,6 +121,6 @@ def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None,
     if swing is not None:
         assert np.array_equal(realized.mag.hard_iron_b, realized_swing.mag.hard_iron_b), "iron must match"
     meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
-    estimate = run_ahrs(log, meta, variant=variant, mag_cal=mag_cal)
+    estimate = run_ahrs(log, meta, ahrs_settings(spec, settings), variant=variant, mag_cal=mag_cal, grid=grid)
     score, errors = score_run(flight.truth, estimate, score_config)
     return SeedResult(seed, log, meta, realized, swing_result, mag_cal, estimate, score, errors)

@@ -232,16 +232,17 @@ class SensorSpec(_Spec):
 
     ``increments`` selects what an IMU row's increments mean (see docs/sensor-log.md):
 
-    * ``"rotvec"`` (default): ``dtheta`` is the exact rotation vector of the body rotation over the
+    * ``"raw"`` (default): the FPGA pulse counters' plain integrals ``sum(omega dt)`` and ``sum(f dt)`` in the
+      instantaneous sensor axes, which is what the paper's FPGA counters deliver (section 2.1); the strapdown
+      must do its own coning and sculling compensation.
+    * ``"rotvec"``: ``dtheta`` is the exact rotation vector of the body rotation over the
       interval and ``dv`` the specific force integrated in the body frame at the *start* of the interval
       (rotation and sculling included), as an IMU with an internal high-rate coning/sculling processor
       delivers them.  A strapdown applies them with no further coning or sculling correction.
-    * ``"raw"``: the FPGA pulse counters' plain integrals ``sum(omega dt)`` and ``sum(f dt)`` in the
-      instantaneous sensor axes; the strapdown must do its own coning and sculling compensation.
     """
 
     imu_rate_hz: float = Field(200.0, gt=0, le=4000)
-    increments: Literal["rotvec", "raw"] = "rotvec"
+    increments: Literal["rotvec", "raw"] = "raw"
     jitter_s: float = Field(1e-6, ge=0, le=1e-3, description="one-sigma sample-time jitter")
     gyro: GyroSpec = GyroSpec()
     accel: AccelSpec = AccelSpec()
@@ -252,7 +253,7 @@ class SensorSpec(_Spec):
     faults: tuple[FaultSpec, ...] = ()
 
 
-def ideal_spec(imu_rate_hz: float = 200.0, increments: Literal["rotvec", "raw"] = "rotvec",
+def ideal_spec(imu_rate_hz: float = 200.0, increments: Literal["rotvec", "raw"] = "raw",
                installation: InstallationSpec | None = None) -> SensorSpec:
     """Error-free sensors: no bias, noise, scale factor, misalignment, lag, quantization, jitter or iron.
 

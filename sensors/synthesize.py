@@ -137,7 +137,7 @@ def sensor_meta(truth: Truth, spec: SensorSpec, date: _dt.date, start_heading_de
     """The metadata that travels beside the log: start position, date and IMU rate."""
     return SensorMeta(lat_deg=float(np.degrees(truth.lat[0])), lon_deg=float(np.degrees(truth.lon[0])), date=date,
                       imu_rate_hz=float(spec.imu_rate_hz), start_heading_deg=start_heading_deg,
-                      alt_m=float(truth.alt[0]))
+                      alt_m=float(truth.alt[0]), increments=spec.increments)
 
 
 def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,

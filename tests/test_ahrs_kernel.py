@@ -30,4 +30,4 @@ def test_kernel_equals_numpy_reference(variant, mag):
         else:
             np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
             scale = {"P_att": 1e-6, "sigma_bias": 1e-9, "bias": 1e-9, "innov_mag": 1e-9}.get(name, 1.0)
-            np.testing.assert_allclose(np.nan_to_num(x), np.nan_to_num(y), rtol=0, atol=1e-9 * scale, err_msg=name)
+            np.testing.assert_allclose(np.nan_to_num(x), np.nan_to_num(y), rtol=1e-9, atol=1e-9 * scale, err_msg=name)

@@ -92,7 +92,8 @@ def _qmul(p, q):
 
 def test_velocity_increment_is_sculling_exact_in_start_frame():
     tr = consistent_truth(duration_s=0.05, coning_deg=2.0, coning_hz=10.0, roll_rate_deg_s=250.0)
-    spec = ideal_spec(installation=ideal_spec().installation.model_copy(update={"imu_lever_arm_m": (0.0, 0.0, 0.0)}))
+    spec = ideal_spec(increments="rotvec",
+                      installation=ideal_spec().installation.model_copy(update={"imu_lever_arm_m": (0.0, 0.0, 0.0)}))
     log, _ = run(tr, spec)
     for k in (0, 3, 7):
         ref = _fine_dv(tr, 4 * k, 4 * k + 4)
@@ -109,7 +110,7 @@ def test_static_level_imu_reads_minus_g_and_earth_rate():
     lat = 52.0
     tr = static_truth(60.0, 800.0, lat_deg=lat, heading_deg=30.0)
     g = earth.gravity_magnitude(lat * DEG, 100.0)
-    spec = ideal_spec()
+    spec = ideal_spec(increments="rotvec")
     log, _ = run(tr, spec)
     rate = log.dtheta_b / np.diff(np.concatenate([[0.0], log.t_s]))[:, None]
     w_b = dcm_from_quat(tr.q_nb[0]).T @ earth.earth_rate_n(np.float64(lat * DEG))
