@@ -111,40 +111,40 @@ class Cruise(_Seg):
     tas_mps: float | None = Field(None, gt=0, le=700)
 
 
-class LevelTurn(_Seg):
+class _Turn(_Seg):
+    """A turn ends after a duration or a heading change (exactly one of them)."""
+
+    direction: Direction = "right"
+    duration_s: float | None = Field(None, gt=0, le=3600)
+    heading_change_deg: float | None = Field(None, gt=0, le=3600)
+
+    @model_validator(mode="after")
+    def _one_end(self):
+        if (self.duration_s is None) == (self.heading_change_deg is None):
+            raise ValueError("give exactly one of duration_s or heading_change_deg")
+        return self
+
+
+class LevelTurn(_Turn):
     """Level turn at a bank angle or a load factor, for a duration or a heading change."""
 
     type: Literal["level_turn"]
     bank_deg: float | None = Field(None, gt=0, le=85)
     g: float | None = Field(None, gt=1, le=9)
-    direction: Direction = "right"
-    duration_s: float | None = Field(None, gt=0, le=3600)
-    heading_change_deg: float | None = Field(None, gt=0, le=3600)
 
     @model_validator(mode="after")
-    def _one_of(self):
+    def _bank_or_g(self):
         if (self.bank_deg is None) == (self.g is None):
             raise ValueError("give exactly one of bank_deg (0 < bank_deg <= 85) or g (1 < g <= 9)")
-        if (self.duration_s is None) == (self.heading_change_deg is None):
-            raise ValueError("give exactly one of duration_s or heading_change_deg")
         return self
 
 
-class ClimbingTurn(_Seg):
+class ClimbingTurn(_Turn):
     """Climbing (positive) or descending (negative) turn at a bank angle and flight-path angle."""
 
     type: Literal["climbing_turn"]
     bank_deg: float = Field(gt=0, le=80)
     climb_angle_deg: float = Field(ge=-45, le=45)
-    direction: Direction = "right"
-    duration_s: float | None = Field(None, gt=0, le=3600)
-    heading_change_deg: float | None = Field(None, gt=0, le=3600)
-
-    @model_validator(mode="after")
-    def _one_of(self):
-        if (self.duration_s is None) == (self.heading_change_deg is None):
-            raise ValueError("give exactly one of duration_s or heading_change_deg")
-        return self
 
 
 class WindUpTurn(_Seg):
