@@ -1,0 +1,607 @@
+"""``ahrs-testbed run SCENARIO.yaml``: fly, sense, estimate, score, report; Monte Carlo with gates.
+
+::
+
+    ahrs-testbed run SCENARIO.yaml [--seeds N] [--first-seed S] [--cluster ADDRESS] [--workers N]
+                     [--rerun spawn | save PATH.rrd | connect [URL] | none] [--results DIR] [--quiet]
+                     [--swing SWING.yaml | none] [--variant V] [--resume DIR] [--mavlink TARGET]
+
+Writes ``<results>/<scenario>/<UTC stamp>/`` atomically (see :mod:`runner.run_outputs` for the files):
+``truth.parquet``, the sensor log with its metadata and realized errors, ``estimate.parquet``,
+``errors.parquet``, ``metrics.json``, ``runs.parquet``, ``report.html`` and ``recording.rrd``.
+
+The flight is flown once; an airborne scenario also "flies" the ground compass swing
+(``scenarios/swing.yaml`` unless ``--swing`` names another or ``none``) and every seed calibrates its
+own deviation card on it.  Seeds: ``--seeds N`` or the scenario's ``monte_carlo:`` block (default 1),
+starting at ``--first-seed`` (or ``monte_carlo.first_seed``, default 0).  The first seed is run in this
+process with every output kept; the others run as Monte Carlo tasks (in-process, on a LocalCluster of
+``--workers`` processes, or on the Dask cluster at ``--cluster``) and contribute their metrics row.
+
+Exit status: 0; 2 bad input; 3 a flight that cannot be flown; 4 a gate of the scenario's ``gates:``
+block failed (each failed gate is named on stderr); 5 the campaign could not finish (workers lost);
+130 interrupted.  An interrupted Monte Carlo campaign keeps its finished seeds in the hidden partial
+directory and prints the ``--resume`` command that continues it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from runner.config import ConfigError
+from runner.scenario import SCENARIO_DIR, load_scenario
+
+EXIT_GATES = 4
+DEFAULT_SWING = SCENARIO_DIR / "swing.yaml"
+TABLE_COLUMNS = (
+    ("roll_rms_deg", "roll RMS"),
+    ("pitch_rms_deg", "pitch RMS"),
+    ("heading_rms_deg", "hdg RMS"),
+    ("tilt_rms_deg", "tilt RMS"),
+    ("heading_eps_rms_deg", "eps_D RMS"),
+    ("roll_max_deg", "roll max"),
+    ("pitch_max_deg", "pitch max"),
+    ("heading_max_deg", "hdg max"),
+    ("nees_mean", "NEES"),
+    ("swing_max_relative_deg", "swing"),
+)
+DERIVED = ("runs.parquet", "metrics.json", "report.html", "recording.rrd")
+
+
+class RunError(Exception):
+    """Bad input to ``run``: one line naming the file or option, the field and what is allowed."""
+
+    exit_code = 2
+
+
+def add_parser(sub) -> None:
+    from ahrs.variants import VARIANTS
+
+    p = sub.add_parser("run", help="fly, sense, estimate, score and report a scenario; Monte Carlo with gates",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario YAML (optional with --resume)")
+    p.add_argument("--seeds", type=int, metavar="N", help="Monte Carlo seeds (default: monte_carlo.seeds or 1)")
+    p.add_argument("--first-seed", type=int, metavar="S", help="first seed (default: monte_carlo.first_seed or 0)")
+    p.add_argument("--cluster", metavar="ADDRESS", help="run the seeds on this Dask scheduler (tcp://host:8786)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: all cores; 1 = in-process)")
+    p.add_argument("--rerun", nargs="+", metavar="MODE",
+                   help="spawn | save PATH.rrd | connect [URL] | none (default: save recording.rrd in the run dir)")
+    p.add_argument("--results", default="results", metavar="DIR", help="results root (default: ./results)")
+    p.add_argument("--swing", metavar="SWING", help="compass-swing scenario for the calibration, or 'none'")
+    p.add_argument("--variant", default="paper9", choices=VARIANTS, help="AHRS variant (default: paper9)")
+    p.add_argument("--resume", metavar="DIR", help="continue the interrupted campaign in this partial run directory")
+    p.add_argument("--mavlink", metavar="TARGET", help="also stream the run as MAVLink (runner.mavlink_out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars or tables (failed gates still named)")
+    p.set_defaults(func=main)
+
+
+# --------------------------------------------------------------------------- progress stages
+
+
+class _NullTask:
+    def advance(self, n: int = 1) -> None:
+        pass
+
+    def total(self, n: int) -> None:
+        pass
+
+
+class _Task:
+    def __init__(self, progress, task):
+        self.p, self.t = progress, task
+
+    def advance(self, n: int = 1) -> None:
+        self.p.advance(self.t, n)
+
+    def total(self, n: int) -> None:
+        self.p.update(self.t, total=n)
+
+
+class Stages:
+    """One rich progress bar per stage (on stderr), a tick line with the stage's time when it ends."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.times: dict[str, float] = {}
+        if not quiet:
+            from rich.console import Console
+
+            self.console = Console(stderr=True)
+
+    @contextlib.contextmanager
+    def __call__(self, key: str, label: str, total: int | None = None):
+        t0 = time.perf_counter()
+        if self.quiet:
+            yield _NullTask()
+            self.times[key] = time.perf_counter() - t0
+            return
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+        cols = [SpinnerColumn(), TextColumn("[bold]{task.description}")]
+        if total is not None:
+            cols += [BarColumn(), MofNCompleteColumn()]
+        with Progress(*cols, TimeElapsedColumn(), console=self.console, transient=True) as p:
+            yield _Task(p, p.add_task(label, total=total))
+        dt = time.perf_counter() - t0
+        self.times[key] = dt
+        self.console.print(f"[green]✓[/] {label} [dim]({dt:.1f} s)[/]")
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def _metric_names(with_swing: bool) -> list[str]:
+    """Names of the per-run metrics (RunScore.flat and the swing summary), for checking gates up front."""
+    from runner.scoring import AXES
+
+    names = [f"{ax}_{s}_deg" for ax in AXES for s in ("rms", "max", "p95", "mean", "std")]
+    names += ["nees_mean", "nees_frac_inside", "recover_tilt_max_s", "recover_heading_max_s"]
+    names += [f"paper_{ax}_{s}_deg" for ax in ("roll", "pitch", "heading") for s in ("rms", "max")]
+    if with_swing:
+        names += ["swing_fixed_offset_deg", "swing_max_relative_deg"]
+    return names
+
+
+def _check_gates(file: str, gates: dict[str, float], with_swing: bool) -> None:
+    from runner.scoring import _parse_gate
+
+    for gate, limit in gates.items():
+        try:
+            _parse_gate(gate, _metric_names(with_swing))
+        except ValueError as exc:
+            raise RunError(f"{file}: {exc}") from None
+        if not isinstance(limit, int | float) or math.isnan(float(limit)):
+            raise RunError(f"{file}: gates: {gate}: the limit must be a number, got {limit!r}")
+
+
+def _rerun_target(words: list[str] | None):
+    """None for 'none'; the default is saving recording.rrd in the run directory (``RerunTarget('save', None)``)."""
+    from runner.rerun_log import RerunTarget, parse_target
+
+    if not words:
+        return RerunTarget("save", None)
+    if words == ["none"]:
+        return None
+    try:
+        tgt = parse_target(words)
+    except ValueError as exc:
+        raise RunError(str(exc)) from None
+    if tgt.mode == "save" and Path(tgt.arg).exists():
+        raise RunError(f"--rerun save {tgt.arg}: the file exists; not overwriting it (choose another path)")
+    return tgt
+
+
+def _mavlink_module(target: str | None):
+    if not target:
+        return None
+    try:
+        mod = importlib.import_module("runner.mavlink_out")
+    except ModuleNotFoundError as exc:
+        if exc.name == "runner.mavlink_out":
+            raise RunError("--mavlink: MAVLink output (runner.mavlink_out) is not part of this build") from None
+        raise
+    if not hasattr(mod, "send_run"):
+        raise RunError("--mavlink: runner.mavlink_out has no send_run(target, ...) entry point")
+    return mod
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _truth_fingerprint(truth) -> str:
+    h = hashlib.sha256()
+    for a in (truth.t_s, truth.q_nb, truth.omega_ib_b, truth.f_b):
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _code_version() -> str:
+    repo = Path(__file__).resolve().parents[1]
+    try:
+        rev = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (rev or "unknown") + ("+dirty" if dirty else "")
+
+
+def _resolve_swing(arg: str | None, scenario, scenario_file: Path) -> Path | None:
+    """The swing scenario file: ``--swing``, else the scenario's own ``swing:`` key, else scenarios/swing.yaml."""
+    if arg is not None:
+        if arg == "none":
+            return None
+        p = Path(arg)
+        where = "--swing"
+    else:
+        named = getattr(scenario, "swing", None)  # an optional top-level key, relative to the scenario file
+        if named is None:
+            return DEFAULT_SWING
+        if str(named) == "none":
+            return None
+        p = Path(named)
+        if not p.is_absolute():
+            p = scenario_file.parent / p
+            if not p.is_file() and (SCENARIO_DIR / named).is_file():
+                p = SCENARIO_DIR / named
+        where = f"{scenario_file}: swing"
+    if not p.is_file():
+        raise RunError(f"{where}: {p}: no such scenario file; allowed: a ground_swing scenario YAML or 'none'")
+    return p
+
+
+class _Plan:
+    """Everything decided before any work starts (all input checks happen here)."""
+
+    def __init__(self, args):
+        if args.scenario is None and args.rerun and len(args.rerun) > 1 and args.rerun[-1].endswith((".yaml", ".yml")):
+            args.scenario = args.rerun.pop()  # `run --rerun save x.rrd SCENARIO.yaml`: nargs took the scenario
+        self.resume = Path(args.resume) if args.resume else None
+        self.state: dict[str, Any] = {}
+        if self.resume is not None:
+            from runner.run_outputs import CampaignDir
+
+            CampaignDir(Path("."), "x", resume=self.resume)  # validates the directory (raises CampaignDirError)
+            self.state = json.loads((self.resume / "campaign.json").read_text())
+            self.scenario_file = self.resume / "scenario.yaml"
+            if args.scenario and Path(args.scenario).read_bytes() != self.scenario_file.read_bytes():
+                raise RunError(f"--resume {self.resume}: {args.scenario} differs from the scenario the campaign "
+                               "started with (its scenario.yaml); resume without SCENARIO or with the same file")
+        elif args.scenario:
+            self.scenario_file = Path(args.scenario)
+        else:
+            raise RunError("run: SCENARIO is required (or --resume DIR)")
+        if not self.scenario_file.is_file():
+            raise RunError(f"{self.scenario_file}: no such file")
+        try:
+            self.scenario, self.aircraft = load_scenario(self.scenario_file)
+        except ConfigError as exc:
+            raise RunError(str(exc)) from None
+        sc = self.scenario
+        mc = sc.monte_carlo
+        if self.resume is not None:
+            self.seeds = [int(s) for s in self.state["seeds"]]
+            if args.seeds is not None and args.seeds != len(self.seeds):
+                raise RunError(f"--resume: the campaign has {len(self.seeds)} seeds; --seeds {args.seeds} differs")
+            if args.first_seed is not None and args.first_seed != self.seeds[0]:
+                raise RunError(f"--resume: the campaign starts at seed {self.seeds[0]}; --first-seed differs")
+            self.variant = self.state["variant"]
+            sw = self.resume / "swing.yaml"
+            self.swing_file = sw if sw.is_file() else None
+        else:
+            n = args.seeds if args.seeds is not None else (mc.seeds if mc else 1)
+            first = args.first_seed if args.first_seed is not None else (mc.first_seed if mc else 0)
+            if n < 1:
+                raise RunError(f"--seeds: {n}; allowed: 1 or more")
+            if first < 0:
+                raise RunError(f"--first-seed: {first}; allowed: 0 or more")
+            self.seeds = list(range(first, first + n))
+            self.variant = args.variant
+            self.swing_file = None if sc.on_ground else _resolve_swing(args.swing, sc, self.scenario_file)
+        if args.workers is not None and args.workers < 1:
+            raise RunError(f"--workers: {args.workers}; allowed: 1 or more")
+        self.swing_scenario = None
+        if self.swing_file is not None:
+            try:
+                self.swing_scenario, _ = load_scenario(self.swing_file)
+            except ConfigError as exc:
+                raise RunError(str(exc)) from None
+            if not self.swing_scenario.on_ground:
+                raise RunError(f"{self.swing_file}: not a compass swing; allowed: a scenario of ground_swing segments")
+        self.calibrated = sc.on_ground or self.swing_scenario is not None
+        _check_gates(str(self.scenario_file), dict(sc.gates), self.calibrated)
+        self.rerun = _rerun_target(args.rerun)
+        self.mavlink = _mavlink_module(args.mavlink)
+        self.mavlink_target = args.mavlink
+        self.results = Path(args.results)
+        self.cluster = args.cluster
+        self.workers = args.workers
+
+
+# --------------------------------------------------------------------------- main
+
+
+def main(args) -> int:
+    plan = _Plan(args)
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def _term(signum, frame):  # a CI timeout or `kill`: clean up like Ctrl-C
+        raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGTERM, _term)
+    except ValueError:  # not the main thread
+        previous = None
+    try:
+        return _run(plan, args.quiet)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(plan: _Plan, quiet: bool) -> int:
+    from runner.flight import fly
+    from runner.run_outputs import CampaignDir
+
+    stages = Stages(quiet)
+    sc = plan.scenario
+    flight = fly(sc, plan.aircraft, source=str(plan.scenario_file), progress=not quiet)
+    stages.times["fly"] = flight.wall_s
+    swing = None
+    if sc.on_ground:
+        swing = flight  # a swing run calibrates on itself and then scores the AHRS on the ground
+    elif plan.swing_scenario is not None:
+        with stages("fly_swing", f"compass swing {plan.swing_scenario.name}"):
+            swing = fly(plan.swing_scenario, plan.aircraft, source=str(plan.swing_file))
+    fingerprint = _truth_fingerprint(flight.truth)
+    if plan.resume is not None and plan.state.get("truth_sha256") not in (None, fingerprint):
+        raise RunError(f"--resume {plan.resume}: the flight flown now differs from the one the campaign started "
+                       "with (JSBSim or the flight code changed); start a new run")
+
+    run = CampaignDir(plan.results, sc.name, resume=plan.resume)
+    try:
+        with run:
+            code = _in_run_dir(plan, run, flight, swing, fingerprint, stages, quiet)
+    except KeyboardInterrupt:
+        _tell_partial(run, plan, "interrupted")
+        return 130
+    except BaseException:
+        _tell_partial(run, plan, "failed")
+        raise
+    if not quiet:
+        print(f"run {sc.name}: {len(plan.seeds)} seed(s) -> {run.final}")
+    return code
+
+
+def _tell_partial(run, plan: _Plan, what: str) -> None:
+    if getattr(run, "kept", False):
+        n = len(list((run.path / "seeds").glob("*.json")))
+        print(f"ahrs-testbed run: {what}; {n} of {len(plan.seeds)} seeds finished are kept in {run.path}; "
+              f"continue with: ahrs-testbed run --resume {run.path}", file=sys.stderr)
+    elif what == "interrupted":
+        print("ahrs-testbed run: interrupted; nothing was left half-written", file=sys.stderr)
+
+
+def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stages, quiet: bool) -> int:
+    from runner.campaign import row_of, run_campaign
+    from runner.pipeline import run_seed, sensor_spec
+    from runner.run_outputs import SeedStore, write_json
+    from runner.scoring import aggregate_runs, evaluate_gates, to_jsonable
+    from runner.truth_io import write_truth
+
+    sc = plan.scenario
+    path: Path = run.path
+    if plan.resume is None:
+        run.copy_input(plan.scenario_file, "scenario.yaml")
+        if plan.swing_file is not None:
+            run.copy_input(plan.swing_file, "swing.yaml")
+        plan.state = {
+            "scenario": sc.name,
+            "seeds": plan.seeds,
+            "variant": plan.variant,
+            "swing": plan.swing_scenario.name if plan.swing_scenario is not None else None,
+            "scenario_sha256": _sha256(plan.scenario_file),
+            "truth_sha256": fingerprint,
+            "code": _code_version(),
+            "resumable": len(plan.seeds) > 1,
+        }
+        write_json(path / "campaign.json", plan.state)
+        if len(plan.seeds) == 1:  # a single run is not resumable: a failure removes its directory
+            run.keep_partial = lambda: False
+    else:
+        for name in DERIVED:
+            (path / name).unlink(missing_ok=True)
+        code_now = _code_version()
+        if plan.state.get("code") != code_now and not quiet:
+            print(f"run: note: the campaign started with code {plan.state.get('code')}, resuming with {code_now}",
+                  file=sys.stderr)
+    store = SeedStore(path)
+    done = store.load()
+    if not (path / "truth.parquet").exists():
+        with stages("truth", "write truth.parquet"):
+            write_truth(flight.truth, path / "truth.parquet")
+
+    spec = sensor_spec(flight.scenario, flight.aircraft)
+    rep_seed = plan.seeds[0]
+    with stages("seed", f"seed {rep_seed}: sense, {'calibrate, ' if swing else ''}estimate, score"):
+        t0 = time.perf_counter()
+        rep = run_seed(flight, rep_seed, swing=swing, variant=plan.variant, spec=spec)
+        rep_row = row_of(rep, time.perf_counter() - t0)
+    if rep_seed not in done:
+        store.save(rep_row)
+        done[rep_seed] = rep_row
+    with stages("outputs", "write sensor log, estimate, errors", total=4 if rep.swing is not None else 3) as bar:
+        _write_seed_outputs(path, rep, bar)
+
+    rest = [s for s in plan.seeds if s not in done]
+    engine = "in-process"
+    if rest or len(plan.seeds) > 1:
+        with stages("monte_carlo", f"Monte Carlo: {len(plan.seeds)} seeds", total=len(plan.seeds)) as bar:
+            bar.advance(len(plan.seeds) - len(rest))
+
+            def on_row(row):
+                store.save(row)
+                bar.advance()
+
+            res = run_campaign(flight, rest, swing=swing, variant=plan.variant, spec=spec, on_row=on_row,
+                               cluster=plan.cluster, workers=plan.workers)
+            engine = res.engine if rest else "resumed"
+            if res.resubmitted and not quiet:
+                print(f"run: {len(res.resubmitted)} seed(s) rerun after a worker was lost: {res.resubmitted}",
+                      file=sys.stderr)
+            done.update(res.rows)
+    missing = [s for s in plan.seeds if s not in done]
+    if missing:  # pragma: no cover - run_campaign returns every seed or raises
+        raise RuntimeError(f"seeds {missing} have no result")
+    rows = [done[s] for s in plan.seeds]
+    flat_rows = [r["metrics"] for r in rows]
+    agg = aggregate_runs(flat_rows)
+    gates = evaluate_gates(agg, dict(sc.gates)) if sc.gates else []
+
+    from runner.run_outputs import runs_table, write_parquet
+
+    write_parquet(path / "runs.parquet", runs_table(rows))
+    metrics = {
+        "scenario": sc.name,
+        "variant": plan.variant,
+        "seed": rep_seed,
+        "seeds": plan.seeds,
+        "engine": engine,
+        "score": rep.score.to_dict(),
+        "calibration": rep_row.get("swing"),
+        "monte_carlo": {"n_runs": len(rows), "aggregate": to_jsonable(agg)},
+        "gates": [to_jsonable(g) for g in gates],
+        "gates_passed": all(g.passed for g in gates),
+        "stage_wall_s": {k: round(v, 3) for k, v in stages.times.items()},
+        "code": plan.state.get("code"),
+    }
+    write_json(path / "metrics.json", metrics)
+    if not quiet:
+        _print_tables(rows, agg, gates)
+
+    with stages("report", "report.html"):
+        _write_report(path, plan, rep, rows, gates, engine)
+    if plan.rerun is not None:
+        with stages("rerun", f"Rerun recording ({plan.rerun.mode})"):
+            _log_rerun(path, plan, flight, rep, gates)
+    if plan.mavlink is not None:
+        with stages("mavlink", f"MAVLink to {plan.mavlink_target}"):
+            plan.mavlink.send_run(plan.mavlink_target, truth=flight.truth, estimate=rep.estimate, sensor_log=rep.log,
+                                  meta=rep.meta, run_dir=path, quiet=quiet)
+    failed = [g for g in gates if not g.passed]
+    for g in failed:
+        print(f"ahrs-testbed run: gate {g.gate} FAILED: {g.value:.6g} against the limit {g.limit:g} "
+              f"({len(rows)} seeds)", file=sys.stderr)
+    return EXIT_GATES if failed else 0
+
+
+def _write_seed_outputs(path: Path, rep, bar) -> None:
+    from runner.run_outputs import errors_table, estimate_table, write_mag_cal, write_parquet
+    from runner.sensor_io import SENSE_FILES, write_sense_outputs
+
+    sense = [path / SENSE_FILES[k] for k in ("parquet", "meta", "errors", "series")]
+    if not all(p.exists() for p in sense):  # a resumed run may hold some of them
+        for p in sense:
+            p.unlink(missing_ok=True)
+        write_sense_outputs(path, rep.log, rep.meta, rep.realized, formats=("parquet",))
+    bar.advance()
+    for name, make in (("estimate.parquet", lambda: estimate_table(rep.estimate)),
+                       ("errors.parquet", lambda: errors_table(rep.errors))):
+        if not (path / name).exists():
+            write_parquet(path / name, make())
+        bar.advance()
+    if rep.swing is not None:
+        if not (path / "mag_cal.yaml").exists():
+            write_mag_cal(path / "mag_cal.yaml", rep.swing)
+        bar.advance()
+
+
+def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str) -> None:
+    from runner.report import render_html, write_report
+
+    sc = plan.scenario
+    n = len(rows)
+    meta = {
+        "scenario": sc.name,
+        "seed": rep.seed,
+        "seeds": f"{plan.seeds[0]}..{plan.seeds[-1]} ({n})" if n > 1 else str(plan.seeds[0]),
+        "engine": engine,
+        "swing": plan.swing_scenario.name if plan.swing_scenario is not None else ("self" if sc.on_ground else "none"),
+        "code": plan.state.get("code", ""),
+    }
+    cal = None
+    if rep.swing is not None:
+        cal = list(zip(rep.swing.heading_compass_cal_deg.tolist(), rep.swing.heading_ahrs_deg.tolist(), strict=True))
+    title = f"{sc.name}: " + (f"Monte Carlo, {n} seeds (figures: seed {rep.seed})" if n > 1 else f"seed {rep.seed}")
+    text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=cal,
+                       monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None)
+    write_report(path / "report.html", text)
+
+
+def _log_rerun(path: Path, plan: _Plan, flight, rep, gates) -> None:
+    from runner.rerun_log import RerunTarget, log_run
+
+    tgt = plan.rerun
+    if tgt.mode == "save" and tgt.arg is None:
+        tgt = RerunTarget("save", str(path / "recording.rrd"))
+    t_end = float(rep.estimate.t_s[-1])
+    events: list[tuple[float, str, str]] = [
+        (float(rep.estimate.t_s[0]), "INFO", f"{plan.scenario.name}: seed {rep.seed}, variant {plan.variant}")
+    ]
+    for g in gates:
+        events.append((t_end, "INFO" if g.passed else "WARN",
+                       f"gate {g.gate}: {g.value:.4g} (limit {g.limit:g}) {'PASS' if g.passed else 'FAIL'}"))
+    log_run(flight.truth, rep.estimate, rep.log, events, tgt, err=rep.errors,
+            recording_id=f"{plan.scenario.name}-{run_stamp(path)}")
+
+
+def _print_tables(rows, agg, gates) -> None:
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    if not console.is_terminal:  # a CI log does not wrap: give the tables room
+        console = Console(width=max(console.width, 160))
+    gated: list[str] = []
+    if gates:
+        from runner.scoring import _parse_gate
+
+        gated = [_parse_gate(g.gate, list(agg))[0] for g in gates]
+    have = rows[0]["metrics"]
+    first = [(k, lab) for k, lab in TABLE_COLUMNS[:5] if k in have]
+    cols = first + [(k, k.removesuffix("_deg").replace("_", " ")) for k in dict.fromkeys(gated) if k not in dict(first)]
+    cols += [(k, lab) for k, lab in TABLE_COLUMNS[5:] if k in have and k not in dict(cols)]
+    cols = cols[: max(len(first), (console.width - 8) // 9)]  # what fits, most important first
+    t = Table(title="per-run metrics (deg)", header_style="bold", box=box.SIMPLE_HEAD)
+    t.add_column("seed", justify="right")
+    for _, lab in cols:
+        t.add_column(lab, justify="right", no_wrap=False, min_width=6)
+    for r in rows:
+        t.add_row(str(r["seed"]), *[_fmt(r["metrics"].get(k), 1 if k == "nees_mean" else 3) for k, _ in cols])
+    console.print(t)
+    if len(rows) > 1:
+        p = Table(title=f"over {len(rows)} runs", header_style="bold", box=box.SIMPLE_HEAD)
+        p.add_column("metric")
+        for a in ("p50", "p95", "max", "mean"):
+            p.add_column(a, justify="right")
+        for k, _ in cols:
+            if k in agg:
+                p.add_row(k, *[_fmt(agg[k][a]) for a in ("p50", "p95", "max", "mean")])
+        console.print(p)
+    if gates:
+        g = Table(title="gates", header_style="bold", box=box.SIMPLE_HEAD)
+        for c in ("gate", "value", "limit", "result"):
+            g.add_column(c, justify="left" if c == "gate" else "right")
+        for x in gates:
+            g.add_row(x.gate, _fmt(x.value, 4), f"{x.limit:g}", "[green]PASS[/]" if x.passed else "[red]FAIL[/]")
+        console.print(g)
+
+
+def _fmt(v, nd: int = 3) -> str:
+    if v is None:
+        return "–"
+    v = float(v)
+    if math.isnan(v):
+        return "–"
+    if math.isinf(v):
+        return "never" if v > 0 else "-inf"
+    return f"{v:.{nd}f}"
+
+
+def run_stamp(path: Path) -> str:
+    """The UTC stamp of a run directory, partial (``.<stamp>.<pid>.partial``) or final."""
+    name = path.name
+    return name.split(".")[1] if name.startswith(".") else name

@@ -1,0 +1,338 @@
+"""``ahrs-testbed run`` end to end on a 40 s piece of the demo sortie (and a short compass swing)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from runner import cmd_run
+from runner.cli import main
+
+SHORT = """\
+name: short
+description: A 40 s piece of the demo sampler (tests).
+aircraft: f16
+start: {{lat_deg: 40.08, lon_deg: 116.58, alt_m: 5000, tas_mps: 290, heading_deg: 30, date: 2026-06-15}}
+segments:
+  - {{type: cruise, duration_s: 3}}
+  - {{type: aileron_roll, rolls: 1, rate_deg_s: 150, direction: right}}
+  - {{type: hesitation_roll, points: 4, rate_deg_s: 150, pause_s: 0.5, direction: left}}
+  - {{type: level_turn, bank_deg: 70, heading_change_deg: 60, direction: left}}
+  - {{type: cruise, duration_s: 10}}
+{extra}
+"""
+
+SWING = """\
+name: swing_short
+description: A quick two-pad compass swing (tests).
+aircraft: f16
+start: {lat_deg: 40.08, lon_deg: 116.58, alt_m: 35, tas_mps: 0, heading_deg: 352.5, date: 2026-06-15}
+rates: {sim_hz: 400}
+segments:
+  - {type: ground_swing, label: swing_level, start_heading_deg: 352.5, rate_deg_s: 20.0, turns: 1,
+     direction: right, settle_s: 5, pitch_deg: 0.6, gear_wobble_deg: 0.05}
+  - {type: ground_swing, label: swing_nose_up, start_heading_deg: 352.5, rate_deg_s: 20.0, turns: 1,
+     direction: left, settle_s: 5, pitch_deg: 4.0, gear_wobble_deg: 0.05}
+"""
+
+RUN_FILES = {
+    "scenario.yaml", "swing.yaml", "campaign.json", "truth.parquet", "sensor_log.parquet", "sensor_meta.yaml",
+    "realized_errors.yaml", "realized_series.parquet", "estimate.parquet", "errors.parquet", "mag_cal.yaml",
+    "metrics.json", "runs.parquet", "report.html", "recording.rrd", "seeds",
+}
+
+
+def write_short(d: Path, extra: str = "", name: str = "short.yaml") -> Path:
+    p = Path(d) / name
+    p.write_text(SHORT.format(extra=extra))
+    return p
+
+
+def write_swing(d: Path) -> Path:
+    p = Path(d) / "swing_short.yaml"
+    p.write_text(SWING)
+    return p
+
+
+def complete_runs(results: Path, name: str = "short") -> list[Path]:
+    parent = results / name
+    return sorted(p for p in parent.iterdir() if not p.name.startswith(".")) if parent.is_dir() else []
+
+
+def partial_runs(results: Path, name: str = "short") -> list[Path]:
+    parent = results / name
+    return sorted(p for p in parent.iterdir() if p.name.startswith(".")) if parent.is_dir() else []
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("inputs")
+    return {"short": write_short(d), "swing": write_swing(d), "dir": d}
+
+
+@pytest.fixture(scope="module")
+def single(inputs, tmp_path_factory):
+    """One complete single-seed run with the default outputs (Rerun saved in the run directory)."""
+    results = tmp_path_factory.mktemp("results")
+    rc = main(["run", str(inputs["short"]), "--swing", str(inputs["swing"]), "--results", str(results), "--quiet"])
+    return rc, results
+
+
+def test_single_run_writes_a_complete_run_directory(single):
+    rc, results = single
+    assert rc == 0
+    runs = complete_runs(results)
+    assert len(runs) == 1 and not partial_runs(results)
+    run = runs[0]
+    assert {p.name for p in run.iterdir()} == RUN_FILES
+    m = json.loads((run / "metrics.json").read_text())
+    for key in ("scenario", "variant", "seed", "seeds", "score", "calibration", "monte_carlo", "gates",
+                "gates_passed", "stage_wall_s"):
+        assert key in m, key
+    assert m["scenario"] == "short" and m["seeds"] == [0] and m["monte_carlo"]["n_runs"] == 1
+    flat = m["score"]["flat"]
+    for key in ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "tilt_rms_deg", "heading_eps_rms_deg"):
+        assert flat[key] is not None and 0.0 <= flat[key] < 45.0, key
+    assert {s["name"] for s in m["score"]["segments"]} >= {"1:aileron_roll", "3:level_turn"}
+    # the estimate covers the flight and its errors match the metrics
+    est = pq.read_table(run / "estimate.parquet")
+    err = pq.read_table(run / "errors.parquet")
+    truth = pq.read_table(run / "truth.parquet")
+    assert est.num_rows == err.num_rows > 1000 and truth.num_rows > est.num_rows
+    assert est.column("t_s")[-1].as_py() == pytest.approx(truth.column("t_s")[-1].as_py(), abs=0.05)
+    roll = err.column("roll_err_deg").to_numpy()[err.column("scored").to_numpy()]
+    assert math.sqrt(float((roll**2).mean())) == pytest.approx(flat["roll_rms_deg"], rel=1e-9)
+    runs_pq = pq.read_table(run / "runs.parquet")
+    assert runs_pq.column("seed").to_pylist() == [0]
+    assert runs_pq.column("roll_rms_deg")[0].as_py() == flat["roll_rms_deg"]
+    html = (run / "report.html").read_text()
+    assert "Compass calibration (table 3 style)" in html and html.count("data:image/png;base64") >= 3
+    assert (run / "recording.rrd").stat().st_size > 10_000
+    assert m["calibration"]["max_relative_deg"] is not None
+    # the up-front gate check knows every metric a run produces (a gate on any of them is accepted)
+    row = json.loads((run / "seeds" / "0.json").read_text())
+    assert set(row["metrics"]) == set(cmd_run._metric_names(with_swing=True))
+
+
+def test_rerun_recording_reads_back(single):
+    from collections import Counter
+
+    from rerun.chunk import RrdReader
+
+    _, results = single
+    run = complete_runs(results)[0]
+    reader = RrdReader(run / "recording.rrd")
+    rows: Counter = Counter()
+    for ch in reader.stream().to_chunks():
+        if not ch.is_static:
+            rows[ch.entity_path] += ch.num_rows
+    n_est = pq.read_metadata(run / "estimate.parquet").num_rows
+    assert rows["/attitude_deg/roll"] == rows["/error_deg/heading"] == n_est
+    assert rows["/sensors/gyro_dps"] == pq.read_metadata(run / "sensor_log.parquet").num_rows
+    assert rows["/events"] >= 1 + 5  # the run line and the five segment starts
+    assert reader.recordings()[0].recording_id == f"short-{run.name}"
+
+
+def test_second_run_never_overwrites(single, inputs):
+    _, results = single
+    first = complete_runs(results)[0]
+    before = (first / "metrics.json").read_bytes()
+    rc = main(["run", str(inputs["short"]), "--swing", "none", "--results", str(results), "--quiet", "--rerun", "none"])
+    assert rc == 0
+    runs = complete_runs(results)
+    assert len(runs) == 2 and first in runs
+    assert (first / "metrics.json").read_bytes() == before
+    second = next(r for r in runs if r != first)
+    assert not (second / "recording.rrd").exists() and not (second / "mag_cal.yaml").exists()
+
+
+def test_monte_carlo_table_parquet_and_seed_files(inputs, tmp_path, capsys):
+    rc = main(["run", str(inputs["short"]), "--swing", "none", "--seeds", "3", "--first-seed", "7", "--workers", "1",
+               "--results", str(tmp_path), "--rerun", "none"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "per-run metrics" in out and "over 3 runs" in out
+    (run,) = complete_runs(tmp_path)
+    t = pq.read_table(run / "runs.parquet")
+    assert t.column("seed").to_pylist() == [7, 8, 9]
+    rms = t.column("roll_rms_deg").to_pylist()
+    assert len(set(rms)) == 3  # the seeds really draw different sensor errors
+    assert sorted(p.name for p in (run / "seeds").iterdir()) == ["7.json", "8.json", "9.json"]
+    m = json.loads((run / "metrics.json").read_text())
+    agg = m["monte_carlo"]["aggregate"]["roll_rms_deg"]
+    assert m["monte_carlo"]["n_runs"] == 3 and agg["max"] == max(rms) and agg["min"] == min(rms)
+    assert "Monte Carlo (3 runs)" in (run / "report.html").read_text()
+
+
+def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
+    scen = write_short(tmp_path, "monte_carlo: {seeds: 2, first_seed: 3}\n"
+                                 "gates: {roll_rms_p95_deg: 1.0e-6, heading_eps_rms_max_deg: 90.0}")
+    rc = main(["run", str(scen), "--swing", "none", "--workers", "1", "--results", str(tmp_path / "r"),
+               "--rerun", "none", "--quiet"])
+    assert rc == cmd_run.EXIT_GATES == 4
+    err = capsys.readouterr().err
+    assert "roll_rms_p95_deg FAILED" in err and "heading_eps_rms_max_deg" not in err
+    (run,) = complete_runs(tmp_path / "r")  # the run itself is complete: it is the result that failed
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["seeds"] == [3, 4] and m["gates_passed"] is False
+    verdict = {g["gate"]: g["passed"] for g in m["gates"]}
+    assert verdict == {"roll_rms_p95_deg": False, "heading_eps_rms_max_deg": True}
+
+
+@pytest.mark.parametrize(
+    "extra, argv, needle",
+    [
+        ("gates: {roll_wobble_p95_deg: 1.0}", [], "roll_wobble_p95_deg"),
+        ("gates: {swing_max_relative_max_deg: 1.0}", [], "swing_max_relative_max_deg"),  # no swing: no such metric
+        ("", ["--seeds", "0"], "--seeds"),
+        ("", ["--workers", "0"], "--workers"),
+        ("", ["--rerun", "save", "x.txt"], ".rrd"),
+        ("", ["--rerun", "bogus"], "--rerun"),
+        ("", ["--swing", "missing.yaml"], "missing.yaml"),
+        ("", ["--resume", "nowhere"], "--resume"),
+    ],
+)
+def test_bad_input_exit_2_before_any_work(tmp_path, capsys, extra, argv, needle):
+    scen = write_short(tmp_path, extra)
+    swing = [] if "--swing" in argv else ["--swing", "none"]
+    rc = main(["run", str(scen), *swing, "--results", str(tmp_path / "r"), "--quiet", *argv])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+def test_existing_rerun_file_is_not_overwritten(tmp_path, capsys):
+    scen = write_short(tmp_path)
+    rrd = tmp_path / "mine.rrd"
+    rrd.write_bytes(b"precious")
+    rc = main(["run", str(scen), "--swing", "none", "--results", str(tmp_path / "r"), "--rerun", "save", str(rrd)])
+    assert rc == 2 and rrd.read_bytes() == b"precious"
+    assert "mine.rrd" in capsys.readouterr().err
+
+
+def test_options_before_the_scenario(inputs, tmp_path):
+    rrd = tmp_path / "elsewhere.rrd"
+    rc = main(["run", "--swing", "none", "--results", str(tmp_path / "r"), "--quiet", "--rerun", "save", str(rrd),
+               str(inputs["short"])])
+    assert rc == 0 and rrd.stat().st_size > 10_000
+    (run,) = complete_runs(tmp_path / "r")
+    assert not (run / "recording.rrd").exists()
+
+
+def test_missing_scenario_and_bad_yaml(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.yaml"), "--results", str(tmp_path / "r")]) == 2
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(SHORT.format(extra="").replace("duration_s: 10", "duration_s: -1"))
+    assert main(["run", str(bad), "--results", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "nope.yaml" in err and "bad.yaml" in err and "duration_s" in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_failure_leaves_nothing_complete(inputs, tmp_path, monkeypatch):
+    def boom(*a, **k):
+        raise RuntimeError("report renderer broke")
+
+    monkeypatch.setattr(cmd_run, "_write_report", boom)
+    with pytest.raises(RuntimeError, match="report renderer broke"):
+        main(["run", str(inputs["short"]), "--swing", "none", "--results", str(tmp_path), "--quiet"])
+    assert complete_runs(tmp_path) == [] and partial_runs(tmp_path) == []  # a single run is not kept
+
+
+def test_interrupted_campaign_keeps_partial_then_resumes(inputs, tmp_path, monkeypatch, capsys):
+    """A campaign that dies after some seeds keeps only a hidden partial directory; --resume finishes it."""
+    import runner.campaign as campaign
+
+    real = campaign.seed_row
+    calls: list[int] = []
+
+    def dies_on_seed_3(flight, seed, *a, **k):
+        calls.append(seed)
+        if seed == 3:
+            raise KeyboardInterrupt
+        return real(flight, seed, *a, **k)
+
+    monkeypatch.setattr(campaign, "seed_row", dies_on_seed_3)
+    argv = ["run", str(inputs["short"]), "--swing", "none", "--seeds", "5", "--workers", "1", "--rerun", "none"]
+    assert main([*argv, "--results", str(tmp_path), "--quiet"]) == 130
+    assert complete_runs(tmp_path) == []
+    (partial,) = partial_runs(tmp_path)
+    assert sorted(p.name for p in (partial / "seeds").iterdir()) == ["0.json", "1.json", "2.json"]
+    assert "--resume" in capsys.readouterr().err
+    assert not (partial / "metrics.json").exists()
+
+    calls.clear()
+    monkeypatch.setattr(campaign, "seed_row", _counting(real, calls))
+    assert main(["run", "--resume", str(partial), "--workers", "1", "--rerun", "none", "--quiet"]) == 0
+    assert sorted(calls) == [3, 4]  # finished seeds are not run again
+    (run,) = complete_runs(tmp_path)
+    assert not partial.exists() and run.name == partial.name.split(".")[1]
+    t = pq.read_table(run / "runs.parquet")
+    assert t.column("seed").to_pylist() == [0, 1, 2, 3, 4]
+
+    # identical to an uninterrupted campaign
+    assert main([*argv, "--results", str(tmp_path / "ref"), "--quiet"]) == 0
+    (ref,) = complete_runs(tmp_path / "ref")
+    a = pq.read_table(run / "runs.parquet").drop(["wall_s"])
+    b = pq.read_table(ref / "runs.parquet").drop(["wall_s"])
+    assert a.equals(b)
+
+
+def _counting(fn, calls):
+    def wrapped(flight, seed, *a, **k):
+        calls.append(seed)
+        return fn(flight, seed, *a, **k)
+
+    return wrapped
+
+
+def test_resume_rejects_a_different_scenario(inputs, tmp_path, monkeypatch):
+    import runner.campaign as campaign
+
+    real = campaign.seed_row
+
+    def dies(flight, seed, *a, **k):
+        if seed == 1:
+            raise KeyboardInterrupt
+        return real(flight, seed, *a, **k)
+
+    monkeypatch.setattr(campaign, "seed_row", dies)
+    base = ["run", str(inputs["short"]), "--swing", "none", "--seeds", "3", "--workers", "1", "--rerun", "none"]
+    assert main([*base, "--results", str(tmp_path), "--quiet"]) == 130
+    (partial,) = partial_runs(tmp_path)
+    other = write_short(tmp_path, "gates: {roll_rms_p95_deg: 1.0}", name="other.yaml")
+    assert main(["run", str(other), "--resume", str(partial), "--quiet"]) == 2
+    assert main(["run", "--resume", str(partial), "--seeds", "4", "--quiet"]) == 2
+    assert partial.is_dir() and complete_runs(tmp_path) == []
+
+
+def test_mavlink_hook_calls_the_module(inputs, tmp_path, monkeypatch):
+    """--mavlink hands the run to runner.mavlink_out.send_run (issue 6) inside the run directory."""
+    import sys
+    import types
+
+    calls = []
+    fake = types.ModuleType("runner.mavlink_out")
+    fake.send_run = lambda target, **kw: calls.append((target, kw))
+    monkeypatch.setitem(sys.modules, "runner.mavlink_out", fake)
+    rc = main(["run", str(inputs["short"]), "--swing", "none", "--results", str(tmp_path), "--quiet", "--rerun", "none",
+               "--mavlink", "udpout:127.0.0.1:14550"])
+    assert rc == 0 and len(calls) == 1
+    target, kw = calls[0]
+    assert target == "udpout:127.0.0.1:14550"
+    assert set(kw) >= {"truth", "estimate", "sensor_log", "meta", "run_dir"}
+    assert len(kw["estimate"].t_s) == pq.read_metadata(complete_runs(tmp_path)[0] / "estimate.parquet").num_rows
+
+
+def test_mavlink_without_the_module_is_bad_input(inputs, tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "runner.mavlink_out", None)  # import fails as if the file were absent
+    rc = main(["run", str(inputs["short"]), "--results", str(tmp_path), "--mavlink", "udpout:127.0.0.1:14550"])
+    assert rc == 2 and "--mavlink" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
