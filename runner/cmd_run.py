@@ -80,7 +80,12 @@ def add_parser(sub) -> None:
     p.add_argument("--swing", metavar="SWING", help="compass-swing scenario for the calibration, or 'none'")
     p.add_argument("--variant", default="paper9", choices=VARIANTS, help="AHRS variant (default: paper9)")
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted campaign in this partial run directory")
-    p.add_argument("--mavlink", metavar="TARGET", help="also stream the run as MAVLink (runner.mavlink_out)")
+    p.add_argument("--mavlink", metavar="TARGET",
+                   help="also stream the run as MAVLink, e.g. udpout:127.0.0.1:14550 (writes mavlink.tlog)")
+    p.add_argument("--mavlink-speed", type=float, default=1.0, metavar="X",
+                   help="MAVLink pace as a multiple of real time; 0 = as fast as possible (default 1)")
+    p.add_argument("--mavlink-attitude", choices=("estimate", "truth"), default="estimate",
+                   help="what ATTITUDE / ATTITUDE_QUATERNION carry (AHRS2 always carries truth)")
     p.add_argument("--quiet", action="store_true", help="no progress bars or tables (failed gates still named)")
     p.set_defaults(func=main)
 
@@ -305,6 +310,10 @@ class _Plan:
         self.rerun = _rerun_target(args.rerun)
         self.mavlink = _mavlink_module(args.mavlink)
         self.mavlink_target = args.mavlink
+        self.mavlink_speed = args.mavlink_speed
+        self.mavlink_attitude = args.mavlink_attitude
+        if args.mavlink and not (args.mavlink_speed >= 0 and math.isfinite(args.mavlink_speed)):
+            raise RunError(f"--mavlink-speed: {args.mavlink_speed!r}; allowed: >= 0 (0 = as fast as possible)")
         self.results = Path(args.results)
         self.cluster = args.cluster
         self.workers = args.workers
@@ -479,7 +488,8 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
     if plan.mavlink is not None:
         with stages("mavlink", f"MAVLink to {plan.mavlink_target}"):
             plan.mavlink.send_run(plan.mavlink_target, truth=flight.truth, estimate=rep.estimate, sensor_log=rep.log,
-                                  meta=rep.meta, run_dir=path, quiet=quiet)
+                                  meta=rep.meta, run_dir=path, quiet=quiet, speed=plan.mavlink_speed,
+                                  attitude_source=plan.mavlink_attitude)
     failed = [g for g in gates if not g.passed]
     for g in failed:
         print(f"ahrs-testbed run: gate {g.gate} FAILED: {g.value:.6g} against the limit {g.limit:g} "

@@ -362,3 +362,13 @@ def run_mavlink(args, run_dir, truth, estimate: Estimate, log: SensorLog) -> Str
     )
     print(f"mavlink: {st.n_sent} messages to {address} in {st.wall_s:.1f} s -> {tlog}")
     return st
+
+
+def send_run(target: str, *, truth, estimate: Estimate, sensor_log: SensorLog, meta=None, run_dir,
+             quiet: bool = False, speed: float = 1.0, attitude_source: str = "estimate") -> StreamStats:
+    """The ``run`` command's hook: stream one run to ``target`` and write ``run_dir/mavlink.tlog``."""
+    tlog = Path(run_dir) / TLOG_NAME
+    st = stream(truth, estimate, sensor_log, target, tlog, speed=speed, attitude_source=attitude_source)
+    if not quiet:
+        print(f"mavlink: {st.n_sent} messages to {target} in {st.wall_s:.1f} s -> {tlog.name}")
+    return st

@@ -333,6 +333,8 @@ class Scenario(_Strict):
     sensors: dict[str, Any] = Field(default_factory=dict)
     monte_carlo: MonteCarlo | None = None
     gates: dict[str, float] = Field(default_factory=dict)
+    # the ground-swing scenario whose calibration the run uses: a file relative to this one, or "none"
+    swing: str | None = Field(None, min_length=1, max_length=500)
 
     @model_validator(mode="after")
     def _ground_swing_alone(self):

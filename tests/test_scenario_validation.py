@@ -139,3 +139,12 @@ def test_random_text_raises_only_its_own_error(tmp_path, text):
         load_scenario(path)
     except ConfigError as exc:
         assert "\n" not in str(exc)
+
+
+def test_swing_key_names_a_scenario_or_none(tmp_path):
+    (tmp_path / "my_swing.yaml").write_text((SCENARIOS / "swing.yaml").read_text())
+    for value in ("my_swing.yaml", "none"):
+        scenario, _ = load_scenario(_write(tmp_path, GOOD + f"swing: {value}\n", f"s_{value}.yaml"))
+        assert scenario.swing == value
+    with pytest.raises(ConfigError, match=r":9: swing: .*str"):
+        load_scenario(_write(tmp_path, GOOD + "swing: 3\n", "bad_swing.yaml"))
