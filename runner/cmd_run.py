@@ -86,6 +86,8 @@ def add_parser(sub) -> None:
                    help="MAVLink pace as a multiple of real time; 0 = as fast as possible (default 1)")
     p.add_argument("--mavlink-attitude", choices=("estimate", "truth"), default="estimate",
                    help="what ATTITUDE / ATTITUDE_QUATERNION carry (AHRS2 always carries truth)")
+    p.add_argument("--no-compare", dest="compare", action="store_false",
+                   help="skip the ablation variants and the imufusion peer on the first seed")
     p.add_argument("--quiet", action="store_true", help="no progress bars or tables (failed gates still named)")
     p.set_defaults(func=main)
 
@@ -310,6 +312,7 @@ class _Plan:
         self.rerun = _rerun_target(args.rerun)
         self.mavlink = _mavlink_module(args.mavlink)
         self.mavlink_target = args.mavlink
+        self.compare = args.compare
         self.mavlink_speed = args.mavlink_speed
         self.mavlink_attitude = args.mavlink_attitude
         if args.mavlink and not (args.mavlink_speed >= 0 and math.isfinite(args.mavlink_speed)):
@@ -462,6 +465,12 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
     from runner.run_outputs import runs_table, write_parquet
 
     write_parquet(path / "runs.parquet", runs_table(rows))
+    comparison = None
+    if plan.compare and not sc.on_ground:
+        from runner.compare import compare
+
+        with stages("compare", f"seed {rep_seed}: ablation variants and imufusion on the same log"):
+            comparison = compare(flight, rep, spec)
     metrics = {
         "scenario": sc.name,
         "variant": plan.variant,
@@ -473,6 +482,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "monte_carlo": {"n_runs": len(rows), "aggregate": to_jsonable(agg)},
         "gates": [to_jsonable(g) for g in gates],
         "gates_passed": all(g.passed for g in gates),
+        "comparison": to_jsonable(comparison.to_dict()) if comparison is not None else None,
         "stage_wall_s": {k: round(v, 3) for k, v in stages.times.items()},
         "code": plan.state.get("code"),
     }
@@ -481,7 +491,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         _print_tables(rows, agg, gates)
 
     with stages("report", "report.html"):
-        _write_report(path, plan, rep, rows, gates, engine)
+        _write_report(path, plan, rep, rows, gates, engine, comparison)
     if plan.rerun is not None:
         with stages("rerun", f"Rerun recording ({plan.rerun.mode})"):
             _log_rerun(path, plan, flight, rep, gates)
@@ -518,7 +528,7 @@ def _write_seed_outputs(path: Path, rep, bar) -> None:
         bar.advance()
 
 
-def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str) -> None:
+def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, comparison=None) -> None:
     from runner.report import render_html, write_report
 
     sc = plan.scenario
@@ -536,7 +546,8 @@ def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str) -> Non
         cal = list(zip(rep.swing.heading_compass_cal_deg.tolist(), rep.swing.heading_ahrs_deg.tolist(), strict=True))
     title = f"{sc.name}: " + (f"Monte Carlo, {n} seeds (figures: seed {rep.seed})" if n > 1 else f"seed {rep.seed}")
     text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=cal,
-                       monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None)
+                       monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None,
+                       peers=comparison.metrics if comparison is not None else None)
     write_report(path / "report.html", text)
 
 

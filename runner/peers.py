@@ -32,7 +32,7 @@ from ahrs.rotations import quat_mul
 from ahrs.sensor_log import SensorLog, SensorMeta
 
 G0 = 9.80665
-DEFAULT_GAINS = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
+DEFAULT_GAINS = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 
 @dataclasses.dataclass(frozen=True)
