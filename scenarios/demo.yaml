@@ -4,6 +4,9 @@ name: demo
 description: Sampler of the maneuver library for quick looks.
 aircraft: f16
 start: {lat_deg: 40.08, lon_deg: 116.58, alt_m: 5000, tas_mps: 290, heading_deg: 30, date: 2026-06-15}
+monte_carlo: {seeds: 6, first_seed: 500}
+# A safety net on the sampler: the paper's headline figures (0.8 deg attitude, 1 deg heading)
+gates: {tilt_rms_p95_deg: 0.8, heading_eps_rms_p95_deg: 1.0}
 segments:
   - {type: cruise, duration_s: 3}
   - {type: aileron_roll, rolls: 1, rate_deg_s: 150, direction: right}

@@ -4,6 +4,9 @@ description: 'Sortie 1 of the paper (section 5): several rolls to about 180 deg 
   continuous 360 deg roll while pitch changes (its figure 8).'
 aircraft: f16
 start: {lat_deg: 40.08, lon_deg: 116.58, alt_m: 6000, tas_mps: 250, heading_deg: 30, date: 2026-06-15}
+monte_carlo: {seeds: 8, first_seed: 100}
+# Accuracy gates (p95 over the seeds of each run's RMS): beat the paper's sortie-1 flight test (table 4)
+gates: {roll_rms_p95_deg: 0.68, pitch_rms_p95_deg: 0.58, heading_rms_p95_deg: 0.61}
 segments:
 - {type: cruise, duration_s: 120}
 - {type: level_turn, bank_deg: 45, heading_change_deg: 180, direction: right}

@@ -4,6 +4,9 @@ description: 'Sortie 2 of the paper (section 5): rolling to about 60 deg bank ag
   pitch changes.'
 aircraft: f16
 start: {lat_deg: 40.08, lon_deg: 116.58, alt_m: 6000, tas_mps: 250, heading_deg: 0, date: 2026-06-15}
+monte_carlo: {seeds: 8, first_seed: 200}
+# Accuracy gates (p95 over the seeds of each run's RMS): beat the paper's sortie-2 flight test (table 4)
+gates: {roll_rms_p95_deg: 0.79, pitch_rms_p95_deg: 0.68, heading_rms_p95_deg: 0.52}
 segments:
 - {type: cruise, duration_s: 60}
 - {type: level_turn, bank_deg: 60, heading_change_deg: 90, direction: right}

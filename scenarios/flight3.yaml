@@ -4,6 +4,9 @@ description: 'Sortie 3 of the paper (section 5): roll near 180 deg and pitch nea
   violent.'
 aircraft: f16
 start: {lat_deg: 40.08, lon_deg: 116.58, alt_m: 6000, tas_mps: 280, heading_deg: 90, date: 2026-06-15}
+monte_carlo: {seeds: 8, first_seed: 300}
+# Accuracy gates (p95 over the seeds of each run's RMS): beat the paper's sortie-3 flight test (table 4)
+gates: {roll_rms_p95_deg: 0.72, pitch_rms_p95_deg: 0.42, heading_rms_p95_deg: 1.30}
 segments:
 - {type: cruise, duration_s: 60}
 - {type: cruise, duration_s: 40, alt_m: 6000}

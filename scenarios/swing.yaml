@@ -7,6 +7,9 @@ description: Two ground compass swings for magnetometer calibration (paper secti
 aircraft: f16
 start: {lat_deg: 40.08, lon_deg: 116.58, alt_m: 35, tas_mps: 0, heading_deg: 352.5, date: 2026-06-15}
 rates: {sim_hz: 800}
+monte_carlo: {seeds: 8, first_seed: 400}
+# Calibration gate (paper table 3): heading error relative between the swing's headings under 0.1 deg
+gates: {swing_max_relative_p95_deg: 0.1}
 segments:
   - {type: ground_swing, label: swing_level, start_heading_deg: 352.5, rate_deg_s: 2.0, turns: 1,
      direction: right, settle_s: 30, pitch_deg: 0.6, gear_wobble_deg: 0.05}

@@ -168,10 +168,12 @@ class AirDataSpec(_Spec):
     Model: first-order lag (time constant ``*_lag_s``) of the truth, white Gaussian noise, sampled at
     ``rate_hz`` and placed on the first IMU row at or after the sample time (NaN elsewhere).  Defaults:
     an ARINC 429 air-data word at 16 Hz, pneumatic lag 0.1 s (pitot) / 0.3 s (static), 0.3 m/s and 2 m
-    one-sigma noise.
+    one-sigma noise.  Below ``tas_valid_min_mps`` (about 50 kt) a pitot-static computer cannot resolve
+    airspeed and flags it invalid: the log's ``tas`` is empty there (on the ground, for a compass swing).
     """
 
     rate_hz: float = Field(16.0, gt=0)
+    tas_valid_min_mps: float = Field(25.0, ge=0)
     tas_noise_mps: float = Field(0.3, ge=0)
     tas_lag_s: float = Field(0.1, ge=0)
     alt_noise_m: float = Field(2.0, ge=0)

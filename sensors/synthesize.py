@@ -239,6 +239,7 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
     tas = airdata.sample(truth.t_s, airdata.first_order_lag(truth.tas, truth_dt, ad.tas_lag_s), t_a)
     alt = airdata.sample(truth.t_s, airdata.first_order_lag(truth.alt_pressure, truth_dt, ad.alt_lag_s), t_a)
     tas = tas + g_air.standard_normal(t_a.size) * ad.tas_noise_mps
+    tas = np.where(tas >= ad.tas_valid_min_mps, tas, np.nan)  # the air-data computer's validity flag
     alt = alt + g_air.standard_normal(t_a.size) * ad.alt_noise_m
     air_rows = _rows_at_or_after(t_a, t0, imu_dt, k_count)
 
