@@ -23,6 +23,7 @@ angles in degrees at that boundary (``_deg`` suffix), times in s.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
@@ -134,6 +135,11 @@ def truth_at(truth: Truth, t_s: np.ndarray, method: str = "slerp", tol_s: float 
             f"truth_at: estimate times [{t_s.min():.3f}, {t_s.max():.3f}] s lie outside the truth span "
             f"[{tt[0]:.3f}, {tt[-1]:.3f}] s"
         )
+    # a Monte Carlo scores every seed of a flight at the same estimate times: resample the truth once
+    key = (method, t_s.size, hashlib.blake2b(t_s.tobytes(), digest_size=16).digest())
+    cache = truth.__dict__.setdefault("_resampled", {})
+    if key in cache:
+        return cache[key]
     tc = np.clip(t_s, tt[0], tt[-1])
     i = np.clip(np.searchsorted(tt, tc, side="right") - 1, 0, len(tt) - 2)
     f = (tc - tt[i]) / (tt[i + 1] - tt[i])
@@ -154,7 +160,11 @@ def truth_at(truth: Truth, t_s: np.ndarray, method: str = "slerp", tol_s: float 
             v = np.asarray(v, dtype=float)
             ff = f.reshape((-1,) + (1,) * (v.ndim - 1))
             kw[name] = v[i] + ff * (v[i + 1] - v[i])
-    return Truth(**kw)
+    out = Truth(**kw)
+    if len(cache) >= 4:
+        cache.pop(next(iter(cache)))
+    cache[key] = out
+    return out
 
 
 # --------------------------------------------------------------------------- error series
@@ -399,43 +409,40 @@ class Recovery:
     heading_s: float
 
 
-def _time_to_stay_below(t: np.ndarray, e: np.ndarray, t0: float, thr: float, hold_s: float) -> float:
-    """First ``t >= t0`` such that ``|e| < thr`` on ``[t, t + hold_s]`` (clipped to the record); minus ``t0``."""
-    sel = t >= t0
-    tt, ee = t[sel], np.abs(e[sel])
-    if tt.size == 0:
-        return float("nan")
-    above = ~(ee < thr)  # NaN counts as not recovered
+def _recovered_from(t: np.ndarray, e: np.ndarray, thr: float, hold_s: float) -> np.ndarray:
+    """Indices ``i`` (sorted) where ``|e| < thr`` holds on all of ``[t_i, t_i + hold_s]`` (clipped to the record).
+
+    One O(N) pass for the whole series; a segment's recovery is then a binary search (NaN counts as not
+    recovered)."""
+    above = ~(np.abs(e) < thr)
     cs = np.concatenate([[0], np.cumsum(above)])
-    j = np.searchsorted(tt, tt + hold_s, side="right")  # window [i, j)
-    bad = cs[j] - cs[np.arange(tt.size)]
-    ok = np.flatnonzero(bad == 0)
-    if ok.size == 0:
-        return float("nan")
-    return float(tt[ok[0]] - t0)
+    j = np.searchsorted(t, t + hold_s, side="right")  # window [i, j)
+    return np.flatnonzero(cs[j] - cs[: t.size] == 0)
+
+
+def _time_to_stay_below(t: np.ndarray, ok: np.ndarray, t0: float) -> float:
+    """First ``t >= t0`` in the recovered set ``ok`` (from :func:`_recovered_from`), minus ``t0``."""
+    i0 = int(np.searchsorted(t, t0, side="left"))
+    k = int(np.searchsorted(ok, i0, side="left"))
+    return float(t[ok[k]] - t0) if k < ok.size else float("nan")
 
 
 def recovery_times(
     err: ErrorSeries, tilt_threshold: float = 0.1 * DEG, heading_threshold: float = 0.3 * DEG, hold_s: float = 5.0
 ) -> list[Recovery]:
     """Time to recover after each segment (except the last): tilt and ``|eps_D|`` below thresholds (rad)."""
+    t = err.t_s
+    ok_tilt = _recovered_from(t, err.tilt, tilt_threshold, hold_s)
+    ok_head = _recovered_from(t, err.heading_eps, heading_threshold, hold_s)
+    seg = np.asarray(err.segment)
     out = []
-    idx_all = np.unique(err.segment)
-    for idx in idx_all[:-1]:
-        t_end = float(err.t_s[err.segment == idx][-1])
+    for idx in np.unique(seg)[:-1]:
+        last = int(np.flatnonzero(seg == idx)[-1])
         # the first sample after the segment is where recovery starts
-        later = err.t_s[err.t_s > t_end]
-        t0 = float(later[0]) if later.size else t_end
+        t0 = float(t[last + 1]) if last + 1 < t.size else float(t[last])
         name = err.segment_names[idx] if 0 <= idx < len(err.segment_names) else f"segment{idx}"
-        out.append(
-            Recovery(
-                int(idx),
-                name,
-                t0,
-                _time_to_stay_below(err.t_s, err.tilt, t0, tilt_threshold, hold_s),
-                _time_to_stay_below(err.t_s, err.heading_eps, t0, heading_threshold, hold_s),
-            )
-        )
+        tilt_s, head_s = _time_to_stay_below(t, ok_tilt, t0), _time_to_stay_below(t, ok_head, t0)
+        out.append(Recovery(int(idx), name, t0, tilt_s, head_s))
     return out
 
 

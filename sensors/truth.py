@@ -60,6 +60,10 @@ class Truth:
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
 
+    def __getstate__(self) -> dict:
+        # derived caches (e.g. scoring's resampled truth) are not part of the truth: never pickle them
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
     @property
     def dt(self) -> float:
         """The (uniform) simulation step, s."""
