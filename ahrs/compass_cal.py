@@ -119,15 +119,18 @@ def tilt_compensated_heading_deg(m_b: np.ndarray, roll: np.ndarray, pitch: np.nd
     return np.mod(np.degrees(np.arctan2(m_n[1], m_n[0]) - np.arctan2(y1, xl)), 360.0)
 
 
-def swing_attitude(log, meta, m_window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def swing_attitude(log, meta, m_window_s: float = 1.0,
+                   zero_rate_deg_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Attitude through a ground swing, vectorized (no per-sample loop): ``(roll, pitch, heading, q_nb)``.
 
     On the ground the CG barely accelerates, so the accelerometers give roll and pitch at every sample
     (specific force averaged over ``m_window_s`` by a centred running mean, which removes pulse
     quantization and noise); the heading is the start heading plus the integral of the Euler heading rate
     ``psi' = (sin(roll) w_y + cos(roll) w_z) / cos(pitch)`` of the Earth-rate compensated gyro rates (the
-    Earth rate resolved with a first-pass heading).  A gyro that clips in a jolt between two swings (the
-    nose raised onto the run-up pad) costs tilt, which the accelerometers restore, and hardly any heading.
+    Earth rate resolved with a first-pass heading) minus the gyro bias, estimated where the aircraft stands
+    still (smoothed |rate| below ``zero_rate_deg_s``: the body rate there is the Earth rate).  A gyro that
+    clips in a jolt between two swings (the nose raised onto the run-up pad) costs tilt, which the
+    accelerometers restore, and hardly any heading.
     """
     from ahrs.earth import earth_rate_n
     from ahrs.rotations import Euler, quat_from_euler
@@ -152,9 +155,20 @@ def swing_attitude(log, meta, m_window_s: float = 1.0) -> tuple[np.ndarray, np.n
     w_ie_n = earth_rate_n(np.float64(lat))
     psi0 = np.radians(meta.start_heading_deg or 0.0)
     heading = np.full(n, psi0)
-    for _ in range(2):
+    # zero-rate update: where the aircraft stands still (the settling before each swing) the body rate is
+    # the Earth rate, so the mean of the rate minus the resolved Earth rate there is the gyro bias; without
+    # it a 1 deg/h bias drifts the reference heading by 0.1 deg over the swings
+    k = max(int(meta.imu_rate_hz), 1)
+    wn = np.sqrt(np.convolve(np.sum(w * w, axis=1), np.ones(k) / k, mode="same"))
+    still = wn < np.radians(zero_rate_deg_s)
+    still[:k] = still[-k:] = False
+    bias = np.zeros(3)
+    for it in range(3):
         C = dcm_from_euler_arrays(roll, pitch, heading)
-        w_nb = w - np.einsum("nji,j->ni", C, w_ie_n)
+        w_nb = w - bias - np.einsum("nji,j->ni", C, w_ie_n)
+        if it > 0 and still.sum() > 10 * k:
+            bias = bias + np.mean(w_nb[still], axis=0)
+            w_nb = w - bias - np.einsum("nji,j->ni", C, w_ie_n)
         rate = (np.sin(roll) * w_nb[:, 1] + np.cos(roll) * w_nb[:, 2]) / np.cos(pitch)
         inc = rate * dt
         inc[0] = 0.0
@@ -243,8 +257,8 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     if rows.size == 0:
         raise ValueError("columns 'mag_*_nT' are empty on every row; a swing needs the magnetometer")
     roll, pitch, heading, q = swing_attitude(log, meta)
-    C = dcm_from_euler_arrays(roll, pitch, heading)
     segs = swing_segments(log, meta)
+    C = dcm_from_euler_arrays(roll, pitch, heading)
     first = segs[0]
     m1 = np.full_like(mag, np.nan)
     m1[first] = mag[first]

@@ -58,18 +58,32 @@ class EkfSettings:
     * ``gyro_bias_rw_deg_hr_rthr`` 0.3: the residual of the temperature compensation follows the warm-up of
       the block (up to ~1 deg/h over the first tens of minutes) plus bias instability and rate random walk;
       a random walk of 0.3 deg/h/sqrt(h) lets the bias move by that much in a sortie.
-    * ``gyro_scale_factor_ppm`` 400: repeatability (200 ppm) and nonlinearity (200 ppm at full scale)
-      combined with the axis misalignment (0.1 mrad): the attitude error a rotation of angle ``theta``
-      leaves behind is ``sf * theta`` per axis, accumulated coherently over a roll.
+    * ``gyro_scale_factor_ppm`` 300: repeatability (200 ppm), nonlinearity (200 ppm at full scale, less at
+      the rates of most maneuvers) and the axis misalignment (0.1 mrad) in quadrature: the attitude error a
+      rotation of angle ``theta`` leaves behind is ``sf * theta`` per axis.  The error is a
+      constant of the unit, not white noise: over a maneuver its one-sigma grows like ``sf * Theta`` with the
+      accumulated rotation ``Theta``, not like ``sf * sqrt(sum theta_k^2)``.  The prediction carries a leaky
+      per-axis accumulation ``Theta`` (time constant ``gyro_sf_coherence_s`` 20 s, the length of a roll
+      sequence or of a sustained turn, after which the accelerometer and magnetometer updates have seen
+      what it did) and adds ``sf^2 ((Theta + theta)^2 - Theta^2)`` per interval (:func:`process_noise`).
     * ``accel_noise_mps2`` 0.03: one-sigma of an interval-mean specific force error beyond the model:
       white noise and pulse quantization (1e-4 m/s per pulse over a 40 ms interval = 2.5e-3 m/s^2), the
       residual of the lever-arm compensation with rates from the gyro increments, and vibration.
     * ``accel_bias_mg`` 0.8: room bias 0.3, repeatability 0.5 and temperature residual 0.5 mg (table 2) in
-      quadrature; it is not a state (not separable from tilt without maneuvers), it bounds the tilt.
-    * ``mag_noise_nT`` 1000: not the fluxgate's noise (5 nT) but the deviation left after a ground swing:
+      quadrature; it is not a state (not separable from tilt without maneuvers), it bounds the tilt: the
+      filter never claims a tilt variance below ``(accel_bias / g)^2`` per horizontal axis (a "consider"
+      floor, :func:`attitude_floor`), because a constant bias and a constant tilt give the same reading.
+    * ``heading_floor_deg`` 0.1: the same argument for heading: the compass deviation the swing leaves
+      behind (issue target < 0.1 deg at the swing's headings) is constant over a sortie, so repeated
+      magnetometer updates cannot average it away; the eps_D variance is floored at its square.
+    * ``mag_noise_nT`` 2000: not the fluxgate's noise (5 nT) but the deviation left after a ground swing:
       the vertical soft-iron row is fitted from a few degrees of nose-up tilt only, so about 1 % of the
       45 microtesla vertical field (450 nT) remains per axis, and it moves with the bank angle; with the
-      tail's own disturbances this is about 1 microtesla per axis in manoeuvres.
+      tail's own disturbances this is about 1 microtesla per axis in manoeuvres.  That error is not white:
+      it follows the attitude, with a correlation time of a fraction of a second to seconds, so 25 Hz
+      samples are not independent.  A white-noise variance that gives the same information over a
+      correlation time ``tau`` is ``sigma^2 (1 + 2 tau f)``; with ``tau`` ~ 0.06 s this doubles the
+      one-sigma to 2 microtesla per sample.
 
     Air-data mean acceleration (eq. 3).  The air velocity in body axes is
     ``V_b = V (cos a cos b, sin b, sin a cos b)`` with the angle of attack ``a`` and the sideslip ``b`` from
@@ -92,7 +106,8 @@ class EkfSettings:
     gyro_arw_deg_rthr: float = 0.02
     gyro_bias_init_deg_hr: float = 1.2
     gyro_bias_rw_deg_hr_rthr: float = 0.3
-    gyro_scale_factor_ppm: float = 400.0
+    gyro_scale_factor_ppm: float = 300.0
+    gyro_sf_coherence_s: float = 20.0  # memory of the coherent scale-factor accumulation (see above)
     gyro_range_deg_s: float = 300.0  # table 1
     gyro_saturated_rate_sigma_deg_s: float = 30.0  # assumed rate uncertainty while an axis is clipped
     accel_noise_mps2: float = 0.03
@@ -109,8 +124,9 @@ class EkfSettings:
     alpha_zero_lift_deg: float = -1.5
     aero_filter_s: float = 0.05
     mag_measurement: str = "heading"  # "heading" (default) or "vector" (eq. 8)
-    mag_noise_nT: float = 1000.0  # one-sigma per axis after calibration (see the docstring)
+    mag_noise_nT: float = 2000.0  # one-sigma per axis after calibration (see the docstring)
     mag_heading_floor_deg: float = 0.3
+    heading_floor_deg: float = 0.1  # consider floor of the eps_D one-sigma (residual deviation card)
     mag_norm_tolerance: float = 0.15  # relative |m| mismatch beyond which a sample is a disturbance
     mag_latency_s: float = 0.0  # serial latency of the fluxgate (sample time = arrival - latency), s
     gate_accel_chi2: float = 16.27  # 3 dof, 99.9 %
@@ -155,6 +171,9 @@ class Model:
     k_beta: float = 0.0  # (W/S) / CY_beta
     alpha0: float = 0.0  # rad
     tau_aero: float = 0.05  # s
+    sf_tau: float = 20.0  # s, memory of the coherent scale-factor accumulation
+    tilt_floor: float = 0.0  # rad^2, consider floor of the eps_N / eps_E variances
+    heading_floor: float = 0.0  # rad^2, consider floor of the eps_D variance
 
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
@@ -189,6 +208,9 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         k_beta=ws / s.sideforce_slope_per_rad if ws > 0 and s.sideforce_slope_per_rad != 0 else 0.0,
         alpha0=s.alpha_zero_lift_deg * DEG if ws > 0 else 0.0,
         tau_aero=s.aero_filter_s,
+        sf_tau=s.gyro_sf_coherence_s,
+        tilt_floor=(s.accel_bias_mg * 1e-3) ** 2 if use_accel else 0.0,
+        heading_floor=(s.heading_floor_deg * DEG) ** 2 if use_mag else 0.0,
     )
 
 
@@ -210,7 +232,8 @@ class Interval(NamedTuple):
 
     T: length, s; C_int: integral of C_nb dt over it, s (3, 3); rot_abs_b: sum of |phi| per body axis, rad (3,);
     omega_in_n: n-frame rate, rad/s (3,); sigma_man_b: one-sigma of the maneuver-acceleration error for
-    this interval, m/s^2 (3,); saturated_s: time any gyro axis was clipped, s.
+    this interval, m/s^2 (3,); saturated_s: time any gyro axis was clipped, s; rot_run_b: the leaky
+    accumulated |rotation| per body axis before this interval, rad (3,) (None: zero), see :func:`process_noise`.
     """
 
     T: float
@@ -219,6 +242,7 @@ class Interval(NamedTuple):
     omega_in_n: np.ndarray
     sigma_man_b: np.ndarray
     saturated_s: float
+    rot_run_b: np.ndarray | None = None
 
 
 class UpdateResult(NamedTuple):
@@ -263,12 +287,14 @@ def transition(iv: Interval, model: Model) -> np.ndarray:
 def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
     """Discrete process noise Q (9, 9) of one interval.
 
-    ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(sf * rot_abs_b)^2 C_bn``, clipped-rate
+    ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(sf^2 ((R + rot_abs_b)^2 - R^2)) C_bn`` with
+    ``R = rot_run_b`` (coherent growth over a maneuver, see :class:`EkfSettings`), clipped-rate
     uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T`` and the Gauss-Markov
     ``sigma_man^2 (1 - exp(-2 alpha T))``.
     """
     Q = np.zeros((N_STATES, N_STATES))
-    sf = (model.sf * iv.rot_abs_b) ** 2
+    run = np.zeros(3) if iv.rot_run_b is None else iv.rot_run_b
+    sf = model.sf**2 * (2.0 * run + iv.rot_abs_b) * iv.rot_abs_b
     Q[I_EPS, I_EPS] = np.eye(3) * (model.q_arw * iv.T + (model.sat_sigma * iv.saturated_s) ** 2) \
         + C_nb @ np.diag(sf) @ C_nb.T
     Q[I_BIAS, I_BIAS] = np.eye(3) * model.q_bias_rw * iv.T
@@ -288,6 +314,26 @@ def predict_covariance(state: EkfState, iv: Interval, model: Model) -> EkfState:
     P = 0.5 * (P + P.T)
     accel = state.accel_b * np.exp(-model.alpha * iv.T) if model.use_maneuver else np.zeros(3)
     return state._replace(P=P, accel_b=accel)
+
+
+def next_rot_run(rot_run_b: np.ndarray, rot_abs_b: np.ndarray, T: float, model: Model) -> np.ndarray:
+    """Leaky accumulation of |rotation| per body axis: ``(R + rot_abs_b) exp(-T / sf_tau)`` (rad)."""
+    return (rot_run_b + rot_abs_b) * np.exp(-T / model.sf_tau)
+
+
+def attitude_floor(P: np.ndarray, model: Model) -> np.ndarray:
+    """Consider floors of the attitude variances (after the updates of an interval).
+
+    ``P[eps_N], P[eps_E] >= tilt_floor``, ``P[eps_D] >= heading_floor`` (rad^2): errors that are constant
+    over a sortie (accelerometer bias against tilt, residual compass deviation against heading, see
+    :class:`EkfSettings`) are not states, and no number of updates can make the attitude better known than
+    they allow.  Raising a diagonal entry adds a positive semi-definite matrix, so ``P`` stays a covariance.
+    """
+    P = P.copy()
+    P[0, 0] += max(model.tilt_floor - P[0, 0], 0.0)
+    P[1, 1] += max(model.tilt_floor - P[1, 1], 0.0)
+    P[2, 2] += max(model.heading_floor - P[2, 2], 0.0)
+    return P
 
 
 def predict(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, dt: float, omega_in_n: np.ndarray,
@@ -330,12 +376,16 @@ def predicted_specific_force(state: EkfState, a_bar_b: np.ndarray, g_n: np.ndarr
     return a_bar_b + state.accel_b - dcm_from_quat(state.q_nb).T @ g_n
 
 
-def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float) -> UpdateResult:
+def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float,
+                  frozen: tuple[int, ...] = ()) -> UpdateResult:
     """Gated Joseph-form update for an innovation ``r = z - h(x)`` with ``r ~ H dx + v``, ``v ~ N(0, R)``.
 
     Steps: innovation covariance ``S = H P H^T + R``; normalized innovation squared ``r^T S^-1 r`` (solve)
     against ``gate``; gain ``K = P H^T S^-1`` (solve); correction ``dx = K r``; Joseph covariance
     ``(I - K H) P (I - K H)^T + K R K^T``; reset of ``eps`` into ``q_nb``.
+
+    ``frozen`` lists states the update must not correct (a Schmidt "consider" update): their gain rows are
+    zeroed.  The Joseph form is the exact covariance for any gain, so ``P`` stays consistent.
     """
     P = state.P
     S = H @ P @ H.T + R
@@ -343,6 +393,8 @@ def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, 
     if not np.isfinite(nis) or nis > gate:
         return UpdateResult(state, r, nis, True)
     K = np.linalg.solve(S, H @ P).T
+    if frozen:
+        K[list(frozen), :] = 0.0
     dx = K @ r
     IKH = np.eye(N_STATES) - K @ H
     P_new = IKH @ P @ IKH.T + K @ R @ K.T
@@ -390,11 +442,18 @@ def heading_residual(q_nb: np.ndarray, m_meas_b: np.ndarray, m_n: np.ndarray) ->
 def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model,
                        timing_var: float = 0.0) -> UpdateResult:
     """Magnetic-heading update (scalar): variance ``r_mag / m_H^2 + r_heading_floor + timing_var``
-    (``timing_var``, rad^2: the rotation over the uncertain sample instant, see :func:`update_mag`)."""
+    (``timing_var``, rad^2: the rotation over the uncertain sample instant, see :func:`update_mag`).
+
+    The measurement depends on the tilt (through the dip, ``H`` below), but it corrects only heading, gyro
+    bias and the maneuver states: the tilt rows of the gain are zeroed (a consider update, Joseph form).
+    The compass error left after the swing is a body-fixed deviation of about a microtesla (see
+    :class:`EkfSettings`) that changes sign with the bank; through the dip (``m_D / m_H`` ~ 1.7 at mid
+    latitudes) a degree of such heading error would otherwise be booked as tilt, which the accelerometers
+    measure far better."""
     r = np.array([heading_residual(state.q_nb, m_meas_b, m_n)])
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
     R = np.array([[model.r_mag / mh2 + model.r_heading_floor + timing_var]])
-    return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag)
+    return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag, frozen=(0, 1))
 
 
 def mag_plausible(m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> bool:

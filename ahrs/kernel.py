@@ -3,6 +3,12 @@
 Same model, same step order and the same parameter vector (:func:`ahrs.run.loop_params`); the numpy
 reference built from the readable step functions of :mod:`ahrs.ekf` is the specification, and
 ``tests/test_ahrs_kernel.py`` holds the two equal to 1e-9.
+
+For speed the per-sample strapdown works on scalars (helpers return tuples, which numba keeps in
+registers) and the per-interval covariance algebra works in place on work arrays allocated once per run:
+nothing is allocated inside the loop.  The updates are the same gated Joseph form as
+:func:`ahrs.ekf.joseph_update`; the innovation covariance (at most 3 x 3) is factored by Cholesky and
+solved, never inverted.
 """
 
 from __future__ import annotations
@@ -19,45 +25,59 @@ _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, 
 _HIST = HIST
 
 
-@numba.njit(cache=True)
-def _qmul(p, q):
-    return np.array([
-        p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
-        p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
-        p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
-        p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0]])
+@numba.njit(cache=True, inline="always")
+def _qmul(p0, p1, p2, p3, q0, q1, q2, q3):
+    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
+            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
 
 
-@numba.njit(cache=True)
-def _qexp(th):
-    a = np.sqrt(th[0] * th[0] + th[1] * th[1] + th[2] * th[2])
+@numba.njit(cache=True, inline="always")
+def _qexp(t0, t1, t2):
+    a = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
     k = 0.5 - a * a / 48.0 if a < 1e-4 else np.sin(0.5 * a) / a
-    return np.array([np.cos(0.5 * a), k * th[0], k * th[1], k * th[2]])
+    return np.cos(0.5 * a), k * t0, k * t1, k * t2
 
 
-@numba.njit(cache=True)
-def _qnorm(q):
-    q = q / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return -q if q[0] < 0.0 else q
+@numba.njit(cache=True, inline="always")
+def _qnorm(q0, q1, q2, q3):
+    s = 1.0 / np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    if q0 * s < 0.0:
+        s = -s
+    return q0 * s, q1 * s, q2 * s, q3 * s
 
 
-@numba.njit(cache=True)
-def _dcm(q):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return np.array([
-        [w * w + x * x - y * y - z * z, 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), w * w - x * x + y * y - z * z, 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+@numba.njit(cache=True, inline="always")
+def _dcm_into(C, w, x, y, z):
+    C[0, 0] = w * w + x * x - y * y - z * z
+    C[0, 1] = 2.0 * (x * y - w * z)
+    C[0, 2] = 2.0 * (x * z + w * y)
+    C[1, 0] = 2.0 * (x * y + w * z)
+    C[1, 1] = w * w - x * x + y * y - z * z
+    C[1, 2] = 2.0 * (y * z - w * x)
+    C[2, 0] = 2.0 * (x * z - w * y)
+    C[2, 1] = 2.0 * (y * z + w * x)
+    C[2, 2] = w * w - x * x - y * y + z * z
 
 
-@numba.njit(cache=True)
-def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+@numba.njit(cache=True, inline="always")
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@numba.njit(cache=True)
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+@numba.njit(cache=True, inline="always")
+def _mv(C, x0, x1, x2):
+    return (C[0, 0] * x0 + C[0, 1] * x1 + C[0, 2] * x2,
+            C[1, 0] * x0 + C[1, 1] * x1 + C[1, 2] * x2,
+            C[2, 0] * x0 + C[2, 1] * x1 + C[2, 2] * x2)
+
+
+@numba.njit(cache=True, inline="always")
+def _mtv(C, x0, x1, x2):
+    return (C[0, 0] * x0 + C[1, 0] * x1 + C[2, 0] * x2,
+            C[0, 1] * x0 + C[1, 1] * x1 + C[2, 1] * x2,
+            C[0, 2] * x0 + C[1, 2] * x1 + C[2, 2] * x2)
 
 
 @numba.njit(cache=True)
@@ -76,36 +96,23 @@ def _field(g_lat0, g_dlat, g_lon0, g_dlon, alts, B, lat, lon, alt):
     fx, fy = x - i, y - j
     a0, a1 = alts[0], alts[alts.shape[0] - 1]
     fz = min(max((alt - a0) / (a1 - a0), 0.0), 1.0)
-    out = np.zeros(3)
+    o0 = o1 = o2 = 0.0
     na = B.shape[2] - 1
     for di in range(2):
         wx = 1.0 - fx if di == 0 else fx
         for dj in range(2):
             wy = 1.0 - fy if dj == 0 else fy
-            out += wx * wy * ((1.0 - fz) * B[i + di, j + dj, 0] + fz * B[i + di, j + dj, na])
-    return out
+            c = wx * wy
+            o0 += c * ((1.0 - fz) * B[i + di, j + dj, 0, 0] + fz * B[i + di, j + dj, na, 0])
+            o1 += c * ((1.0 - fz) * B[i + di, j + dj, 0, 1] + fz * B[i + di, j + dj, na, 1])
+            o2 += c * ((1.0 - fz) * B[i + di, j + dj, 0, 2] + fz * B[i + di, j + dj, na, 2])
+    return o0, o1, o2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _track(x, xdot, y, dt, bw):
     r = y - x
     return x + dt * (xdot + 2.0 * bw * r), xdot + dt * bw * bw * r
-
-
-@numba.njit(cache=True)
-def _joseph(q, b, a, P, r, H, R, gate):
-    """Gated Joseph update; returns (q, b, a, P, nis, rejected)."""
-    S = H @ P @ H.T + R
-    nis = r @ np.linalg.solve(S, r)
-    if not np.isfinite(nis) or nis > gate:
-        return q, b, a, P, nis, True
-    K = np.linalg.solve(S, H @ P).T
-    dx = K @ r
-    IKH = np.eye(9) - K @ H
-    Pn = IKH @ P @ IKH.T + K @ R @ K.T
-    Pn = 0.5 * (Pn + Pn.T)
-    q = _qnorm(_qmul(_qexp(-dx[0:3]), q))
-    return q, b + dx[3:6], a + dx[6:9], Pn, nis, False
 
 
 @numba.njit(cache=True)
@@ -116,14 +123,112 @@ def _density(h):
 
 
 @numba.njit(cache=True)
-def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, acc_b, P, lat, lon, aid0,
+def _chol_solve(L, m, b):
+    """Solve ``L L^T x = b`` in place of ``b`` (length m) with the Cholesky factor ``L`` (lower)."""
+    for i in range(m):
+        s = b[i]
+        for j in range(i):
+            s -= L[i, j] * b[j]
+        b[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, m):
+            s -= L[j, i] * b[j]
+        b[i] = s / L[i, i]
+
+
+@numba.njit(cache=True)
+def _joseph(P, H, R, r, m, gate, dx, W, freeze_tilt):
+    """Gated Joseph update of ``P`` (9, 9) in place for ``r`` (m,) ~ ``H`` (m, 9) dx + N(0, R).
+
+    Writes the correction into ``dx`` (9,); returns (nis, rejected).  ``W`` holds the work arrays
+    ``PHt (9, 3), S (3, 3), K (9, 3), IKH (9, 9), A (9, 9), v (3,)``.
+    """
+    PHt, S, K, IKH, A, v = W
+    for i in range(9):
+        for a in range(m):
+            s = 0.0
+            for j in range(9):
+                s += P[i, j] * H[a, j]
+            PHt[i, a] = s
+    for a in range(m):
+        for b in range(m):
+            s = R[a, b]
+            for j in range(9):
+                s += H[a, j] * PHt[j, b]
+            S[a, b] = s
+    # Cholesky of S (lower, in place of its lower triangle)
+    ok = True
+    for i in range(m):
+        for j in range(i + 1):
+            s = S[i, j]
+            for l in range(j):
+                s -= S[i, l] * S[j, l]
+            if i == j:
+                if not s > 0.0:
+                    ok = False
+                    s = 1.0
+                S[i, i] = np.sqrt(s)
+            else:
+                S[i, j] = s / S[j, j]
+    for a in range(m):
+        v[a] = r[a]
+    _chol_solve(S, m, v)
+    nis = 0.0
+    for a in range(m):
+        nis += r[a] * v[a]
+    if not ok or not np.isfinite(nis) or nis > gate:
+        return nis, True
+    # K = P H^T S^-1: solve S k_i = PHt[i, :] row by row
+    for i in range(9):
+        for a in range(m):
+            K[i, a] = PHt[i, a]
+        _chol_solve(S, m, K[i])
+    if freeze_tilt:  # consider update (ekf.update_mag_heading): no correction of eps_N, eps_E
+        for a in range(m):
+            K[0, a] = 0.0
+            K[1, a] = 0.0
+    for i in range(9):
+        s = 0.0
+        for a in range(m):
+            s += K[i, a] * r[a]
+        dx[i] = s
+    for i in range(9):
+        for j in range(9):
+            s = 1.0 if i == j else 0.0
+            for a in range(m):
+                s -= K[i, a] * H[a, j]
+            IKH[i, j] = s
+    for i in range(9):
+        for j in range(9):
+            s = 0.0
+            for l in range(9):
+                s += IKH[i, l] * P[l, j]
+            A[i, j] = s
+    for i in range(9):
+        for j in range(i + 1):
+            s = 0.0
+            for l in range(9):
+                s += A[i, l] * IKH[j, l]
+            for a in range(m):
+                ka = 0.0
+                for b in range(m):
+                    ka += K[i, a] * R[a, b] * K[j, b]
+                s += ka
+            P[i, j] = s
+            P[j, i] = s
+    return nis, False
+
+
+@numba.njit(cache=True)
+def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias_in, acc_in, P, lat, lon, aid0,
           g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm,
           o_q, o_P, o_b, o_sb, o_a, o_rf, o_rm, o_rh, o_jf, o_jm, o_sat):
     n = dts.shape[0]
     dec = int(prm[0])
     q_arw, q_brw, sf, alpha = prm[1], prm[2], prm[3], prm[4]
     s_base, s_rel, r_acc, r_mag, r_hfl = prm[5], prm[6], prm[7], prm[8], prm[9]
-    gate_a, gate_m, mtol, sat_rate, sat_sig, _fmax = prm[10], prm[11], prm[12], prm[13], prm[14], prm[15]
+    gate_a, gate_m, mtol, sat_rate, sat_sig = prm[10], prm[11], prm[12], prm[13], prm[14]
     use_acc, use_mag, use_man, use_air, mag_vec = prm[16] > 0.5, prm[17] > 0.5, prm[18] > 0.5, prm[19] > 0.5, \
         prm[20] > 0.5
     bw = prm[21]
@@ -131,42 +236,59 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
     a0, k_a, k_b, tau_f, s_vdot, s_udot = prm[25], prm[26], prm[27], prm[28], prm[29], prm[30]
     mag_lag = int(prm[31])
     mag_ts = prm[32]
+    t_floor, h_floor, sf_tau = prm[33], prm[34], prm[35]
+    # work arrays (allocated once)
+    C0 = np.empty((3, 3))
+    Cq = np.empty((3, 3))
+    Cm = np.empty((3, 3))
+    Phi = np.zeros((9, 9))
+    M = np.empty((9, 9))
+    H = np.zeros((3, 9))
+    R = np.zeros((3, 3))
+    rv = np.zeros(3)
+    dx = np.zeros(9)
+    W = (np.zeros((9, 3)), np.zeros((3, 3)), np.zeros((9, 3)), np.zeros((9, 9)), np.zeros((9, 9)), np.zeros(3))
+    C_int = np.zeros((3, 3))
+    hist = np.empty((_HIST, 4))
+    qw, qx, qy, qz = q_in[0], q_in[1], q_in[2], q_in[3]
+    b0, b1, b2 = bias_in[0], bias_in[1], bias_in[2]
+    c0, c1, c2 = acc_in[0], acc_in[1], acc_in[2]
+    for i in range(_HIST):
+        hist[i, 0], hist[i, 1], hist[i, 2], hist[i, 3] = qw, qx, qy, qz
     V, Vdot, h, hdot = aid0[0], aid0[1], aid0[2], aid0[3]
     t_tas = 0.0
     t_alt = 0.0
-    prev_dth = np.zeros(3)
-    prev_dv = np.zeros(3)
-    prev_w = np.zeros(3)
+    pd0 = pd1 = pd2 = 0.0  # previous bias-corrected increment
+    pv0 = pv1 = pv2 = 0.0  # previous dv
+    pw0 = pw1 = pw2 = 0.0  # previous rate
     k1 = min(1, n - 1)
-    f_lp = dvs[k1] / dts[k1]
-    u_prev = np.zeros(3)
+    fl0, fl1, fl2 = dvs[k1, 0] / dts[k1], dvs[k1, 1] / dts[k1], dvs[k1, 2] / dts[k1]
+    up0 = up1 = up2 = 0.0
     have_u = False
-    hist = np.empty((_HIST, 4))
-    for i in range(_HIST):
-        hist[i] = q
-    C = _dcm(q)
+    _dcm_into(C0, qw, qx, qy, qz)
     hx, hy = 1.0, 0.0
-    nh = np.hypot(C[0, 0], C[1, 0])
+    nh = np.hypot(C0[0, 0], C0[1, 0])
     if nh > 1e-3:
-        hx, hy = C[0, 0] / nh, C[1, 0] / nh
-    dv_n = np.zeros(3)
-    da_n = np.zeros(3)
-    C_int = np.zeros((3, 3))
-    rot_abs = np.zeros(3)
+        hx, hy = C0[0, 0] / nh, C0[1, 0] / nh
+    dvn0 = dvn1 = dvn2 = 0.0
+    dan0 = dan1 = dan2 = 0.0
+    ra0 = ra1 = ra2 = 0.0
+    rr0 = rr1 = rr2 = 0.0
     T = 0.0
     sig_max = 0.0
     sat_s = 0.0
     bad_f = False
     cnt = 0
     have_mag = False
-    pend = np.zeros(3)
+    pm0 = pm1 = pm2 = 0.0
     pend_w = 0.0
-    o_q[0] = q
-    o_P[0] = P[0:3, 0:3]
-    o_b[0] = bias
+    o_q[0, 0], o_q[0, 1], o_q[0, 2], o_q[0, 3] = qw, qx, qy, qz
     for i in range(3):
+        for j in range(3):
+            o_P[0, i, j] = P[i, j]
         o_sb[0, i] = np.sqrt(P[3 + i, 3 + i])
-    o_a[0] = acc_b
+    o_b[0, 0], o_b[0, 1], o_b[0, 2] = b0, b1, b2
+    o_a[0, 0], o_a[0, 1], o_a[0, 2] = c0, c1, c2
     t_now = 0.0
     for k in range(1, n):
         dt = dts[k]
@@ -178,167 +300,262 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q, bias, a
             h, hdot = _track(h, hdot, alts_in[k], t_now - t_alt, bw)
             t_alt = t_now
         if bad_gyro[k]:
-            raw = (prev_w + bias) * dt
+            w0, w1, w2 = (pw0 + b0) * dt, (pw1 + b1) * dt, (pw2 + b2) * dt
         else:
-            raw = dtheta[k].copy()
-        sat = bad_gyro[k]
-        for i in range(3):
-            if abs(raw[i]) > sat_rate * dt:
-                sat = True
-        C0 = _dcm(q)
+            w0, w1, w2 = dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]
+        lim = sat_rate * dt
+        sat = bad_gyro[k] or abs(w0) > lim or abs(w1) > lim or abs(w2) > lim
+        _dcm_into(C0, qw, qx, qy, qz)
         vh = np.sqrt(max(V * V - hdot * hdot, 0.0))
-        v_n = np.array([vh * hx, vh * hy, -hdot])
-        s2 = np.sin(lat) ** 2
-        d = 1.0 - _E2 * s2
+        vn0, vn1, vn2 = vh * hx, vh * hy, -hdot
+        sl, cl = np.sin(lat), np.cos(lat)
+        d = 1.0 - _E2 * sl * sl
         r_e = _A / np.sqrt(d)
         r_n = _A * (1.0 - _E2) / d**1.5
-        w_ie = np.array([_OM * np.cos(lat), 0.0, -_OM * np.sin(lat)])
-        w_en = np.array([v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * np.tan(lat) / (r_e + h)])
-        w_in = w_ie + w_en
-        dth = raw - bias * dt
-        phi = dth + con * _cross(prev_dth, dth)
-        q = _qnorm(_qmul(_qexp(-w_in * dt), _qmul(q, _qexp(phi))))
-        w = dth / dt
+        wie0, wie2 = _OM * cl, -_OM * sl
+        wi0 = wie0 + vn1 / (r_e + h)
+        wi1 = -vn0 / (r_n + h)
+        wi2 = wie2 - vn1 * np.tan(lat) / (r_e + h)
+        e0, e1, e2 = w0 - b0 * dt, w1 - b1 * dt, w2 - b2 * dt  # dth
+        x0, x1, x2 = _cross(pd0, pd1, pd2, e0, e1, e2)
+        f0, f1, f2 = e0 + con * x0, e1 + con * x1, e2 + con * x2  # phi
+        a_, b_, c_, d_ = _qexp(f0, f1, f2)
+        t0, t1, t2, t3 = _qmul(qw, qx, qy, qz, a_, b_, c_, d_)
+        a_, b_, c_, d_ = _qexp(-wi0 * dt, -wi1 * dt, -wi2 * dt)
+        t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, t0, t1, t2, t3)
+        qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
+        om0, om1, om2 = e0 / dt, e1 / dt, e2 / dt
         if k == 1:
-            prev_w = w
-        dv = dvs[k].copy()
+            pw0, pw1, pw2 = om0, om1, om2
+        v0, v1, v2 = dvs[k, 0], dvs[k, 1], dvs[k, 2]
         if use_air:
-            f_lp = f_lp + (dv / dt - f_lp) * (1.0 - np.exp(-dt / tau_f))
+            g = 1.0 - np.exp(-dt / tau_f)
+            fl0 += (v0 / dt - fl0) * g
+            fl1 += (v1 / dt - fl1) * g
+            fl2 += (v2 / dt - fl2) * g
             al = 0.0
             be = 0.0
             if V >= 40.0 and (k_a != 0.0 or k_b != 0.0):
                 qb = 0.5 * _density(h) * V * V
-                al = min(max(a0 + k_a * (-f_lp[2]) / qb, -0.35), 0.35)
-                be = min(max(k_b * f_lp[1] / qb, -0.175), 0.175)
-            u = np.array([np.cos(al) * np.cos(be), np.sin(be), np.sin(al) * np.cos(be)])
+                al = min(max(a0 + k_a * (-fl2) / qb, -0.35), 0.35)
+                be = min(max(k_b * fl1 / qb, -0.175), 0.175)
+            u0, u1, u2 = np.cos(al) * np.cos(be), np.sin(be), np.sin(al) * np.cos(be)
             if have_u:
-                u_dot = (u - u_prev) / dt
+                ud0, ud1, ud2 = (u0 - up0) / dt, (u1 - up1) / dt, (u2 - up2) / dt
             else:
-                u_dot = np.zeros(3)
-            u_prev = u
+                ud0 = ud1 = ud2 = 0.0
+            up0, up1, up2 = u0, u1, u2
             have_u = True
-            a_bar = Vdot * u + V * u_dot + _cross(w, V * u) + C0.T @ _cross(w_ie, v_n)
-            w_nb = w - C0.T @ w_in
-            sig = s_base + s_rel * V * np.sqrt(w_nb[0] ** 2 + w_nb[1] ** 2 + w_nb[2] ** 2) + s_vdot * abs(Vdot) \
-                + s_udot * V * np.sqrt(u_dot[0] ** 2 + u_dot[1] ** 2 + u_dot[2] ** 2)
+            x0, x1, x2 = _cross(om0, om1, om2, V * u0, V * u1, V * u2)
+            y0, y1, y2 = _cross(wie0, 0.0, wie2, vn0, vn1, vn2)
+            y0, y1, y2 = _mtv(C0, y0, y1, y2)
+            ab0 = Vdot * u0 + V * ud0 + x0 + y0
+            ab1 = Vdot * u1 + V * ud1 + x1 + y1
+            ab2 = Vdot * u2 + V * ud2 + x2 + y2
+            y0, y1, y2 = _mtv(C0, wi0, wi1, wi2)
+            n0, n1, n2 = om0 - y0, om1 - y1, om2 - y2
+            sig = s_base + s_rel * V * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + s_vdot * abs(Vdot) \
+                + s_udot * V * np.sqrt(ud0 * ud0 + ud1 * ud1 + ud2 * ud2)
         else:
-            a_bar = np.zeros(3)
-            sig = s_base + s_rel * abs(np.sqrt(dv[0] ** 2 + dv[1] ** 2 + dv[2] ** 2) / dt - _gravity(lat, h))
-        dv_c = dv + rot * _cross(dth, dv) + scul * (_cross(prev_dth, dv) + _cross(prev_dv, dth))
-        dv_n += C0 @ dv_c
-        da_n += C0 @ (a_bar + 0.5 * _cross(phi, a_bar)) * dt
-        C_int += C0 * dt
-        rot_abs += np.abs(phi)
+            ab0 = ab1 = ab2 = 0.0
+            sig = s_base + s_rel * abs(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2) / dt - _gravity(lat, h))
+        x0, x1, x2 = _cross(e0, e1, e2, v0, v1, v2)
+        y0, y1, y2 = _cross(pd0, pd1, pd2, v0, v1, v2)
+        z0, z1, z2 = _cross(pv0, pv1, pv2, e0, e1, e2)
+        x0, x1, x2 = _mv(C0, v0 + rot * x0 + scul * (y0 + z0), v1 + rot * x1 + scul * (y1 + z1),
+                         v2 + rot * x2 + scul * (y2 + z2))
+        dvn0 += x0
+        dvn1 += x1
+        dvn2 += x2
+        x0, x1, x2 = _cross(f0, f1, f2, ab0, ab1, ab2)
+        x0, x1, x2 = _mv(C0, ab0 + 0.5 * x0, ab1 + 0.5 * x1, ab2 + 0.5 * x2)
+        dan0 += x0 * dt
+        dan1 += x1 * dt
+        dan2 += x2 * dt
+        for i in range(3):
+            for j in range(3):
+                C_int[i, j] += C0[i, j] * dt
+        ra0 += abs(f0)
+        ra1 += abs(f1)
+        ra2 += abs(f2)
         T += dt
         sig_max = max(sig_max, sig)
         if sat:
             sat_s += dt
         bad_f = bad_f or bad_accel[k]
-        C1 = _dcm(q)
-        hist[k % _HIST] = q
-        nh = np.hypot(C1[0, 0], C1[1, 0])
+        kh = k % _HIST
+        hist[kh, 0], hist[kh, 1], hist[kh, 2], hist[kh, 3] = qw, qx, qy, qz
+        c00 = qw * qw + qx * qx - qy * qy - qz * qz
+        c10 = 2.0 * (qx * qy + qw * qz)
+        nh = np.hypot(c00, c10)
         if nh > 1e-3:
-            hx, hy = C1[0, 0] / nh, C1[1, 0] / nh
-        lat += v_n[0] / (r_n + h) * dt
-        lon += v_n[1] / ((r_e + h) * np.cos(lat)) * dt
-        prev_dth = dth
-        prev_w = w
-        prev_dv = dv
-        m = mags[k]
-        if np.isfinite(m[0]) and np.isfinite(m[1]) and np.isfinite(m[2]):
-            pend = _dcm(hist[(k - mag_lag) % _HIST]) @ m
-            pend_w = np.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
+            hx, hy = c00 / nh, c10 / nh
+        lat += vn0 / (r_n + h) * dt
+        lon += vn1 / ((r_e + h) * np.cos(lat)) * dt
+        pd0, pd1, pd2 = e0, e1, e2
+        pw0, pw1, pw2 = om0, om1, om2
+        pv0, pv1, pv2 = v0, v1, v2
+        m0, m1, m2 = mags[k, 0], mags[k, 1], mags[k, 2]
+        if np.isfinite(m0) and np.isfinite(m1) and np.isfinite(m2):
+            kl = (k - mag_lag) % _HIST
+            _dcm_into(Cm, hist[kl, 0], hist[kl, 1], hist[kl, 2], hist[kl, 3])
+            pm0, pm1, pm2 = _mv(Cm, m0, m1, m2)
+            pend_w = np.sqrt(om0 * om0 + om1 * om1 + om2 * om2)
             have_mag = True
         cnt += 1
         rej_f = False
         rej_m = False
         if cnt >= dec or k == n - 1:
-            m_n = _field(g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, lat, lon, h)
-            g_n = np.array([0.0, 0.0, _gravity(lat, h)])
-            # covariance prediction (ekf.predict_covariance)
-            Cq = _dcm(q)
-            Phi = np.eye(9)
-            Phi[0:3, 0:3] -= _skew(w_in) * T
-            Phi[0:3, 3:6] = C_int
+            mn0, mn1, mn2 = _field(g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, lat, lon, h)
+            gz = _gravity(lat, h)
+            # covariance prediction (ekf.predict_covariance): P <- Phi P Phi^T + Q
+            _dcm_into(Cq, qw, qx, qy, qz)
+            for i in range(9):
+                for j in range(9):
+                    Phi[i, j] = 1.0 if i == j else 0.0
+            Phi[0, 1], Phi[0, 2] = wi2 * T, -wi1 * T
+            Phi[1, 0], Phi[1, 2] = -wi2 * T, wi0 * T
+            Phi[2, 0], Phi[2, 1] = wi1 * T, -wi0 * T
+            for i in range(3):
+                for j in range(3):
+                    Phi[i, 3 + j] = C_int[i, j]
             ea = np.exp(-alpha * T)
             for i in range(3):
                 Phi[6 + i, 6 + i] = ea if use_man else 0.0
-            Q = np.zeros((9, 9))
-            sfd = np.diag((sf * rot_abs) ** 2)
-            Q[0:3, 0:3] = np.eye(3) * (q_arw * T + (sat_sig * sat_s) ** 2) + Cq @ sfd @ Cq.T
+            for i in range(9):
+                for j in range(9):
+                    s = 0.0
+                    for l in range(9):
+                        s += Phi[i, l] * P[l, j]
+                    M[i, j] = s
+            for i in range(9):
+                for j in range(9):
+                    s = 0.0
+                    for l in range(9):
+                        s += M[i, l] * Phi[j, l]
+                    P[i, j] = s
+            sd0 = sf * sf * (2.0 * rr0 + ra0) * ra0
+            sd1 = sf * sf * (2.0 * rr1 + ra1) * ra1
+            sd2 = sf * sf * (2.0 * rr2 + ra2) * ra2
+            el = np.exp(-T / sf_tau)
+            rr0, rr1, rr2 = (rr0 + ra0) * el, (rr1 + ra1) * el, (rr2 + ra2) * el
+            qd = q_arw * T + (sat_sig * sat_s) ** 2
             for i in range(3):
-                Q[3 + i, 3 + i] = q_brw * T
+                for j in range(3):
+                    s = Cq[i, 0] * sd0 * Cq[j, 0] + Cq[i, 1] * sd1 * Cq[j, 1] + Cq[i, 2] * sd2 * Cq[j, 2]
+                    if i == j:
+                        s += qd
+                    P[i, j] += s
+            qm = sig_max * sig_max * (1.0 - np.exp(-2.0 * alpha * T))
+            for i in range(3):
+                P[3 + i, 3 + i] += q_brw * T
                 if use_man:
-                    Q[6 + i, 6 + i] = sig_max * sig_max * (1.0 - np.exp(-2.0 * alpha * T))
-            P = Phi @ P @ Phi.T + Q
+                    P[6 + i, 6 + i] += qm
             for i in range(6, 9):
                 P[i, i] += max(sig_max * sig_max - P[i, i], 0.0)
-            P = 0.5 * (P + P.T)
+            for i in range(9):
+                for j in range(i):
+                    s = 0.5 * (P[i, j] + P[j, i])
+                    P[i, j] = s
+                    P[j, i] = s
             if use_man:
-                acc_b = acc_b * ea
+                c0, c1, c2 = c0 * ea, c1 * ea, c2 * ea
             else:
-                acc_b = np.zeros(3)
+                c0 = c1 = c2 = 0.0
             # accelerometer update (ekf.update_accel)
             if use_acc and sat_s == 0.0 and not bad_f:
-                C_bn = _dcm(q).T
-                f_m = C_bn @ dv_n / T
-                ab = C_bn @ da_n / T
-                r = f_m - (ab + acc_b - C_bn @ g_n)
-                H = np.zeros((3, 9))
-                H[:, 0:3] = C_bn @ _skew(g_n)
-                R = np.eye(3) * r_acc
-                if use_man:
-                    H[:, 6:9] = np.eye(3)
-                else:
-                    for i in range(3):
-                        R[i, i] += P[6 + i, 6 + i]
-                q, bias, acc_b, P, _nis, rej_f = _joseph(q, bias, acc_b, P, r, H, R, gate_a)
-                o_rf[k] = r
+                _dcm_into(Cq, qw, qx, qy, qz)
+                fm0, fm1, fm2 = _mtv(Cq, dvn0, dvn1, dvn2)
+                am0, am1, am2 = _mtv(Cq, dan0, dan1, dan2)
+                gb0, gb1, gb2 = _mtv(Cq, 0.0, 0.0, gz)
+                rv[0] = fm0 / T - (am0 / T + c0 - gb0)
+                rv[1] = fm1 / T - (am1 / T + c1 - gb1)
+                rv[2] = fm2 / T - (am2 / T + c2 - gb2)
+                for a in range(3):
+                    # row a of C_bn [g_n x] with g_n = (0, 0, gz): (C[1, a] gz, -C[0, a] gz, 0)
+                    H[a, 0] = Cq[1, a] * gz
+                    H[a, 1] = -Cq[0, a] * gz
+                    H[a, 2] = 0.0
+                    for j in range(3, 9):
+                        H[a, j] = 0.0
+                    if use_man:
+                        H[a, 6 + a] = 1.0
+                    for b in range(3):
+                        R[a, b] = r_acc if a == b else 0.0
+                    if not use_man:
+                        R[a, a] += P[6 + a, 6 + a]
+                _nis, rej_f = _joseph(P, H, R, rv, 3, gate_a, dx, W, False)
+                if not rej_f:
+                    a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
+                    t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
+                    qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
+                    b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
+                    c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
+                o_rf[k, 0], o_rf[k, 1], o_rf[k, 2] = rv[0], rv[1], rv[2]
             # magnetometer update (ekf.update_mag / update_mag_heading)
             if use_mag and have_mag:
-                C_bn = _dcm(q).T
-                m_b = C_bn @ pend
-                nm = np.sqrt(m_b[0] ** 2 + m_b[1] ** 2 + m_b[2] ** 2)
-                nn = np.sqrt(m_n[0] ** 2 + m_n[1] ** 2 + m_n[2] ** 2)
+                _dcm_into(Cq, qw, qx, qy, qz)
+                mb0, mb1, mb2 = _mtv(Cq, pm0, pm1, pm2)
+                nm = np.sqrt(mb0 * mb0 + mb1 * mb1 + mb2 * mb2)
+                nn = np.sqrt(mn0 * mn0 + mn1 * mn1 + mn2 * mn2)
                 tv = (pend_w * mag_ts) ** 2
                 if np.isfinite(nm) and abs(nm - nn) <= mtol * nn:
-                    rm = m_b - C_bn @ m_n
-                    o_rm[k] = rm
+                    p0, p1, p2 = _mtv(Cq, mn0, mn1, mn2)
+                    o_rm[k, 0], o_rm[k, 1], o_rm[k, 2] = mb0 - p0, mb1 - p1, mb2 - p2
+                    for a in range(3):
+                        for j in range(9):
+                            H[a, j] = 0.0
                     if mag_vec:
-                        H = np.zeros((3, 9))
-                        H[:, 0:3] = -C_bn @ _skew(m_n)
-                        R = np.eye(3) * (r_mag + nn * nn * tv)
-                        q, bias, acc_b, P, _nis, rej_m = _joseph(q, bias, acc_b, P, rm, H, R, gate_m)
+                        rv[0], rv[1], rv[2] = mb0 - p0, mb1 - p1, mb2 - p2
+                        for a in range(3):
+                            # row a of -C_bn [m_n x]
+                            H[a, 0] = -(Cq[1, a] * mn2 - Cq[2, a] * mn1)
+                            H[a, 1] = -(Cq[2, a] * mn0 - Cq[0, a] * mn2)
+                            H[a, 2] = -(Cq[0, a] * mn1 - Cq[1, a] * mn0)
+                            for b in range(3):
+                                R[a, b] = (r_mag + nn * nn * tv) if a == b else 0.0
+                        _nis, rej_m = _joseph(P, H, R, rv, 3, gate_m, dx, W, False)
                     else:
-                        mm = C_bn.T @ m_b
-                        dpsi = np.arctan2(mm[1], mm[0]) - np.arctan2(m_n[1], m_n[0])
-                        rh = np.array([np.arctan2(np.sin(dpsi), np.cos(dpsi))])
-                        mh2 = m_n[0] ** 2 + m_n[1] ** 2
-                        H = np.zeros((1, 9))
-                        H[0, 0] = -m_n[2] * m_n[0] / mh2
-                        H[0, 1] = -m_n[2] * m_n[1] / mh2
+                        mm0, mm1, _mm2 = _mv(Cq, mb0, mb1, mb2)
+                        dpsi = np.arctan2(mm1, mm0) - np.arctan2(mn1, mn0)
+                        rv[0] = np.arctan2(np.sin(dpsi), np.cos(dpsi))
+                        mh2 = mn0 * mn0 + mn1 * mn1
+                        H[0, 0] = -mn2 * mn0 / mh2
+                        H[0, 1] = -mn2 * mn1 / mh2
                         H[0, 2] = 1.0
-                        R = np.array([[r_mag / mh2 + r_hfl + tv]])
-                        o_rh[k] = rh[0]
-                        q, bias, acc_b, P, _nis, rej_m = _joseph(q, bias, acc_b, P, rh, H, R, gate_m)
+                        R[0, 0] = r_mag / mh2 + r_hfl + tv
+                        o_rh[k] = rv[0]
+                        _nis, rej_m = _joseph(P, H, R, rv, 1, gate_m, dx, W, True)
+                    if not rej_m:
+                        a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
+                        t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
+                        qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
+                        b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
+                        c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
                 else:
                     rej_m = True
+            P[0, 0] += max(t_floor - P[0, 0], 0.0)
+            P[1, 1] += max(t_floor - P[1, 1], 0.0)
+            P[2, 2] += max(h_floor - P[2, 2], 0.0)
             have_mag = False
-            dv_n = np.zeros(3)
-            da_n = np.zeros(3)
-            C_int = np.zeros((3, 3))
-            rot_abs = np.zeros(3)
+            dvn0 = dvn1 = dvn2 = 0.0
+            dan0 = dan1 = dan2 = 0.0
+            for i in range(3):
+                for j in range(3):
+                    C_int[i, j] = 0.0
+            ra0 = ra1 = ra2 = 0.0
             T = 0.0
             sig_max = 0.0
             sat_s = 0.0
             bad_f = False
             cnt = 0
-        o_q[k] = q
-        o_P[k] = P[0:3, 0:3]
-        o_b[k] = bias
+        o_q[k, 0], o_q[k, 1], o_q[k, 2], o_q[k, 3] = qw, qx, qy, qz
         for i in range(3):
+            for j in range(3):
+                o_P[k, i, j] = P[i, j]
             o_sb[k, i] = np.sqrt(P[3 + i, 3 + i])
-        o_a[k] = acc_b
+        o_b[k, 0], o_b[k, 1], o_b[k, 2] = b0, b1, b2
+        o_a[k, 0], o_a[k, 1], o_a[k, 2] = c0, c1, c2
         o_jf[k] = rej_f
         o_jm[k] = rej_m
         o_sat[k] = sat

@@ -18,7 +18,11 @@ Every ``imu_rate / filter_rate`` samples (one filter interval): covariance predi
 accelerometer update (eq. 7) with ``f = C_bn Dv_n / T`` against ``a_bar = C_bn Da_n / T``, and the
 magnetometer update (eq. 8 or the heading form) with the last sample of the interval, rotated to n with
 the attitude of its measurement instant (arrival minus ``mag_latency_s``, from a ring buffer of attitudes);
-the residual timing uncertainty (half an IMU period) enters its variance as ``(|omega| T_imu / 2)^2``.
+the residual timing uncertainty (half an IMU period) enters its variance as ``(|omega| T_imu / 2)^2``;
+the heading form corrects no tilt (a consider update, :func:`ahrs.ekf.update_mag_heading`).  The
+scale-factor process noise grows coherently over a maneuver (a leaky accumulation of the rotation carried
+across intervals, :func:`ahrs.ekf.next_rot_run`), and after the updates the attitude variances are held at
+their consider floors (:func:`ahrs.ekf.attitude_floor`).
 The WMM field comes from a grid around the start point, interpolated along the
 dead-reckoned track, so that both loops need no callbacks.
 
@@ -140,7 +144,7 @@ def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
 # index of each entry of the flat parameter vector (shared by the numpy loop and the numba kernel)
 P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P_GATEA, P_GATEM, P_MTOL, \
     P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
-    P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS = range(33)
+    P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU = range(36)
 HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
 
 
@@ -155,7 +159,8 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         float(model.use_maneuver), float(model.use_airdata_mean), float(model.mag_vector),
         settings.airdata_bandwidth_rad_s, 1.0 / 12.0 if raw else 0.0, 0.5 if raw else 0.0,
         1.0 / 12.0 if raw else 0.0, model.alpha0, model.k_alpha, model.k_beta, model.tau_aero,
-        model.sigma_man_vdot, model.sigma_man_udot, float(round(lag)), 0.5 / imu_rate_hz,
+        model.sigma_man_vdot, model.sigma_man_udot, float(round(lag)), 0.5 / imu_rate_hz, model.tilt_floor,
+        model.heading_floor, model.sf_tau,
     ])
 
 
@@ -185,6 +190,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
     acc = _new_acc()
     pend_mag = None
     pend_w = 0.0
+    rot_run = np.zeros(3)
     _store(out, 0, st, None, None, None, False, False, False)
     t_now = 0.0
     for k in range(1, n):
@@ -255,8 +261,9 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             # interval end: predict, accelerometer update, magnetometer update
             m_n = field_at(grid, lat, lon, h)
             g_n = np.array([0.0, 0.0, gravity(lat, h)])
-            iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, np.full(3, acc["sig"]), acc["sat"])
+            iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, np.full(3, acc["sig"]), acc["sat"], rot_run)
             st = ekf.predict_covariance(st, iv, model)
+            rot_run = ekf.next_rot_run(rot_run, acc["rot"], acc["T"], model)
             if model.use_accel and acc["sat"] == 0.0 and not acc["bad_f"]:
                 C_bn = dcm_from_quat(st.q_nb).T
                 res = ekf.update_accel(st, C_bn @ acc["dv_n"] / acc["T"], C_bn @ acc["da_n"] / acc["T"], g_n, model)
@@ -274,6 +281,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
                     st, rej_m = res.state, res.rejected
                 else:
                     rej_m = True
+            st = st._replace(P=ekf.attitude_floor(st.P, model))
             pend_mag = None
             acc = _new_acc()
         _store(out, k, st, r_f, r_m, r_h, rej_f, rej_m, sat)

@@ -127,3 +127,49 @@ def test_settings_are_frozen_and_variants_named():
         raise AssertionError
     except ValueError as exc:
         assert "paper9" in str(exc)
+
+
+def test_heading_update_is_a_consider_update_for_tilt():
+    """The magnetic-heading update corrects heading (and what correlates with it) but never the tilt, and its
+    Joseph covariance equals the exact covariance of that suboptimal gain."""
+    st = _random_state()
+    model = model_for("paper9")
+    m_b = dcm_from_quat(_true_q(st.q_nb, np.radians([0.5, -0.4, 1.0]))).T @ M_N
+    res = ekf.update_mag_heading(st, m_b, M_N, model)
+    assert not res.rejected
+    q0 = st.q_nb
+    d = quat_mul(res.state.q_nb, np.array([q0[0], -q0[1], -q0[2], -q0[3]]))  # the correction, left, in n
+    rot_n = 2.0 * d[1:] * np.sign(d[0])
+    assert abs(rot_n[0]) < 1e-12 and abs(rot_n[1]) < 1e-12 and abs(rot_n[2]) > 1e-6
+    H = ekf.heading_jacobian(M_N)
+    R = np.array([[model.r_mag / (M_N[0] ** 2 + M_N[1] ** 2) + model.r_heading_floor]])
+    K = st.P @ H.T / (H @ st.P @ H.T + R)
+    K[:2] = 0.0
+    IKH = np.eye(9) - K @ H
+    np.testing.assert_allclose(res.state.P, IKH @ st.P @ IKH.T + K @ R @ K.T, atol=1e-18)
+
+
+def test_scale_factor_noise_grows_coherently_over_a_maneuver():
+    """Ten intervals of the same rotation: with the leaky accumulation the variance grows like (sf Theta)^2,
+    about ten times the incoherent sum of (sf theta)^2."""
+    model = model_for("paper9")
+    C = dcm_from_quat(Q0)
+    run = np.zeros(3)
+    total = np.zeros((9, 9))
+    for _ in range(10):
+        iv = Interval(0.04, C * 0.04, np.array([0.1, 0.0, 0.0]), np.zeros(3), np.zeros(3), 0.0, run)
+        total += ekf.process_noise(iv, C, model)
+        run = ekf.next_rot_run(run, iv.rot_abs_b, iv.T, model)
+    sf_var = total[:3, :3] - np.eye(3) * model.q_arw * 0.4
+    coherent = (model.sf * 1.0) ** 2
+    np.testing.assert_allclose(np.trace(sf_var), coherent, rtol=0.02)
+
+
+def test_attitude_floor_raises_only_small_variances():
+    model = model_for("paper9")
+    P = np.eye(9) * 1e-12
+    P[2, 2] = 1.0
+    out = ekf.attitude_floor(P, model)
+    assert out[0, 0] == model.tilt_floor and out[1, 1] == model.tilt_floor and out[2, 2] == 1.0
+    np.testing.assert_array_equal(out[3:, 3:], P[3:, 3:])
+    assert model.tilt_floor > 0 and model.heading_floor > 0

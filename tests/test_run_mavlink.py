@@ -31,6 +31,6 @@ def test_run_streams_mavlink_and_writes_the_tlog(tmp_path):
     (run,) = complete_runs(tmp_path / "results")
     tlog = mavutil.mavlink_connection(str(run / "mavlink.tlog"))
     n = 0
-    while (m := tlog.recv_match(type="ATTITUDE")) is not None:
+    while tlog.recv_match(type="ATTITUDE") is not None:
         n += 1
     assert n == sum(1 for m in got["msgs"] if m.get_type() == "ATTITUDE") > 10

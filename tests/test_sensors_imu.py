@@ -64,7 +64,8 @@ def test_quantized_increments_sum_to_ideal_within_one_quantum(sortie):
         lag = np.cumsum(ref, 0) / q - np.cumsum(np.round(out / q), 0)
         assert lag.min() > -1e-6 and lag.max() < 1.0 + 1e-6
     assert np.abs(quant.dtheta_b - ideal.dtheta_b).max() > 0.5 * qg  # quantization did act
-    q = strapdown_nav(sortie, quant.dtheta_b, 4)
+    # the default increments are raw (pulse counters): the strapdown needs the coning correction for them
+    q = strapdown_nav(sortie, quant.dtheta_b, 4, coning=(spec.increments == "raw"))
     assert np.max(angle_between(q, sortie.q_nb[4::4][: len(q)])) < MAX_ATT_ERR
 
 

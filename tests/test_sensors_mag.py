@@ -24,9 +24,11 @@ def run(truth, spec, seed=0):
 
 
 def level_flight(seconds=20.0, heading_deg=70.0, lat_deg=47.0):
-    """Straight and level at constant heading (the position is held; field changes along a track are tiny)."""
+    """Straight and level at constant heading (the position is held; field changes along a track are tiny).
+
+    The airspeed is a flying one (200 m/s): the air-data computer flags TAS below ``tas_valid_min_mps``."""
     tr = static_truth(seconds, 800.0, lat_deg=lat_deg, heading_deg=heading_deg, alt_m=6000.0)
-    return tr
+    return dataclasses.replace(tr, tas=np.full(len(tr), 200.0))
 
 
 def swing(seconds=120.0, heading0_deg=10.0, lat_deg=47.0):
