@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import os
 import tempfile
-from pathlib import Path
 
 import numpy as np
 import yaml
 
-from runner.cmd_replay import ReplayError
+from runner.cmd_replay import ReplayError, read_log_inputs
 
 
 def add_parser(sub) -> None:
@@ -31,16 +30,8 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     from ahrs.compass_cal import run_swing
-    from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
 
-    out = Path(args.out)
-    if out.exists():
-        raise ReplayError(f"{out}: exists; not overwritten (choose another --out)")
-    try:
-        log = read_sensor_log(args.log)
-        meta, _increments = read_meta_full(args.meta)
-    except SensorLogError as exc:
-        raise ReplayError(str(exc)) from None
+    out, log, meta, _increments = read_log_inputs(args.log, args.meta, args.out)
     if meta.start_heading_deg is None:
         raise ReplayError(f"{args.meta}: key 'start_heading_deg' is missing; a swing needs its start heading (deg)")
     try:

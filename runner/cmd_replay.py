@@ -42,6 +42,23 @@ def add_parser(sub) -> None:
     p.set_defaults(func=main)
 
 
+def read_log_inputs(log_path, meta_path, out_path):
+    """Refuse an existing output, then read a sensor log and its metadata; one-line errors.
+
+    Returns ``(out, log, meta, increments)`` (the increments convention the metadata declares)."""
+    from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
+
+    out = Path(out_path)
+    if out.exists():
+        raise ReplayError(f"{out}: exists; not overwritten (choose another --out)")
+    try:
+        log = read_sensor_log(log_path)
+        meta, increments = read_meta_full(meta_path)
+    except SensorLogError as exc:
+        raise ReplayError(str(exc)) from None
+    return out, log, meta, increments
+
+
 def read_mag_cal(path: str | Path) -> MagCal:
     """Read a deviation card YAML (``A``: 3 x 3, ``c_nT``: 3)."""
     path = Path(path)
@@ -118,16 +135,8 @@ def main(args) -> int:
     if not args.meta:
         raise ReplayError(f"{args.log}: --meta META.yaml is required for a CSV/Parquet sensor log")
     from ahrs.run import run_ahrs
-    from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
 
-    out = Path(args.out)
-    if out.exists():
-        raise ReplayError(f"{out}: exists; not overwritten (choose another --out)")
-    try:
-        log = read_sensor_log(args.log)
-        meta, increments = read_meta_full(args.meta)
-    except SensorLogError as exc:
-        raise ReplayError(str(exc)) from None
+    out, log, meta, increments = read_log_inputs(args.log, args.meta, args.out)
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
     # the metadata's increments convention decides coning/sculling (ahrs.run.increments_raw)

@@ -115,14 +115,18 @@ def _euler_deg(e) -> dict[str, np.ndarray]:
     }
 
 
+def _segment_spans(seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and last sample index of each run of one maneuver segment."""
+    change = np.flatnonzero(np.diff(seg)) + 1
+    return np.concatenate([[0], change]), np.concatenate([change, [seg.size]]) - 1
+
+
 def _shade_segments(ax, err: ErrorSeries, t0: float | None = None, t1: float | None = None) -> None:
     """Alternate light shading per maneuver segment, names on the top axis."""
     seg = err.segment
     if seg.size == 0:
         return
-    change = np.flatnonzero(np.diff(seg)) + 1
-    starts = np.concatenate([[0], change])
-    ends = np.concatenate([change, [seg.size]]) - 1
+    starts, ends = _segment_spans(seg)
     for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
         ta, tb = err.t_s[a], err.t_s[b]
         if t0 is not None and (tb < t0 or ta > t1):
@@ -135,9 +139,7 @@ def _label_segments(ax, err: ErrorSeries, t0: float | None = None, t1: float | N
     seg = err.segment
     if seg.size == 0:
         return
-    change = np.flatnonzero(np.diff(seg)) + 1
-    starts = np.concatenate([[0], change])
-    ends = np.concatenate([change, [seg.size]]) - 1
+    starts, ends = _segment_spans(seg)
     lo, hi = ax.get_xlim()
     span = hi - lo
     for a, b in zip(starts, ends, strict=True):
