@@ -115,6 +115,17 @@ def _euler_deg(e) -> dict[str, np.ndarray]:
     }
 
 
+def _finish(fig, axes, err: ErrorSeries, title: str) -> str:
+    """The common foot of the time-series figures: segment names, legend, labels; returns the PNG."""
+    _label_segments(axes[0], err)
+    _fig_legend(fig, axes[0])
+    axes[-1].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.align_ylabels(axes)
+    return _png(fig)
+
+
 def _segment_spans(seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First and last sample index of each run of one maneuver segment."""
     change = np.flatnonzero(np.diff(seg)) + 1
@@ -194,13 +205,7 @@ def fig_attitude(err: ErrorSeries, t0: float | None = None, t1: float | None = N
         ax.grid(alpha=0.3)
     if m.any():
         axes[-1].set_xlim(err.t_s[m][0], err.t_s[m][-1])
-    _label_segments(axes[0], err)
-    _fig_legend(fig, axes[0])
-    axes[-1].set_xlabel("time (s)")
-    if title:
-        fig.suptitle(title, fontsize=11)
-    fig.align_ylabels(axes)
-    return _png(fig)
+    return _finish(fig, axes, err, title)
 
 
 def fig_errors(err: ErrorSeries, t0: float | None = None, t1: float | None = None, title: str = "") -> str:
@@ -235,13 +240,7 @@ def fig_errors(err: ErrorSeries, t0: float | None = None, t1: float | None = Non
         ax.set_ylim(-0.05 * top if tilt else -top, top)
     if t.size:
         axes[-1].set_xlim(t[0], t[-1])
-    _label_segments(axes[0], err)
-    _fig_legend(fig, axes[0])
-    axes[-1].set_xlabel("time (s)")
-    if title:
-        fig.suptitle(title, fontsize=11)
-    fig.align_ylabels(axes)
-    return _png(fig)
+    return _finish(fig, axes, err, title)
 
 
 def fig_zoom(err: ErrorSeries, window_s: float = 45.0) -> tuple[str, tuple[float, float]]:
