@@ -1,21 +1,30 @@
-"""The 9-state maneuvering-acceleration EKF of the paper (section 4, eq. 3-8), error-state form.
+"""The 9-state maneuvering-acceleration EKF of the paper (section 4, eq. 3-8), error-state form, with three
+gyro scale-factor states beyond the paper.
 
-State (eq. 5), each block resolved as named:
+State (eq. 5, plus ``ds_b``), each block resolved as named:
 
-    dx = [eps_n (3), db_b (3), da_b (3)]
+    dx = [eps_n (3), db_b (3), da_b (3), ds_b (3)]
 
 ``eps_n = (eps_N, eps_E, eps_D)`` (rad) is the attitude error in NED, defined by
 ``C_nb_est = exp([eps_n x]) C_nb_true`` (a right-handed tilt of the estimated n-frame); it is reset to
 zero after each update by ``q_nb <- exp(-eps_n/2) * q_nb``.  ``b_b`` (rad/s) is the gyro bias (random
 walk) and ``da_b`` (m/s^2) the maneuvering-acceleration error of eq. 4, a first-order Gauss-Markov process
 in body axes (the "current statistical" model, eq. 3-4: ``a = a_bar + da``, ``da' = -alpha da + w_a``).
-The nominal state carries ``q_nb``, the bias estimate and the estimate of ``da_b``.
+``ds_b`` (dimensionless) is the error of the per-axis gyro scale-factor estimate: the gyro model is
+``omega_meas = (1 + s) omega + b`` per axis, corrected as ``omega = (omega_meas - b_est) / (1 + s_est)``.
+At a FOG's 200 ppm scale-factor repeatability (table 1) a 5 g loop (2 pi rad) leaves 0.07 deg of attitude
+error behind, and a sortie of loops and rolls piles such errors up faster than the accelerometers, blinded by
+the maneuver, can remove them: measured on flight 3, the repeatability alone is 60 % of the tilt error
+of the 9-state filter.  The same rotations make ``ds_b`` observable.  The paper's 9-state filter is the
+variant with these states switched off (:mod:`ahrs.variants`).
+The nominal state carries ``q_nb``, the bias, the estimate of ``da_b`` and the scale-factor estimate.
 
 Continuous error dynamics (eq. 6, with the Earth/transport-rate term the paper neglects)::
 
-    eps'  = -omega_in_n x eps + C_nb db + w_g
+    eps'  = -omega_in_n x eps + C_nb db + C_nb diag(omega_ib_b) ds + w_g
     db'   = w_b
     da'   = -alpha da + w_a
+    ds'   = w_s
 
 Measurements:
     accelerometer (eq. 7): ``f_b = a_bar_b + da_b - C_bn g_n + v_f`` so that
@@ -43,8 +52,11 @@ from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_norma
 DEG = np.pi / 180.0
 DEG_HR = DEG / 3600.0
 DEG_RTHR = DEG / 60.0  # deg/sqrt(h) in rad/sqrt(s)
-N_STATES = 9
-I_EPS, I_BIAS, I_ACC = slice(0, 3), slice(3, 6), slice(6, 9)
+N_STATES = 12
+I_EPS, I_BIAS, I_ACC, I_SF = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+#: what the magnetic-heading update may leave uncorrected (a consider update), by name -> state indices
+HEADING_CONSIDER = ("tilt", "tilt_sf", "tilt_sf_bias")
+HEADING_FROZEN = {"tilt": (0, 1), "tilt_sf": (0, 1, 9, 10, 11), "tilt_sf_bias": (0, 1, 3, 4, 5, 9, 10, 11)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +70,12 @@ class EkfSettings:
     * ``gyro_bias_rw_deg_hr_rthr`` 0.3: the residual of the temperature compensation follows the warm-up of
       the block (up to ~1 deg/h over the first tens of minutes) plus bias instability and rate random walk;
       a random walk of 0.3 deg/h/sqrt(h) lets the bias move by that much in a sortie.
-    * ``gyro_scale_factor_ppm`` 300: repeatability (200 ppm), nonlinearity (200 ppm at full scale, less at
-      the rates of most maneuvers) and the axis misalignment (0.1 mrad) in quadrature: the attitude error a
+    * ``gyro_sf_init_ppm`` 200: one-sigma of the scale-factor repeatability (table 1), the initial
+      uncertainty of the scale-factor states ``ds_b``; ``gyro_sf_rw_ppm_rthr`` 20: their random walk (the
+      repeatability is a constant of a turn-on; the walk covers its slow change with temperature).
+    * ``gyro_scale_factor_ppm`` 224: what no state models, nonlinearity (200 ppm at full scale, less at
+      the rates of most maneuvers) and the axis misalignment (0.1 mrad) in quadrature; a variant without the
+      scale-factor states adds the repeatability to it (300 ppm): the attitude error a
       rotation of angle ``theta`` leaves behind is ``sf * theta`` per axis.  The error is a
       constant of the unit, not white noise: over a maneuver its one-sigma grows like ``sf * Theta`` with the
       accumulated rotation ``Theta``, not like ``sf * sqrt(sum theta_k^2)``.  The prediction carries a leaky
@@ -85,6 +101,13 @@ class EkfSettings:
       correlation time ``tau`` is ``sigma^2 (1 + 2 tau f)``; with ``tau`` ~ 0.06 s this doubles the
       one-sigma to 2 microtesla per sample.
 
+    * ``mag_heading_consider`` "tilt_sf": the states the magnetic-heading update leaves uncorrected (a
+      consider update, :func:`update_mag_heading`).  The deviation the swing leaves behind changes with the
+      bank and reaches the tilt through the dip; corrected scale factors carry it there too, at the next
+      roll or loop (measured on flight 3, seeds 1000-1001: tilt RMS 0.20 deg when the heading update may
+      correct the scale factors, 0.14 deg when it may not).  "tilt" leaves only the tilt alone (the
+      paper's 9 states), "tilt_sf_bias" also the gyro bias.
+
     Air-data mean acceleration (eq. 3).  The air velocity in body axes is
     ``V_b = V (cos a cos b, sin b, sin a cos b)`` with the angle of attack ``a`` and the sideslip ``b`` from
     the lift and side-force equations of the airframe, ``a = a0 + (W/S)/CL_a * (-f_z) / q``,
@@ -106,7 +129,9 @@ class EkfSettings:
     gyro_arw_deg_rthr: float = 0.02
     gyro_bias_init_deg_hr: float = 1.2
     gyro_bias_rw_deg_hr_rthr: float = 0.3
-    gyro_scale_factor_ppm: float = 300.0
+    gyro_scale_factor_ppm: float = 224.0
+    gyro_sf_init_ppm: float = 200.0
+    gyro_sf_rw_ppm_rthr: float = 20.0
     gyro_sf_coherence_s: float = 20.0  # memory of the coherent scale-factor accumulation (see above)
     gyro_range_deg_s: float = 300.0  # table 1
     gyro_saturated_rate_sigma_deg_s: float = 30.0  # assumed rate uncertainty while an axis is clipped
@@ -124,10 +149,12 @@ class EkfSettings:
     alpha_zero_lift_deg: float = -1.5
     aero_filter_s: float = 0.05
     mag_measurement: str = "heading"  # "heading" (default) or "vector" (eq. 8)
+    mag_heading_consider: str = "tilt_sf"  # what the heading update leaves alone: one of HEADING_CONSIDER
     mag_noise_nT: float = 2000.0  # one-sigma per axis after calibration (see the docstring)
     mag_heading_floor_deg: float = 0.3
     heading_floor_deg: float = 0.1  # consider floor of the eps_D one-sigma (residual deviation card)
     mag_norm_tolerance: float = 0.15  # relative |m| mismatch beyond which a sample is a disturbance
+    mag_lockout_s: float = 5.0  # heading form: re-acquire heading after this long of gate rejections (0: never)
     mag_latency_s: float = 0.0  # serial latency of the fluxgate (sample time = arrival - latency), s
     gate_accel_chi2: float = 16.27  # 3 dof, 99.9 %
     gate_mag_chi2: float = 10.83  # 1 dof, 99.9 % (16.27 used for the vector form)
@@ -147,7 +174,7 @@ class Model:
 
     q_arw: float  # gyro angle random walk PSD, rad^2/s
     q_bias_rw: float  # gyro bias random-walk PSD, rad^2/s^3
-    sf: float  # gyro scale-factor uncertainty, dimensionless
+    sf: float  # unmodelled gyro scale-factor uncertainty (coherent process noise), dimensionless
     alpha: float  # maneuver frequency, 1/s
     sigma_man_base: float  # m/s^2
     sigma_man_rel: float
@@ -174,17 +201,28 @@ class Model:
     sf_tau: float = 20.0  # s, memory of the coherent scale-factor accumulation
     tilt_floor: float = 0.0  # rad^2, consider floor of the eps_N / eps_E variances
     heading_floor: float = 0.0  # rad^2, consider floor of the eps_D variance
+    use_sf: bool = True  # gyro scale-factor states ds_b
+    sf_init: float = 0.0  # initial one-sigma of ds_b, dimensionless
+    q_sf_rw: float = 0.0  # random-walk PSD of ds_b, 1/s
+    heading_consider: str = "tilt_sf"  # see HEADING_CONSIDER
+    mag_lockout_n: int = 0  # consecutive rejected plausible heading samples that release a lock-out (0: never)
 
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
-               sigma_man_base_mps2: float | None = None, sigma_man_rel: float | None = None) -> Model:
-    """Convert settings to SI and apply variant switches."""
+               sigma_man_base_mps2: float | None = None, sigma_man_rel: float | None = None,
+               use_sf: bool = True) -> Model:
+    """Convert settings to SI and apply variant switches (without scale-factor states, their initial
+    uncertainty joins the unmodelled coherent scale-factor noise)."""
     s = settings
     ws = s.wing_loading_kg_m2
+    use_sf = use_sf and s.gyro_sf_init_ppm > 0.0
+    if s.mag_heading_consider not in HEADING_CONSIDER:
+        raise ValueError(f"mag_heading_consider: {s.mag_heading_consider!r}; allowed: {', '.join(HEADING_CONSIDER)}")
+    sf_coherent = s.gyro_scale_factor_ppm if use_sf else float(np.hypot(s.gyro_scale_factor_ppm, s.gyro_sf_init_ppm))
     return Model(
         q_arw=(s.gyro_arw_deg_rthr * DEG_RTHR) ** 2,
         q_bias_rw=(s.gyro_bias_rw_deg_hr_rthr * DEG_HR / 60.0) ** 2,
-        sf=s.gyro_scale_factor_ppm * 1e-6,
+        sf=sf_coherent * 1e-6,
         alpha=s.maneuver_alpha_per_s,
         sigma_man_base=s.maneuver_sigma_base_mps2 if sigma_man_base_mps2 is None else sigma_man_base_mps2,
         sigma_man_rel=s.maneuver_sigma_rel if sigma_man_rel is None else sigma_man_rel,
@@ -211,6 +249,11 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         sf_tau=s.gyro_sf_coherence_s,
         tilt_floor=(s.accel_bias_mg * 1e-3) ** 2 if use_accel else 0.0,
         heading_floor=(s.heading_floor_deg * DEG) ** 2 if use_mag else 0.0,
+        use_sf=use_sf,
+        sf_init=s.gyro_sf_init_ppm * 1e-6 if use_sf else 0.0,
+        q_sf_rw=(s.gyro_sf_rw_ppm_rthr * 1e-6 / 60.0) ** 2 if use_sf else 0.0,
+        heading_consider=s.mag_heading_consider,
+        mag_lockout_n=int(round(s.mag_lockout_s * s.filter_rate_hz)),
     )
 
 
@@ -218,13 +261,15 @@ class EkfState(NamedTuple):
     """Nominal state and error covariance.
 
     q_nb: attitude body->NED (4,); bias_b: gyro bias, rad/s (3,); accel_b: estimate of da_b, m/s^2 (3,);
-    P: covariance of ``[eps_n, db_b, da_b]`` (9, 9) in rad^2, (rad/s)^2, (m/s^2)^2.
+    P: covariance of ``[eps_n, db_b, da_b, ds_b]`` (12, 12) in rad^2, (rad/s)^2, (m/s^2)^2, 1;
+    sf_b: gyro scale-factor estimate per body axis, dimensionless (3,).
     """
 
     q_nb: np.ndarray
     bias_b: np.ndarray
     accel_b: np.ndarray
     P: np.ndarray
+    sf_b: np.ndarray = np.zeros(3)
 
 
 class Interval(NamedTuple):
@@ -233,7 +278,9 @@ class Interval(NamedTuple):
     T: length, s; C_int: integral of C_nb dt over it, s (3, 3); rot_abs_b: sum of |phi| per body axis, rad (3,);
     omega_in_n: n-frame rate, rad/s (3,); sigma_man_b: one-sigma of the maneuver-acceleration error for
     this interval, m/s^2 (3,); saturated_s: time any gyro axis was clipped, s; rot_run_b: the leaky
-    accumulated |rotation| per body axis before this interval, rad (3,) (None: zero), see :func:`process_noise`.
+    accumulated |rotation| per body axis before this interval, rad (3,) (None: zero), see :func:`process_noise`;
+    C_phi: ``sum_k C_nb diag(phi_k)`` over the interval's increments, rad (3, 3) (None: zero), the
+    sensitivity of the attitude error to the scale-factor error ``ds_b``.
     """
 
     T: float
@@ -243,6 +290,7 @@ class Interval(NamedTuple):
     sigma_man_b: np.ndarray
     saturated_s: float
     rot_run_b: np.ndarray | None = None
+    C_phi: np.ndarray | None = None
 
 
 class UpdateResult(NamedTuple):
@@ -253,22 +301,23 @@ class UpdateResult(NamedTuple):
 
 
 def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, model: Model) -> EkfState:
-    """State after alignment: zero bias and maneuver error, the alignment's attitude covariance."""
+    """State after alignment: zero bias, maneuver error and scale factor, the alignment's attitude covariance."""
     P = np.zeros((N_STATES, N_STATES))
     P[I_EPS, I_EPS] = P_att_n
     P[I_BIAS, I_BIAS] = np.eye(3) * (settings.gyro_bias_init_deg_hr * DEG_HR) ** 2
     P[I_ACC, I_ACC] = np.eye(3) * (model.sigma_man_base**2 if model.use_maneuver else 0.0)
-    return EkfState(quat_normalize(np.asarray(q_nb, float)), np.zeros(3), np.zeros(3), P)
+    P[I_SF, I_SF] = np.eye(3) * model.sf_init**2
+    return EkfState(quat_normalize(np.asarray(q_nb, float)), np.zeros(3), np.zeros(3), P, np.zeros(3))
 
 
 def propagate_attitude(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, omega_in_n: np.ndarray,
                        dt: float, coning: float = 1.0 / 12.0) -> tuple[EkfState, np.ndarray]:
-    """Strapdown step of the nominal attitude with the bias estimate removed (see :mod:`ahrs.strapdown`).
+    """Strapdown step of the nominal attitude with bias and scale factor removed (see :mod:`ahrs.strapdown`).
 
-    Returns the new state and the bias-corrected increment ``phi_b`` (rad, coning included).
-    ``dtheta_prev_b`` must already be bias-corrected.
+    Returns the new state and the corrected increment ``phi_b`` (rad, coning included),
+    ``dtheta = (dtheta_meas - b dt) / (1 + s)`` per axis.  ``dtheta_prev_b`` must already be corrected.
     """
-    dth = dtheta_b - state.bias_b * dt
+    dth = (dtheta_b - state.bias_b * dt) / (1.0 + state.sf_b)
     phi = dth + coning * np.cross(dtheta_prev_b, dth)
     q = quat_mul(state.q_nb, quat_from_rotvec(phi))
     q = quat_normalize(quat_mul(quat_from_rotvec(-omega_in_n * dt), q))
@@ -276,21 +325,23 @@ def propagate_attitude(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.
 
 
 def transition(iv: Interval, model: Model) -> np.ndarray:
-    """State-transition matrix Phi (9, 9) over one interval (eq. 6 discretized to first order)."""
+    """State-transition matrix Phi (12, 12) over one interval (eq. 6 discretized to first order)."""
     Phi = np.eye(N_STATES)
     Phi[I_EPS, I_EPS] -= skew(iv.omega_in_n) * iv.T
     Phi[I_EPS, I_BIAS] = iv.C_int
+    if model.use_sf and iv.C_phi is not None:
+        Phi[I_EPS, I_SF] = iv.C_phi
     Phi[I_ACC, I_ACC] = np.eye(3) * np.exp(-model.alpha * iv.T) if model.use_maneuver else 0.0
     return Phi
 
 
 def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
-    """Discrete process noise Q (9, 9) of one interval.
+    """Discrete process noise Q (12, 12) of one interval.
 
     ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(sf^2 ((R + rot_abs_b)^2 - R^2)) C_bn`` with
     ``R = rot_run_b`` (coherent growth over a maneuver, see :class:`EkfSettings`), clipped-rate
-    uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T`` and the Gauss-Markov
-    ``sigma_man^2 (1 - exp(-2 alpha T))``.
+    uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T``, the Gauss-Markov
+    ``sigma_man^2 (1 - exp(-2 alpha T))`` and the scale-factor random walk ``q_sf_rw T``.
     """
     Q = np.zeros((N_STATES, N_STATES))
     run = np.zeros(3) if iv.rot_run_b is None else iv.rot_run_b
@@ -298,6 +349,7 @@ def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
     Q[I_EPS, I_EPS] = np.eye(3) * (model.q_arw * iv.T + (model.sat_sigma * iv.saturated_s) ** 2) \
         + C_nb @ np.diag(sf) @ C_nb.T
     Q[I_BIAS, I_BIAS] = np.eye(3) * model.q_bias_rw * iv.T
+    Q[I_SF, I_SF] = np.eye(3) * model.q_sf_rw * iv.T
     if model.use_maneuver:
         Q[I_ACC, I_ACC] = np.diag(iv.sigma_man_b**2) * (1.0 - np.exp(-2.0 * model.alpha * iv.T))
     return Q
@@ -342,12 +394,12 @@ def predict(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, dt
     new, phi = propagate_attitude(state, dtheta_b, dtheta_prev_b, omega_in_n, dt)
     C = dcm_from_quat(new.q_nb)
     iv = Interval(dt, C * dt, np.abs(phi), omega_in_n, sigma_man_b,
-                  dt if np.any(np.abs(dtheta_b) > model.sat_rate * dt) else 0.0)
+                  dt if np.any(np.abs(dtheta_b) > model.sat_rate * dt) else 0.0, None, C * phi[None, :])
     return predict_covariance(new, iv, model)
 
 
 def accel_jacobian(q_nb: np.ndarray, g_n: np.ndarray) -> np.ndarray:
-    """H (3, 9) of eq. 7: ``[C_bn [g_n x], 0, I]``."""
+    """H (3, 12) of eq. 7: ``[C_bn [g_n x], 0, I, 0]``."""
     H = np.zeros((3, N_STATES))
     H[:, I_EPS] = dcm_from_quat(q_nb).T @ skew(g_n)
     H[:, I_ACC] = np.eye(3)
@@ -355,14 +407,14 @@ def accel_jacobian(q_nb: np.ndarray, g_n: np.ndarray) -> np.ndarray:
 
 
 def mag_jacobian(q_nb: np.ndarray, m_n: np.ndarray) -> np.ndarray:
-    """H (3, 9) of eq. 8 (vector form): ``[-C_bn [m_n x], 0, 0]``."""
+    """H (3, 12) of eq. 8 (vector form): ``[-C_bn [m_n x], 0, 0, 0]``."""
     H = np.zeros((3, N_STATES))
     H[:, I_EPS] = -dcm_from_quat(q_nb).T @ skew(m_n)
     return H
 
 
 def heading_jacobian(m_n: np.ndarray) -> np.ndarray:
-    """H (1, 9) of the magnetic-heading measurement: ``[-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1, 0...]``."""
+    """H (1, 12) of the magnetic-heading measurement: ``[-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1, 0...]``."""
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
     H = np.zeros((1, N_STATES))
     H[0, 0] = -m_n[2] * m_n[0] / mh2
@@ -402,9 +454,9 @@ def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, 
 
 
 def apply_correction(state: EkfState, dx: np.ndarray, P: np.ndarray) -> EkfState:
-    """Inject an error-state correction: ``q_nb <- exp(-eps/2) * q_nb``, ``b += db``, ``da += dda``."""
+    """Inject an error-state correction: ``q_nb <- exp(-eps/2) * q_nb``, ``b += db``, ``da += dda``, ``s += ds``."""
     q = quat_normalize(quat_mul(quat_from_rotvec(-dx[I_EPS]), state.q_nb))
-    return EkfState(q, state.bias_b + dx[I_BIAS], state.accel_b + dx[I_ACC], P)
+    return EkfState(q, state.bias_b + dx[I_BIAS], state.accel_b + dx[I_ACC], P, state.sf_b + dx[I_SF])
 
 
 def update_accel(state: EkfState, f_meas_b: np.ndarray, a_bar_b: np.ndarray, g_n: np.ndarray,
@@ -444,8 +496,9 @@ def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, m
     """Magnetic-heading update (scalar): variance ``r_mag / m_H^2 + r_heading_floor + timing_var``
     (``timing_var``, rad^2: the rotation over the uncertain sample instant, see :func:`update_mag`).
 
-    The measurement depends on the tilt (through the dip, ``H`` below), but it corrects only heading, gyro
-    bias and the maneuver states: the tilt rows of the gain are zeroed (a consider update, Joseph form).
+    The measurement depends on the tilt (through the dip, ``H`` below), but it corrects neither the tilt nor
+    (by default) the gyro scale factors: their rows of the gain are zeroed (a consider update, Joseph form;
+    ``EkfSettings.mag_heading_consider``).
     The compass error left after the swing is a body-fixed deviation of about a microtesla (see
     :class:`EkfSettings`) that changes sign with the bank; through the dip (``m_D / m_H`` ~ 1.7 at mid
     latitudes) a degree of such heading error would otherwise be booked as tilt, which the accelerometers
@@ -453,7 +506,26 @@ def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, m
     r = np.array([heading_residual(state.q_nb, m_meas_b, m_n)])
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
     R = np.array([[model.r_mag / mh2 + model.r_heading_floor + timing_var]])
-    return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag, frozen=(0, 1))
+    frozen = HEADING_FROZEN[model.heading_consider]
+    return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag, frozen=frozen)
+
+
+def release_heading_lockout(P: np.ndarray, r_heading: float, n_rejected: int, model: Model) -> tuple[np.ndarray, int]:
+    """Heading re-acquisition: ``(P, n_rejected)`` after one more gate rejection of a plausible heading sample.
+
+    A heading error beyond the gate (a tilt excursion booked through the dip, a gyro fault) makes every
+    later magnetometer sample fail the gate too: the heading is lost for good.  After ``mag_lockout_n``
+    consecutive rejections (``EkfSettings.mag_lockout_s``) the heading variance is raised by the squared
+    innovation, a positive semi-definite addition, so that the next sample passes the gate and the filter
+    takes the magnetometer's heading again (what the yaw resets of PX4 and ArduPilot do).  Returns the
+    (possibly raised) covariance and the new count (0 after a release).
+    """
+    n = n_rejected + 1
+    if model.mag_lockout_n <= 0 or n < model.mag_lockout_n:
+        return P, n
+    P = P.copy()
+    P[2, 2] += r_heading * r_heading
+    return P, 0
 
 
 def mag_plausible(m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> bool:

@@ -23,6 +23,8 @@ class Estimate:
         innov_mag_b: magnetometer innovation (eq. 8), T, (N, 3); NaN where no update.
         rejected_accel, rejected_mag: True where the innovation gate rejected that update, (N,).
         variant: the filter variant that produced this estimate.
+        gyro_sf_b: estimated gyro scale-factor error per body axis, dimensionless, (N, 3) (None: not estimated).
+        sigma_gyro_sf_b: its one-sigma, (N, 3) (zero for a variant without the scale-factor states).
     """
 
     t_s: np.ndarray
@@ -36,7 +38,9 @@ class Estimate:
     innov_mag_b: np.ndarray
     rejected_accel: np.ndarray
     rejected_mag: np.ndarray
-    variant: str = "paper9"
+    variant: str = "paper9_sf"
+    gyro_sf_b: np.ndarray | None = None
+    sigma_gyro_sf_b: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])

@@ -23,6 +23,7 @@ from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
 _HIST = HIST
+_N = 12  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b
 
 
 @numba.njit(cache=True, inline="always")
@@ -138,23 +139,23 @@ def _chol_solve(L, m, b):
 
 
 @numba.njit(cache=True)
-def _joseph(P, H, R, r, m, gate, dx, W, freeze_tilt):
-    """Gated Joseph update of ``P`` (9, 9) in place for ``r`` (m,) ~ ``H`` (m, 9) dx + N(0, R).
+def _joseph(P, H, R, r, m, gate, dx, W, frozen):
+    """Gated Joseph update of ``P`` (12, 12) in place for ``r`` (m,) ~ ``H`` (m, 12) dx + N(0, R).
 
-    Writes the correction into ``dx`` (9,); returns (nis, rejected).  ``W`` holds the work arrays
-    ``PHt (9, 3), S (3, 3), K (9, 3), IKH (9, 9), A (9, 9), v (3,)``.
+    Writes the correction into ``dx`` (12,); returns (nis, rejected).  ``W`` holds the work arrays
+    ``PHt (12, 3), S (3, 3), K (12, 3), IKH (12, 12), A (12, 12), v (3,)``.
     """
     PHt, S, K, IKH, A, v = W
-    for i in range(9):
+    for i in range(_N):
         for a in range(m):
             s = 0.0
-            for j in range(9):
+            for j in range(_N):
                 s += P[i, j] * H[a, j]
             PHt[i, a] = s
     for a in range(m):
         for b in range(m):
             s = R[a, b]
-            for j in range(9):
+            for j in range(_N):
                 s += H[a, j] * PHt[j, b]
             S[a, b] = s
     # Cholesky of S (lower, in place of its lower triangle)
@@ -180,35 +181,35 @@ def _joseph(P, H, R, r, m, gate, dx, W, freeze_tilt):
     if not ok or not np.isfinite(nis) or nis > gate:
         return nis, True
     # K = P H^T S^-1: solve S k_i = PHt[i, :] row by row
-    for i in range(9):
+    for i in range(_N):
         for a in range(m):
             K[i, a] = PHt[i, a]
         _chol_solve(S, m, K[i])
-    if freeze_tilt:  # consider update (ekf.update_mag_heading): no correction of eps_N, eps_E
-        for a in range(m):
-            K[0, a] = 0.0
-            K[1, a] = 0.0
-    for i in range(9):
+    for i in range(_N):  # consider update (ekf.joseph_update ``frozen``): these states are not corrected
+        if frozen[i]:
+            for a in range(m):
+                K[i, a] = 0.0
+    for i in range(_N):
         s = 0.0
         for a in range(m):
             s += K[i, a] * r[a]
         dx[i] = s
-    for i in range(9):
-        for j in range(9):
+    for i in range(_N):
+        for j in range(_N):
             s = 1.0 if i == j else 0.0
             for a in range(m):
                 s -= K[i, a] * H[a, j]
             IKH[i, j] = s
-    for i in range(9):
-        for j in range(9):
+    for i in range(_N):
+        for j in range(_N):
             s = 0.0
-            for l in range(9):
+            for l in range(_N):
                 s += IKH[i, l] * P[l, j]
             A[i, j] = s
-    for i in range(9):
+    for i in range(_N):
         for j in range(i + 1):
             s = 0.0
-            for l in range(9):
+            for l in range(_N):
                 s += A[i, l] * IKH[j, l]
             for a in range(m):
                 ka = 0.0
@@ -221,9 +222,9 @@ def _joseph(P, H, R, r, m, gate, dx, W, freeze_tilt):
 
 
 @numba.njit(cache=True)
-def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias_in, acc_in, P, lat, lon, aid0,
-          g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm,
-          o_q, o_P, o_b, o_sb, o_a, o_rf, o_rm, o_rh, o_jf, o_jm, o_sat):
+def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias_in, acc_in, sf_in, P, lat, lon,
+          aid0, g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm,
+          o_q, o_P, o_b, o_sb, o_a, o_rf, o_rm, o_rh, o_jf, o_jm, o_sat, o_s, o_ss):
     n = dts.shape[0]
     dec = int(prm[0])
     q_arw, q_brw, sf, alpha = prm[1], prm[2], prm[3], prm[4]
@@ -237,22 +238,38 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     mag_lag = int(prm[31])
     mag_ts = prm[32]
     t_floor, h_floor, sf_tau = prm[33], prm[34], prm[35]
+    use_sf, q_sf = prm[36] > 0.5, prm[37]
+    mlock = int(prm[39])
+    n_rej_head = 0
+
+    frz_none = np.zeros(_N, np.bool_)
+    frz_head = np.zeros(_N, np.bool_)  # ekf.heading_frozen: what the magnetic-heading update leaves alone
+    frz_head[0] = True
+    frz_head[1] = True
+    if prm[38] > 0.5:
+        for i in range(9, 12):
+            frz_head[i] = True
+    if prm[38] > 1.5:
+        for i in range(3, 6):
+            frz_head[i] = True
     # work arrays (allocated once)
     C0 = np.empty((3, 3))
     Cq = np.empty((3, 3))
     Cm = np.empty((3, 3))
-    Phi = np.zeros((9, 9))
-    M = np.empty((9, 9))
-    H = np.zeros((3, 9))
+    Phi = np.zeros((3, _N))  # the eps rows of Phi (the other rows are I, with exp(-alpha T) on da)
+    M = np.empty((_N, _N))
+    H = np.zeros((3, _N))
     R = np.zeros((3, 3))
     rv = np.zeros(3)
-    dx = np.zeros(9)
-    W = (np.zeros((9, 3)), np.zeros((3, 3)), np.zeros((9, 3)), np.zeros((9, 9)), np.zeros((9, 9)), np.zeros(3))
+    dx = np.zeros(_N)
+    W = (np.zeros((_N, 3)), np.zeros((3, 3)), np.zeros((_N, 3)), np.zeros((_N, _N)), np.zeros((_N, _N)), np.zeros(3))
     C_int = np.zeros((3, 3))
+    C_phi = np.zeros((3, 3))
     hist = np.empty((_HIST, 4))
     qw, qx, qy, qz = q_in[0], q_in[1], q_in[2], q_in[3]
     b0, b1, b2 = bias_in[0], bias_in[1], bias_in[2]
     c0, c1, c2 = acc_in[0], acc_in[1], acc_in[2]
+    s0, s1, s2 = sf_in[0], sf_in[1], sf_in[2]
     for i in range(_HIST):
         hist[i, 0], hist[i, 1], hist[i, 2], hist[i, 3] = qw, qx, qy, qz
     V, Vdot, h, hdot = aid0[0], aid0[1], aid0[2], aid0[3]
@@ -287,6 +304,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
         for j in range(3):
             o_P[0, i, j] = P[i, j]
         o_sb[0, i] = np.sqrt(P[3 + i, 3 + i])
+        o_ss[0, i] = np.sqrt(P[9 + i, 9 + i])
+    o_s[0, 0], o_s[0, 1], o_s[0, 2] = s0, s1, s2
     o_b[0, 0], o_b[0, 1], o_b[0, 2] = b0, b1, b2
     o_a[0, 0], o_a[0, 1], o_a[0, 2] = c0, c1, c2
     t_now = 0.0
@@ -300,7 +319,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             h, hdot = _track(h, hdot, alts_in[k], t_now - t_alt, bw)
             t_alt = t_now
         if bad_gyro[k]:
-            w0, w1, w2 = (pw0 + b0) * dt, (pw1 + b1) * dt, (pw2 + b2) * dt
+            w0, w1, w2 = (pw0 * (1.0 + s0) + b0) * dt, (pw1 * (1.0 + s1) + b1) * dt, (pw2 * (1.0 + s2) + b2) * dt
         else:
             w0, w1, w2 = dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]
         lim = sat_rate * dt
@@ -316,7 +335,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
         wi0 = wie0 + vn1 / (r_e + h)
         wi1 = -vn0 / (r_n + h)
         wi2 = wie2 - vn1 * np.tan(lat) / (r_e + h)
-        e0, e1, e2 = w0 - b0 * dt, w1 - b1 * dt, w2 - b2 * dt  # dth
+        e0, e1, e2 = (w0 - b0 * dt) / (1.0 + s0), (w1 - b1 * dt) / (1.0 + s1), (w2 - b2 * dt) / (1.0 + s2)  # dth
         x0, x1, x2 = _cross(pd0, pd1, pd2, e0, e1, e2)
         f0, f1, f2 = e0 + con * x0, e1 + con * x1, e2 + con * x2  # phi
         a_, b_, c_, d_ = _qexp(f0, f1, f2)
@@ -375,6 +394,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
         for i in range(3):
             for j in range(3):
                 C_int[i, j] += C0[i, j] * dt
+            C_phi[i, 0] += C0[i, 0] * f0
+            C_phi[i, 1] += C0[i, 1] * f1
+            C_phi[i, 2] += C0[i, 2] * f2
         ra0 += abs(f0)
         ra1 += abs(f1)
         ra2 += abs(f2)
@@ -410,8 +432,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             gz = _gravity(lat, h)
             # covariance prediction (ekf.predict_covariance): P <- Phi P Phi^T + Q
             _dcm_into(Cq, qw, qx, qy, qz)
-            for i in range(9):
-                for j in range(9):
+            # Phi = I except its eps rows [I - [w_in x] T, C_int, 0, C_phi] and exp(-alpha T) on da
+            for j in range(_N):
+                for i in range(3):
                     Phi[i, j] = 1.0 if i == j else 0.0
             Phi[0, 1], Phi[0, 2] = wi2 * T, -wi1 * T
             Phi[1, 0], Phi[1, 2] = -wi2 * T, wi0 * T
@@ -419,21 +442,26 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             for i in range(3):
                 for j in range(3):
                     Phi[i, 3 + j] = C_int[i, j]
+                    Phi[i, 9 + j] = C_phi[i, j] if use_sf else 0.0
             ea = np.exp(-alpha * T)
-            for i in range(3):
-                Phi[6 + i, 6 + i] = ea if use_man else 0.0
-            for i in range(9):
-                for j in range(9):
+            em = ea if use_man else 0.0
+            # M = Phi P (rows), then P = M Phi^T (columns), using the structure of Phi
+            for j in range(_N):
+                for i in range(3):
                     s = 0.0
-                    for l in range(9):
+                    for l in range(_N):
                         s += Phi[i, l] * P[l, j]
                     M[i, j] = s
-            for i in range(9):
-                for j in range(9):
+                for i in range(3, _N):
+                    M[i, j] = em * P[i, j] if 6 <= i < 9 else P[i, j]
+            for i in range(_N):
+                for j in range(3):
                     s = 0.0
-                    for l in range(9):
+                    for l in range(_N):
                         s += M[i, l] * Phi[j, l]
                     P[i, j] = s
+                for j in range(3, _N):
+                    P[i, j] = em * M[i, j] if 6 <= j < 9 else M[i, j]
             sd0 = sf * sf * (2.0 * rr0 + ra0) * ra0
             sd1 = sf * sf * (2.0 * rr1 + ra1) * ra1
             sd2 = sf * sf * (2.0 * rr2 + ra2) * ra2
@@ -449,11 +477,12 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             qm = sig_max * sig_max * (1.0 - np.exp(-2.0 * alpha * T))
             for i in range(3):
                 P[3 + i, 3 + i] += q_brw * T
+                P[9 + i, 9 + i] += q_sf * T
                 if use_man:
                     P[6 + i, 6 + i] += qm
             for i in range(6, 9):
                 P[i, i] += max(sig_max * sig_max - P[i, i], 0.0)
-            for i in range(9):
+            for i in range(_N):
                 for j in range(i):
                     s = 0.5 * (P[i, j] + P[j, i])
                     P[i, j] = s
@@ -476,7 +505,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     H[a, 0] = Cq[1, a] * gz
                     H[a, 1] = -Cq[0, a] * gz
                     H[a, 2] = 0.0
-                    for j in range(3, 9):
+                    for j in range(3, _N):
                         H[a, j] = 0.0
                     if use_man:
                         H[a, 6 + a] = 1.0
@@ -484,13 +513,14 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         R[a, b] = r_acc if a == b else 0.0
                     if not use_man:
                         R[a, a] += P[6 + a, 6 + a]
-                _nis, rej_f = _joseph(P, H, R, rv, 3, gate_a, dx, W, False)
+                _nis, rej_f = _joseph(P, H, R, rv, 3, gate_a, dx, W, frz_none)
                 if not rej_f:
                     a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
                     t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
                     qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
                     b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
                     c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
+                    s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
                 o_rf[k, 0], o_rf[k, 1], o_rf[k, 2] = rv[0], rv[1], rv[2]
             # magnetometer update (ekf.update_mag / update_mag_heading)
             if use_mag and have_mag:
@@ -503,7 +533,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     p0, p1, p2 = _mtv(Cq, mn0, mn1, mn2)
                     o_rm[k, 0], o_rm[k, 1], o_rm[k, 2] = mb0 - p0, mb1 - p1, mb2 - p2
                     for a in range(3):
-                        for j in range(9):
+                        for j in range(_N):
                             H[a, j] = 0.0
                     if mag_vec:
                         rv[0], rv[1], rv[2] = mb0 - p0, mb1 - p1, mb2 - p2
@@ -514,7 +544,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                             H[a, 2] = -(Cq[0, a] * mn1 - Cq[1, a] * mn0)
                             for b in range(3):
                                 R[a, b] = (r_mag + nn * nn * tv) if a == b else 0.0
-                        _nis, rej_m = _joseph(P, H, R, rv, 3, gate_m, dx, W, False)
+                        _nis, rej_m = _joseph(P, H, R, rv, 3, gate_m, dx, W, frz_none)
                     else:
                         mm0, mm1, _mm2 = _mv(Cq, mb0, mb1, mb2)
                         dpsi = np.arctan2(mm1, mm0) - np.arctan2(mn1, mn0)
@@ -525,13 +555,21 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         H[0, 2] = 1.0
                         R[0, 0] = r_mag / mh2 + r_hfl + tv
                         o_rh[k] = rv[0]
-                        _nis, rej_m = _joseph(P, H, R, rv, 1, gate_m, dx, W, True)
+                        _nis, rej_m = _joseph(P, H, R, rv, 1, gate_m, dx, W, frz_head)
+                        if rej_m:  # ekf.release_heading_lockout
+                            n_rej_head += 1
+                            if mlock > 0 and n_rej_head >= mlock:
+                                P[2, 2] += rv[0] * rv[0]
+                                n_rej_head = 0
+                        else:
+                            n_rej_head = 0
                     if not rej_m:
                         a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
                         t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
                         qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
                         b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
                         c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
+                        s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
                 else:
                     rej_m = True
             P[0, 0] += max(t_floor - P[0, 0], 0.0)
@@ -543,6 +581,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             for i in range(3):
                 for j in range(3):
                     C_int[i, j] = 0.0
+                    C_phi[i, j] = 0.0
             ra0 = ra1 = ra2 = 0.0
             T = 0.0
             sig_max = 0.0
@@ -554,6 +593,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             for j in range(3):
                 o_P[k, i, j] = P[i, j]
             o_sb[k, i] = np.sqrt(P[3 + i, 3 + i])
+            o_ss[k, i] = np.sqrt(P[9 + i, 9 + i])
+        o_s[k, 0], o_s[k, 1], o_s[k, 2] = s0, s1, s2
         o_b[k, 0], o_b[k, 1], o_b[k, 2] = b0, b1, b2
         o_a[k, 0], o_a[k, 1], o_a[k, 2] = c0, c1, c2
         o_jf[k] = rej_f
@@ -569,9 +610,10 @@ def kernel_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: 
     _loop(np.ascontiguousarray(inp.dt), np.ascontiguousarray(inp.dtheta), np.ascontiguousarray(inp.dv),
           np.ascontiguousarray(inp.bad_gyro), np.ascontiguousarray(inp.bad_accel), np.ascontiguousarray(inp.mag),
           np.ascontiguousarray(inp.tas), np.ascontiguousarray(inp.alt), st0.q_nb.astype(float).copy(),
-          st0.bias_b.astype(float).copy(), st0.accel_b.astype(float).copy(), st0.P.astype(float).copy(),
+          st0.bias_b.astype(float).copy(), st0.accel_b.astype(float).copy(), np.asarray(st0.sf_b, float).copy(),
+          st0.P.astype(float).copy(),
           float(lat0), float(lon0), np.asarray(aid0, float), grid.lat0, grid.dlat, grid.lon0, grid.dlon,
           np.asarray(grid.alts, float), np.ascontiguousarray(grid.B), np.asarray(params, float),
           out.q_nb, out.P_att, out.bias, out.sigma_bias, out.accel, out.innov_accel, out.innov_mag,
-          out.innov_heading, out.rejected_accel, out.rejected_mag, out.saturated)
+          out.innov_heading, out.rejected_accel, out.rejected_mag, out.saturated, out.sf, out.sigma_sf)
     return out

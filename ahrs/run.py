@@ -11,6 +11,8 @@ Per IMU sample ``k`` (increments over ``(t[k-1], t[k]]``):
 4. the air-data mean acceleration ``a_bar_b`` (eq. 3) with the flow angles of the airframe's lift and
    side-force equations, and the maneuver one-sigma
    ``sigma_man = base + rel V |omega_nb| + vdot_rel |Vdot| + udot_rel V |u_dot|`` (:class:`ahrs.ekf.EkfSettings`);
+   a log without a single airspeed sample runs without the air-data mean
+   (:func:`ahrs.variants.without_airdata`: the maneuver states carry the whole acceleration);
 5. accumulate ``Dv_n = sum C_nb dv``, ``Da_n = sum C_nb a_bar dt``, ``int C_nb dt``, ``sum |phi|``;
 6. attitude update with Earth and transport rate; dead-reckoned latitude/longitude from the air data.
 
@@ -55,7 +57,7 @@ from ahrs.strapdown import (
     mean_accel_b,
     track_second_order,
 )
-from ahrs.variants import model_for
+from ahrs.variants import DEFAULT_VARIANT, model_for, without_airdata
 
 
 class FieldGrid(NamedTuple):
@@ -131,6 +133,8 @@ class LoopOutputs(NamedTuple):
     rejected_accel: np.ndarray
     rejected_mag: np.ndarray
     saturated: np.ndarray
+    sf: np.ndarray  # (N, 3) gyro scale-factor estimate, dimensionless
+    sigma_sf: np.ndarray  # (N, 3) its one-sigma
 
 
 def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
@@ -144,7 +148,8 @@ def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
 # index of each entry of the flat parameter vector (shared by the numpy loop and the numba kernel)
 P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P_GATEA, P_GATEM, P_MTOL, \
     P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
-    P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU = range(36)
+    P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
+    P_HCONS, P_MLOCK = range(40)
 HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
 
 
@@ -160,7 +165,8 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         settings.airdata_bandwidth_rad_s, 1.0 / 12.0 if raw else 0.0, 0.5 if raw else 0.0,
         1.0 / 12.0 if raw else 0.0, model.alpha0, model.k_alpha, model.k_beta, model.tau_aero,
         model.sigma_man_vdot, model.sigma_man_udot, float(round(lag)), 0.5 / imu_rate_hz, model.tilt_floor,
-        model.heading_floor, model.sf_tau,
+        model.heading_floor, model.sf_tau, float(model.use_sf), model.q_sf_rw,
+        float(ekf.HEADING_CONSIDER.index(model.heading_consider)), float(model.mag_lockout_n),
     ])
 
 
@@ -191,6 +197,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
     pend_mag = None
     pend_w = 0.0
     rot_run = np.zeros(3)
+    n_rej_head = 0  # consecutive gate rejections of plausible heading samples (ekf.release_heading_lockout)
     _store(out, 0, st, None, None, None, False, False, False)
     t_now = 0.0
     for k in range(1, n):
@@ -204,7 +211,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             h, hdot = track_second_order(h, hdot, inp.alt[k], t_now - t_alt, bw)
             t_alt = t_now
         # 2. gyro
-        raw = inp.dtheta[k] if not inp.bad_gyro[k] else (prev_w + st.bias_b) * dt
+        raw = inp.dtheta[k] if not inp.bad_gyro[k] else (prev_w * (1.0 + st.sf_b) + st.bias_b) * dt
         sat = bool(inp.bad_gyro[k] or np.any(np.abs(raw) > model.sat_rate * dt))
         # 5/6 first: velocity and n-frame rate from the attitude at the start of the sample
         C0 = dcm_from_quat(st.q_nb)
@@ -215,7 +222,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
         w_en = np.array([v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * np.tan(lat) / (r_e + h)])
         w_in = w_ie + w_en
         st, phi = ekf.propagate_attitude(st, raw, prev_dth, w_in, dt, con)
-        dth = raw - st.bias_b * dt
+        dth = (raw - st.bias_b * dt) / (1.0 + st.sf_b)
         w = dth / dt
         if k == 1:
             prev_w = w
@@ -239,6 +246,8 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
         acc["dv_n"] += C0 @ dv_c
         acc["da_n"] += C0 @ (a_bar + 0.5 * np.cross(phi, a_bar)) * dt
         acc["C_int"] += C0 * dt
+        acc["C_phi"] += C0 * phi[None, :]
+
         acc["rot"] += np.abs(phi)
         acc["T"] += dt
         acc["sig"] = max(acc["sig"], sig)
@@ -261,7 +270,8 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             # interval end: predict, accelerometer update, magnetometer update
             m_n = field_at(grid, lat, lon, h)
             g_n = np.array([0.0, 0.0, gravity(lat, h)])
-            iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, np.full(3, acc["sig"]), acc["sat"], rot_run)
+            iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, np.full(3, acc["sig"]), acc["sat"], rot_run,
+                          acc["C_phi"])
             st = ekf.predict_covariance(st, iv, model)
             rot_run = ekf.next_rot_run(rot_run, acc["rot"], acc["T"], model)
             if model.use_accel and acc["sat"] == 0.0 and not acc["bad_f"]:
@@ -278,6 +288,11 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
                     else:
                         res = ekf.update_mag_heading(st, m_b, m_n, model, timing)
                         r_h = float(res.innovation[0])
+                        if res.rejected:
+                            P_rel, n_rej_head = ekf.release_heading_lockout(res.state.P, r_h, n_rej_head, model)
+                            res = res._replace(state=res.state._replace(P=P_rel))
+                        else:
+                            n_rej_head = 0
                     st, rej_m = res.state, res.rejected
                 else:
                     rej_m = True
@@ -289,7 +304,8 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
 
 
 def _new_acc() -> dict:
-    return {"dv_n": np.zeros(3), "da_n": np.zeros(3), "C_int": np.zeros((3, 3)), "rot": np.zeros(3), "T": 0.0,
+    return {"dv_n": np.zeros(3), "da_n": np.zeros(3), "C_int": np.zeros((3, 3)), "C_phi": np.zeros((3, 3)),
+            "rot": np.zeros(3), "T": 0.0,
             "sig": 0.0, "sat": 0.0, "bad_f": False, "n": 0}
 
 
@@ -297,7 +313,7 @@ def _alloc_outputs(n: int) -> LoopOutputs:
     nan3 = np.full((n, 3), np.nan)
     return LoopOutputs(np.zeros((n, 4)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
                        nan3.copy(), nan3.copy(), np.full(n, np.nan), np.zeros(n, bool), np.zeros(n, bool),
-                       np.zeros(n, bool))
+                       np.zeros(n, bool), np.zeros((n, 3)), np.zeros((n, 3)))
 
 
 def _store(out: LoopOutputs, k: int, st: EkfState, r_f, r_m, r_h, rej_f, rej_m, sat) -> None:
@@ -305,6 +321,8 @@ def _store(out: LoopOutputs, k: int, st: EkfState, r_f, r_m, r_h, rej_f, rej_m, 
     out.P_att[k] = st.P[:3, :3]
     out.bias[k] = st.bias_b
     out.sigma_bias[k] = np.sqrt(np.diag(st.P)[3:6])
+    out.sf[k] = st.sf_b
+    out.sigma_sf[k] = np.sqrt(np.diag(st.P)[9:12])
     out.accel[k] = st.accel_b
     if r_f is not None:
         out.innov_accel[k] = r_f
@@ -423,12 +441,14 @@ class RunContext:
     params: np.ndarray
 
 
-def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = "paper9",
+def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = DEFAULT_VARIANT,
             mag_cal: MagCal | None = None, grid: FieldGrid | None = None) -> RunContext:
     """Pre-processing, WMM grid and alignment: the loop's inputs."""
     settings = EkfSettings() if settings is None else settings
     model = model_for(variant, settings)
     inp = prepare_inputs(log, meta, settings, model, mag_cal)
+    if not np.any(np.isfinite(inp.tas)):
+        model = without_airdata(model)
     lat0, lon0 = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
     year = geomag.decimal_year(meta.date)
     grid = field_grid(lat0, lon0, year) if grid is None else grid
@@ -440,7 +460,7 @@ def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = Non
     return RunContext(inp, st0, al, float(lat0), float(lon0), aid0, grid, model, params)
 
 
-def run_ahrs(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = "paper9",
+def run_ahrs(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = DEFAULT_VARIANT,
              mag_cal: MagCal | None = None, backend: str = "numba", grid: FieldGrid | None = None) -> Estimate:
     """Run the AHRS over a log and return the :class:`ahrs.estimate.Estimate` (one row per IMU sample).
 
@@ -466,5 +486,5 @@ def to_estimate(t_s: np.ndarray, out: LoopOutputs, variant: str) -> Estimate:
         t_s=np.asarray(t_s, float), q_nb=out.q_nb, sigma_att_n=sig, P_att_n=out.P_att, gyro_bias_b=out.bias,
         sigma_gyro_bias_b=out.sigma_bias, accel_maneuver_b=out.accel, innov_accel_b=out.innov_accel,
         innov_mag_b=out.innov_mag, rejected_accel=out.rejected_accel, rejected_mag=out.rejected_mag,
-        variant=variant,
+        variant=variant, gyro_sf_b=out.sf, sigma_gyro_sf_b=out.sigma_sf,
     )

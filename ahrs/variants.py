@@ -1,7 +1,11 @@
 """Named filter variants for ablation: what each part of the design buys.
 
-``paper9`` (default)
-    The 9-state EKF of eq. 5-8 with the air-data mean acceleration (eq. 3) and the maneuver states (eq. 4).
+``paper9_sf`` (default, :data:`DEFAULT_VARIANT`)
+    The paper's 9-state EKF plus three gyro scale-factor states (:mod:`ahrs.ekf`): what a FOG AHRS for
+    fighter maneuvers needs beyond the paper (at 200 ppm repeatability a 5 g loop leaves 0.07 deg behind).
+``paper9``
+    The 9-state EKF of eq. 5-8 with the air-data mean acceleration (eq. 3) and the maneuver states (eq. 4);
+    the scale-factor repeatability is carried as coherent process noise instead of states.
 ``no_maneuver_states``
     Six states (attitude, gyro bias): the maneuver-acceleration error is not estimated; its one-sigma is
     carried as extra accelerometer noise instead.
@@ -10,24 +14,41 @@
     (the plain current-statistical model; its one-sigma follows ``| |f| - g |``).
 ``gyro_only``
     Strapdown from the alignment on, no accelerometer or magnetometer updates.
+
+Every variant but ``paper9_sf`` runs without the scale-factor states (the paper's state vector), so that the
+ablation table shows what each part buys against the paper's filter.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 from ahrs.ekf import EkfSettings, Model, make_model
 
-VARIANTS = ("paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only")
+VARIANTS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only")
+DEFAULT_VARIANT = "paper9_sf"
 
 
 def model_for(variant: str, settings: EkfSettings | None = None) -> Model:
     """The numeric :class:`ahrs.ekf.Model` of a named variant; ValueError names the allowed ones."""
     s = EkfSettings() if settings is None else settings
-    if variant == "paper9":
+    if variant == "paper9_sf":
         return make_model(s)
+    if variant == "paper9":
+        return make_model(s, use_sf=False)
     if variant == "no_maneuver_states":
-        return make_model(s, use_maneuver=False)
+        return make_model(s, use_maneuver=False, use_sf=False)
     if variant == "no_airdata_mean":
-        return make_model(s, use_airdata_mean=False, sigma_man_rel=1.0)
+        return make_model(s, use_airdata_mean=False, sigma_man_rel=1.0, use_sf=False)
     if variant == "gyro_only":
-        return make_model(s, use_accel=False, use_mag=False)
+        return make_model(s, use_accel=False, use_mag=False, use_sf=False)
     raise ValueError(f"unknown AHRS variant {variant!r}; allowed: {', '.join(VARIANTS)}")
+
+
+def without_airdata(model: Model) -> Model:
+    """The model for a log that carries no airspeed: the air-data mean of eq. 3 cannot be formed, so the
+    maneuver states carry the whole acceleration, with the one-sigma of ``no_airdata_mean``
+    (``base + | |f| - g |``) instead of the air-data one (``base`` alone when ``V`` = 0)."""
+    if not model.use_airdata_mean:
+        return model
+    return dataclasses.replace(model, use_airdata_mean=False, sigma_man_rel=1.0)

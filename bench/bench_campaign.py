@@ -2,10 +2,13 @@
 
     .venv/bin/python bench/bench_campaign.py [--scenario scenarios/flight1.yaml] [--seeds 8] [--workers 2]
                                              [--swing scenarios/swing.yaml | none] [--local-seeds 2]
+                                             [--variant V]
 
 Target (issue 5): 100 seeds x a 30-minute sortie in under 60 s on 2 cores.  Prints what it measures
 in this one run and the ratios; the 100-seed figure is projected from the measured per-seed wall time
-on the cluster (plus its start-up), scaled to a 30-minute sortie by IMU samples.
+on the cluster (plus its start-up), scaled to a 30-minute sortie by IMU samples.  The machine may be
+shared: each task's CPU time is printed beside its wall time (CPU / wall below 1 means the task waited
+for a core), with the projection for a core per worker from the CPU times.
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ import sys
 import time
 from pathlib import Path
 
+# one thread per process, as Dask gives its workers (distributed.nanny.pre-spawn-environ): an in-process seed
+# is then the same single-threaded work as a task on a worker, and the two compare
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
@@ -26,12 +33,12 @@ TARGET_SEEDS = 100
 SORTIE_S = 1800.0
 
 
-def _components(flight, swing, spec, seed: int) -> dict[str, float]:
+def _components(flight, swing, spec, seed: int, variant: str) -> dict[str, float]:
     """Wall time of each stage of one seed (what run_seed does, timed piece by piece)."""
     import numpy as np
 
     from ahrs.run import run_ahrs
-    from runner.pipeline import calibrate_on_swing
+    from runner.pipeline import _site_grid, ahrs_settings, calibrate_on_swing
     from runner.scoring import score_run
     from sensors.synthesize import sensor_meta, synthesize
 
@@ -47,7 +54,8 @@ def _components(flight, swing, spec, seed: int) -> dict[str, float]:
     meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
     out["sense (synthesize)"] = time.perf_counter() - t
     t = time.perf_counter()
-    est = run_ahrs(log, meta, mag_cal=cal)
+    est = run_ahrs(log, meta, ahrs_settings(spec), variant=variant, mag_cal=cal,
+                   grid=_site_grid(meta.lat_deg, meta.lon_deg, meta.date))
     out["estimate (run_ahrs)"] = time.perf_counter() - t
     t = time.perf_counter()
     score_run(flight.truth, est)
@@ -63,14 +71,19 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=8, help="seeds on the cluster")
     ap.add_argument("--local-seeds", type=int, default=2, help="seeds timed in-process")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--variant", default=None, help="AHRS variant (default: the CLI's, ahrs.variants.DEFAULT_VARIANT)")
     a = ap.parse_args()
+    from ahrs.variants import DEFAULT_VARIANT
 
-    from runner.campaign import run_campaign
+    variant = a.variant or DEFAULT_VARIANT
+
+    from runner.campaign import run_campaign, seed_row
     from runner.flight import fly_scenario
     from runner.pipeline import run_seed, sensor_spec
 
     load = os.getloadavg()[0]
-    print(f"machine: {os.cpu_count()} cores, load average {load:.2f} at start; scenario {a.scenario}; swing {a.swing}")
+    print(f"machine: {os.cpu_count()} cores, load average {load:.2f} at start; scenario {a.scenario}; swing {a.swing}; "
+          f"variant {variant}")
     t = time.perf_counter()
     flight = fly_scenario(a.scenario)
     t_fly = time.perf_counter() - t
@@ -84,24 +97,28 @@ def main() -> int:
     dur = float(flight.truth.t_s[-1])
     n_truth = len(flight.truth)
 
-    run_seed(flight, 10_000, swing=swing, spec=spec)  # warm-up: numba caches, imports
+    seed_row(flight, 10_000, swing, variant, spec=spec)  # warm-up: numba caches, imports (the campaign's too)
     t = time.perf_counter()
-    rep = run_seed(flight, 0, swing=swing, spec=spec)
+    rep = run_seed(flight, 0, swing=swing, spec=spec, variant=variant)
     t_seed0 = time.perf_counter() - t
     n_imu = len(rep.log.t_s)
     t_single = t_fly + t_swing + t_seed0
 
     t = time.perf_counter()
-    local = run_campaign(flight, range(1, 1 + a.local_seeds), swing=swing, spec=spec, workers=1)
+    local = run_campaign(flight, range(1, 1 + a.local_seeds), swing=swing, spec=spec, workers=1, variant=variant)
     t_local = (time.perf_counter() - t) / a.local_seeds
-    comp = _components(flight, swing, spec, 1)
+    cpu_local = sum(r["cpu_s"] for r in local.rows.values()) / a.local_seeds
+    comp = _components(flight, swing, spec, 1, variant)
     assert len(local.rows) == a.local_seeds
 
     t = time.perf_counter()
-    dist = run_campaign(flight, range(100, 100 + a.seeds), swing=swing, spec=spec, workers=a.workers)
+    dist = run_campaign(flight, range(100, 100 + a.seeds), swing=swing, spec=spec, workers=a.workers,
+                        variant=variant)
     t_dist = time.perf_counter() - t
     assert sorted(dist.rows) == list(range(100, 100 + a.seeds)) and dist.engine == "local-cluster"
     per_task = sorted(r["wall_s"] for r in dist.rows.values())
+    per_cpu = sorted(r["cpu_s"] for r in dist.rows.values())
+    cpu_med = per_cpu[len(per_cpu) // 2]
     # steady-state wall per seed on the cluster: the total minus start-up (first task on each worker
     # includes the worker's imports and numba cache loads), measured as total minus the median task
     t_task_med = per_task[len(per_task) // 2]
@@ -116,6 +133,12 @@ def main() -> int:
     contention = t_task_med / t_local
     per_seed_30 = (fixed + variable * scale) * contention
     proj = startup + math.ceil(TARGET_SEEDS / a.workers) * per_seed_30
+    # the same with each worker on a core of its own: a task's CPU time on a worker against in-process (the
+    # work a worker does per seed), start-up as measured (it is mostly CPU-bound too, so this is optimistic
+    # only in how the cores are shared, not in the work)
+    overhead = cpu_med / cpu_local
+    proj_cpu = (startup * cpu_med / t_task_med
+                + math.ceil(TARGET_SEEDS / a.workers) * (fixed + variable * scale) * overhead)
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
     us = 1e6 / n_imu
@@ -133,10 +156,14 @@ def main() -> int:
           f"{per_seed_cluster * us:.2f} us / IMU sample of wall time)")
     print(f"  per-task wall on the workers: median {t_task_med:.2f} s, max {per_task[-1]:.2f} s "
           f"({contention:.2f}x the same seed in-process)")
+    print(f"  per-task CPU on the workers: median {cpu_med:.2f} s ({overhead:.2f}x the CPU of a seed in-process, "
+          f"{cpu_local:.2f} s); CPU / wall {cpu_med / t_task_med:.2f} (below 1: the task waited for a core)")
     print(f"one seed of a {SORTIE_S / 60:.0f}-min sortie on a worker: {per_seed_30:.1f} s "
           f"(swing {fixed * contention:.1f} s fixed + flight {variable * scale * contention:.1f} s)")
     print(f"projected {TARGET_SEEDS} seeds x {SORTIE_S / 60:.0f}-min sortie on {a.workers} cores: {proj:.0f} s "
           f"(target {TARGET_S:.0f} s: {'MET' if proj <= TARGET_S else 'NOT MET'}, ratio {proj / TARGET_S:.1f}x)")
+    print(f"  with a core per worker (CPU time, the machine not shared): {proj_cpu:.0f} s "
+          f"(ratio {proj_cpu / TARGET_S:.2f}x)")
     print(f"peak RSS of this process: {rss_mb:.0f} MB; load average at the end {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -11,9 +11,13 @@ Engines
     * an existing Dask cluster (``cluster="tcp://host:8786"``): its workers need this package installed
       (and run ~1.4x faster without Dask's default ``MALLOC_TRIM_THRESHOLD_``, see :func:`_worker_environ`).
 
-Truth reaches the workers once: the :class:`~runner.flight.FlightResult` (and the swing) is scattered
-with ``broadcast=True`` so each worker holds one copy (a 30-minute sortie is ~400 MB in memory), and the
-tasks reference it.
+Truth reaches the workers once.  On the LocalCluster the campaign starts, the truth arrays of the flight
+(and the swing) are written once to ``.npy`` files in a temporary directory (``/dev/shm`` when there is
+one) and every worker maps them copy-on-write (:func:`_open_shared`): one copy in the page cache for all
+workers, ~0.3 s instead of ~3.8 s for pickling a 30-minute sortie (~400 MB) to each worker over TCP.
+On any other cluster (``cluster=``, ``client=``) the :class:`~runner.flight.FlightResult` is scattered
+with ``broadcast=True`` so each worker holds one copy, and the tasks reference it.  Either way a worker
+keeps the flight between tasks, and with it the caches the seeds share (resampled truth, WMM field).
 
 Robustness
     A row is recorded per seed exactly once (the seed is the key): a task rerun after its worker died,
@@ -31,11 +35,18 @@ import dataclasses
 import logging
 import math
 import os
+import pickle
+import shutil
+import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from ahrs.variants import DEFAULT_VARIANT
 from runner.flight import FlightResult
 from runner.pipeline import SeedResult, run_seed
 from runner.scoring import ScoreConfig
@@ -60,12 +71,99 @@ def row_of(res: SeedResult, wall_s: float = float("nan")) -> Row:
     return row
 
 
-def seed_row(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = "paper9",
+def seed_row(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = DEFAULT_VARIANT,
              score_config: ScoreConfig | None = None, spec=None) -> Row:
-    """One Monte Carlo task: run the seed end to end and keep only its row."""
-    t0 = time.perf_counter()
-    res = run_seed(flight, int(seed), swing=swing, variant=variant, score_config=score_config, spec=spec)
-    return row_of(res, time.perf_counter() - t0)
+    """One Monte Carlo task: run the seed end to end and keep only its row.
+
+    ``flight`` / ``swing`` may be :class:`SharedFlight` handles (opened once per process).  The row's
+    ``cpu_s`` is this process's CPU time over the task: ``wall_s`` well above it means the task waited for
+    a core (other processes on the machine), not that it did more work."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    flight = _open_shared(flight)
+    swing = _open_shared(swing)
+    res = run_seed(flight, int(seed), swing=swing, variant=variant, score_config=score_config, spec=spec,
+                   detail=False)  # the row is RunScore.flat(): no per-segment statistics needed
+    row = row_of(res, time.perf_counter() - t0)
+    row["cpu_s"] = float(time.process_time() - c0)
+    return row
+
+
+# --------------------------------------------------------------------------- truth shared through files
+
+
+@dataclasses.dataclass(frozen=True)
+class SharedFlight:
+    """A handle (a few kB to pickle) to a :class:`~runner.flight.FlightResult` whose truth arrays are ``.npy``
+    files in ``directory``; ``shell`` is the pickled flight without its truth arrays."""
+
+    directory: str
+    fields: tuple[str, ...]
+    shell: bytes
+
+
+def share_flight(flight: FlightResult | None, directory: Path) -> SharedFlight | None:
+    """Write the truth arrays of ``flight`` to ``directory`` (created) for :func:`_open_shared`."""
+    if flight is None:
+        return None
+    directory.mkdir(parents=True)
+    truth = flight.truth
+    arrays = {}
+    for f in dataclasses.fields(truth):
+        v = getattr(truth, f.name)
+        if isinstance(v, np.ndarray):
+            np.save(directory / f"{f.name}.npy", np.ascontiguousarray(v), allow_pickle=False)
+            arrays[f.name] = None
+    hollow = dataclasses.replace(truth, **arrays)
+    shell = pickle.dumps(dataclasses.replace(flight, truth=hollow), protocol=pickle.HIGHEST_PROTOCOL)
+    return SharedFlight(str(directory), tuple(arrays), shell)
+
+
+_OPENED: dict[str, FlightResult] = {}
+
+
+def _open_shared(flight):
+    """The flight of a :class:`SharedFlight` handle, mapped once per process (anything else is returned as is).
+
+    The arrays are copy-on-write maps of the files (``mmap_mode='c'``: writable numpy arrays whose pages
+    the workers share until written, which scoring and synthesis never do); the same object serves every
+    task of this process, so the caches kept on the truth are reused across seeds."""
+    if not isinstance(flight, SharedFlight):
+        return flight
+    out = _OPENED.get(flight.directory)
+    if out is None:
+        out = pickle.loads(flight.shell)
+        for name in flight.fields:
+            arr = np.load(Path(flight.directory) / f"{name}.npy", mmap_mode="c", allow_pickle=False)
+            setattr(out.truth, name, np.asarray(arr))
+        while len(_OPENED) >= 2:  # a long-lived worker serving many campaigns: keep the current flight and swing
+            _OPENED.pop(next(iter(_OPENED)))
+        _OPENED[flight.directory] = out
+    return out
+
+
+def _share_dir() -> Path:
+    """A new private directory for the shared truth: in ``/dev/shm`` (memory) when it exists, else the
+    temporary directory.  Directories left by a campaign process that no longer runs (killed with SIGKILL,
+    so its ``finally`` never ran) are removed first: they would hold memory in ``/dev/shm`` until reboot."""
+    base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else tempfile.gettempdir()
+    for old in Path(base).glob("ahrs-campaign-*-*"):
+        try:
+            pid = int(old.name.split("-")[2])
+        except (IndexError, ValueError):
+            continue
+        if pid != os.getpid() and not _alive(pid):
+            shutil.rmtree(old, ignore_errors=True)
+    return Path(tempfile.mkdtemp(prefix=f"ahrs-campaign-{os.getpid()}-", dir=base))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 @dataclasses.dataclass
@@ -143,7 +241,7 @@ def run_campaign(
     seeds: Iterable[int],
     *,
     swing: FlightResult | None = None,
-    variant: str = "paper9",
+    variant: str = DEFAULT_VARIANT,
     score_config: ScoreConfig | None = None,
     spec=None,
     done: Mapping[int, Row] | None = None,
@@ -152,14 +250,19 @@ def run_campaign(
     workers: int | None = None,
     client=None,
     max_attempts: int = 3,
+    truth_via: str | None = None,
 ) -> CampaignResult:
     """Run every seed not already in ``done``; returns all rows (``done`` included), keyed by seed.
 
     ``on_row(row)`` is called in this process once per newly finished seed (persist it there: that is
     what a resumed campaign starts from).  ``client``: an existing ``distributed.Client`` (tests);
     otherwise ``cluster`` (an address) or a LocalCluster of ``workers`` processes (default: all cores);
-    ``workers == 1`` without a cluster runs in this process.
+    ``workers == 1`` without a cluster runs in this process.  ``truth_via``: ``'files'`` (shared
+    memory-mapped files, the default on the LocalCluster started here: the workers must see this machine's
+    file system) or ``'scatter'`` (the default on a given cluster or client).
     """
+    if truth_via not in (None, "files", "scatter"):
+        raise ValueError(f"run_campaign: truth_via must be 'files' or 'scatter', got {truth_via!r}")
     t0 = time.perf_counter()
     seeds = [int(s) for s in seeds]
     if len(set(seeds)) != len(seeds):
@@ -206,23 +309,36 @@ def run_campaign(
             engine = "local-cluster"
     else:
         engine = "client"
+    share = None
     try:
         n_live = len(client.scheduler_info().get("workers", {}))
-        resub, dups = _dask_loop(client, flight, swing, todo, variant, score_config, spec, record, max_attempts)
+        if (truth_via or ("files" if own_cluster is not None else "scatter")) == "files":
+            share = _share_dir()
+            refs = (share_flight(flight, share / "flight"), share_flight(swing, share / "swing"))
+        else:
+            refs = None
+        resub, dups = _dask_loop(client, flight, swing, todo, variant, score_config, spec, record, max_attempts,
+                                 refs)
     finally:
         if own_client is not None:
             own_client.close()
         if own_cluster is not None:
             own_cluster.close()
+        if share is not None:
+            shutil.rmtree(share, ignore_errors=True)
     return CampaignResult(rows, engine, n_live or n_workers, resub, dups, time.perf_counter() - t0)
 
 
-def _dask_loop(client, flight, swing, todo, variant, score_config, spec, record, max_attempts):
+def _dask_loop(client, flight, swing, todo, variant, score_config, spec, record, max_attempts, shared=None):
+    """Submit every seed and collect the rows; ``shared``: :class:`SharedFlight` handles of the flight and
+    swing (passed to each task as they are), else the flight and swing are scattered."""
     from distributed import as_completed
 
     token = uuid.uuid4().hex[:8]
 
     def scatter():
+        if shared is not None:
+            return shared
         f = client.scatter(flight, broadcast=True, hash=False)
         s = client.scatter(swing, broadcast=True, hash=False) if swing is not None else None
         return f, s
@@ -265,7 +381,7 @@ def _dask_loop(client, flight, swing, todo, variant, score_config, spec, record,
         if attempts[seed] >= max_attempts:
             _cancel(client, futures)
             raise CampaignError(f"seed {seed}: lost its worker {attempts[seed]} times ({exc!r}); giving up")
-        if not _held(client, refs):
+        if shared is None and not _held(client, refs):
             refs = scatter()
         resubmitted.append(seed)
         new = submit(seed)

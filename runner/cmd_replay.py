@@ -20,7 +20,7 @@ import yaml
 from ahrs.compass_cal import MagCal
 from ahrs.ekf import EkfSettings
 from ahrs.rotations import euler_from_quat
-from ahrs.variants import VARIANTS
+from ahrs.variants import DEFAULT_VARIANT, VARIANTS
 from runner import log_import
 
 
@@ -34,7 +34,7 @@ def add_parser(sub) -> None:
     p.add_argument("--meta", help="metadata YAML (required for CSV/Parquet; optional for autopilot logs)")
     p.add_argument("--mag-cal", help="deviation card YAML written by `calibrate`")
     p.add_argument("--truth", help="CSV with t_s, roll_deg, pitch_deg, heading_deg")
-    p.add_argument("--variant", default="paper9", choices=VARIANTS)
+    p.add_argument("--variant", default=DEFAULT_VARIANT, choices=VARIANTS)
     p.add_argument("--lever-arm", nargs=3, type=float, metavar=("X", "Y", "Z"), default=(0.0, 0.0, 0.0),
                    help="IMU position from the CG, body FRD, m")
     p.add_argument("--out", required=True, help="estimate CSV (must not exist)")

@@ -64,7 +64,7 @@ class RunError(Exception):
 
 
 def add_parser(sub) -> None:
-    from ahrs.variants import VARIANTS
+    from ahrs.variants import DEFAULT_VARIANT, VARIANTS
 
     p = sub.add_parser("run", help="fly, sense, estimate, score and report a scenario; Monte Carlo with gates",
                        description=__doc__.split("\n\n")[0])
@@ -78,7 +78,8 @@ def add_parser(sub) -> None:
                    help="spawn | save PATH.rrd | connect [URL] | none (default: save recording.rrd in the run dir)")
     p.add_argument("--results", default="results", metavar="DIR", help="results root (default: ./results)")
     p.add_argument("--swing", metavar="SWING", help="compass-swing scenario for the calibration, or 'none'")
-    p.add_argument("--variant", default="paper9", choices=VARIANTS, help="AHRS variant (default: paper9)")
+    p.add_argument("--variant", default=DEFAULT_VARIANT, choices=VARIANTS,
+                   help=f"AHRS variant (default: {DEFAULT_VARIANT})")
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted campaign in this partial run directory")
     p.add_argument("--mavlink", metavar="TARGET",
                    help="also stream the run as MAVLink, e.g. udpout:127.0.0.1:14550 (writes mavlink.tlog)")

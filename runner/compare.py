@@ -3,8 +3,9 @@
 Every estimator runs on the same sensor log of the same seed (the same unit, the same deviation card),
 so the differences are the estimators' alone:
 
-* ``paper9``: the paper's 9-state filter (the run's estimate);
-* ``no_maneuver_states``, ``no_airdata_mean``, ``gyro_only``: :mod:`ahrs.variants`;
+* the run's estimate (by default ``paper9_sf``, the paper's filter plus gyro scale-factor states);
+* ``paper9`` (the paper's 9-state filter), ``no_maneuver_states``, ``no_airdata_mean``, ``gyro_only``:
+  :mod:`ahrs.variants`;
 * ``imufusion``: x-io Fusion (a widely used complementary AHRS, :mod:`runner.peers`), its gain swept once
   on this run against truth and the best kept, which is as fair to it as tuning gets.
 """
@@ -18,7 +19,7 @@ from runner.peers import DEFAULT_GAINS, run_imufusion, sweep_gain
 from runner.pipeline import SeedResult, ahrs_settings
 from runner.scoring import ScoreConfig, score_run, truth_at
 
-ABLATIONS = ("no_maneuver_states", "no_airdata_mean", "gyro_only")
+ABLATIONS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only")
 AXES = ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "tilt_rms_deg", "heading_eps_rms_deg")
 
 
@@ -46,6 +47,8 @@ def compare(flight, rep: SeedResult, spec, score_config: ScoreConfig | None = No
     metrics = {f"{rep.estimate.variant} (this run)": rep.score.flat()}
     settings = ahrs_settings(spec)
     for v in variants:
+        if v == rep.estimate.variant:
+            continue
         est = run_ahrs(rep.log, rep.meta, settings, variant=v, mag_cal=rep.mag_cal)
         metrics[v] = score_run(flight.truth, est, score_config)[0].flat()
     log = rep.log

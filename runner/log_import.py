@@ -47,6 +47,7 @@ import numpy as np
 from ahrs.ekf import EkfSettings
 from ahrs.rotations import Euler, euler_from_quat, quat_from_euler
 from ahrs.sensor_log import SensorLog, SensorMeta
+from ahrs.variants import DEFAULT_VARIANT
 
 G0 = 9.80665
 GAUSS = 1e-4  # T
@@ -66,20 +67,41 @@ DATAFLASH_MAGIC = b"\xa3\x95"
 #: error dominated by propeller vibration; a magnetometer near motors and power wires after a sphere-fit
 #: calibration (1.5 uT residual, 25 % magnitude tolerance); accelerations of a small vehicle without air
 #: data (about 1 m/s^2) as the maneuver floor.
+#: The settings the fighter defaults carry for the FOG and would otherwise leak into this class:
+#:
+#: * ``gyro_sf_coherence_s`` 1 s (fighter: 20 s, a roll sequence): the scale-factor error adds up
+#:   coherently only while the rotation keeps its sense.  A small vehicle's attitude loop ends every lean
+#:   (to at most ANGLE_MAX, about 45 deg) within about a second and then reverses it, and a yaw turn of
+#:   90-180 deg at its 90-200 deg/s yaw rates takes about as long; over 20 s the summed |rotation| per axis
+#:   of a manoeuvring multirotor is about ten radians while its net tilt change stays below 1 rad, so a
+#:   20 s memory with a 2 % scale factor books ~10 deg of tilt uncertainty that the gyros do not have.
+#: * ``accel_bias_mg`` 10 (consider floor of the tilt, 0.57 deg): the MPU-6000's +-50 mg initial zero-g
+#:   offset is removed by the autopilot's six-position calibration; what stays is the zero-g change with
+#:   temperature (data sheet: +-35 mg over 0..70 degC, 0.5 mg/degC) over the 15-20 degC between calibration
+#:   and flight, plus a few mg of calibration residual.
+#: * ``heading_floor_deg`` 1 (fighter: 0.1, the swing residual): a sphere fit removes hard iron only; the
+#:   soft iron of the board's surroundings (1-2 % of the field) stays as a deviation of about 1 deg that
+#:   repeated magnetometer updates cannot average away.
+#: * ``gyro_sf_init_ppm`` 0: no scale-factor states for this class (the default variant then runs the
+#:   paper's 9 states); the +-2 % sensitivity stays coherent process noise (``gyro_scale_factor_ppm``): the
+#:   few minutes and moderate rotations of a small-vehicle log do not make 2 % scale factors observable.
 MEMS_SMALL_UAV = dataclasses.replace(
     EkfSettings(),
     gyro_arw_deg_rthr=0.3,
     gyro_bias_init_deg_hr=360.0,
     gyro_bias_rw_deg_hr_rthr=300.0,
     gyro_scale_factor_ppm=20000.0,
+    gyro_sf_init_ppm=0.0,
+    gyro_sf_coherence_s=1.0,
     gyro_range_deg_s=2000.0,
     gyro_saturated_rate_sigma_deg_s=300.0,
     accel_noise_mps2=0.3,
-    accel_bias_mg=20.0,
+    accel_bias_mg=10.0,
     accel_range_g=16.0,
     maneuver_sigma_base_mps2=1.0,
     mag_noise_nT=1500.0,
     mag_heading_floor_deg=1.0,
+    heading_floor_deg=1.0,
     mag_norm_tolerance=0.25,
 )
 SENSOR_CLASSES = {"fog": EkfSettings(), "mems": MEMS_SMALL_UAV}
@@ -938,7 +960,7 @@ def replay_log(
     path: str | Path,
     meta: SensorMeta | None = None,
     sensor_class: str = "mems",
-    variant: str = "paper9",
+    variant: str = DEFAULT_VARIANT,
     lever_arm_m=(0.0, 0.0, 0.0),
     mag_cal=None,
 ) -> LogReplay:
@@ -993,10 +1015,10 @@ def replay_main(args) -> int:
     r = replay_log(args.log, meta, getattr(args, "sensor_class", "mems"), args.variant, args.lever_arm, cal)
     for line in r.imported.report.lines():
         print(line)
-    if args.variant == "paper9" and not np.any(np.isfinite(r.imported.log.tas)):
+    if args.variant in ("paper9", "paper9_sf") and not np.any(np.isfinite(r.imported.log.tas)):
         print(
-            "  note: no airspeed in this log: the paper's maneuver states cannot be told from tilt without air "
-            "data; --variant no_maneuver_states is the variant for such logs (docs/log-formats.md)"
+            "  note: no airspeed in this log: without air data the maneuver states see the whole acceleration; "
+            "--variant no_maneuver_states may do better on a vehicle that rarely accelerates (docs/log-formats.md)"
         )
     est = r.estimate
     e = euler_from_quat(est.q_nb)

@@ -15,11 +15,13 @@ import os
 
 import numpy as np
 
+from ahrs import geomag
 from ahrs.compass_cal import MagCal, SwingResult, run_swing
 from ahrs.ekf import EkfSettings
 from ahrs.estimate import Estimate
-from ahrs.run import run_ahrs
+from ahrs.run import FieldGrid, field_grid, run_ahrs
 from ahrs.sensor_log import SensorLog, SensorMeta
+from ahrs.variants import DEFAULT_VARIANT
 from runner import jsbsim_units as u
 from runner.flight import FlightResult
 from runner.scenario import Aircraft, Scenario
@@ -43,6 +45,13 @@ def cg_structural_in(aircraft: Aircraft) -> tuple[float, float, float]:
     fdm.run_ic()
     cg = np.asarray(fdm.get_mass_balance().get_xyz_cg(), dtype=float).ravel()
     return float(cg[0]), float(cg[1]), float(cg[2])
+
+
+@functools.lru_cache(maxsize=8)
+def _site_grid(lat_deg: float, lon_deg: float, date) -> FieldGrid:
+    """The WMM grid :func:`ahrs.run.run_ahrs` would build for a log starting at this site and date (the same
+    call), built once per site: every seed of a flight starts at the same point (~75 ms of WMM evaluations)."""
+    return field_grid(np.radians(lat_deg), np.radians(lon_deg), geomag.decimal_year(date))
 
 
 def installation_spec(aircraft: Aircraft) -> InstallationSpec:
@@ -104,13 +113,15 @@ def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfS
                                mag_latency_s=float(spec.mag.latency_s))
 
 
-def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = "paper9",
+def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = DEFAULT_VARIANT,
              score_config: ScoreConfig | None = None, spec: SensorSpec | None = None,
-             settings: EkfSettings | None = None, grid=None) -> SeedResult:
+             settings: EkfSettings | None = None, grid=None, detail: bool = True) -> SeedResult:
     """Sense, calibrate (when a swing is given), estimate and score one seed of a flight.
 
     ``settings`` overrides the AHRS's assumptions (the lever arm always comes from the installation);
-    ``grid`` reuses a WMM grid (:func:`ahrs.run.field_grid`) across seeds of one site.
+    ``grid`` reuses a WMM grid (:func:`ahrs.run.field_grid`) across seeds of one site (by default the one
+    of the flight's start point, built once per process).  ``detail=False``: score only what a Monte Carlo
+    row needs (:func:`runner.scoring.score_run`).
     """
     spec = spec or sensor_spec(flight.scenario, flight.aircraft)
     swing_result, mag_cal = None, None
@@ -121,6 +132,8 @@ def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None,
     if swing is not None:
         assert np.array_equal(realized.mag.hard_iron_b, realized_swing.mag.hard_iron_b), "iron must match"
     meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
+    if grid is None:
+        grid = _site_grid(meta.lat_deg, meta.lon_deg, meta.date)
     estimate = run_ahrs(log, meta, ahrs_settings(spec, settings), variant=variant, mag_cal=mag_cal, grid=grid)
-    score, errors = score_run(flight.truth, estimate, score_config)
+    score, errors = score_run(flight.truth, estimate, score_config, detail=detail)
     return SeedResult(seed, log, meta, realized, swing_result, mag_cal, estimate, score, errors)

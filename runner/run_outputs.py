@@ -5,7 +5,7 @@ Files (all written to a temporary name and renamed, never over an existing file)
 ``estimate.parquet``
     one row per estimate sample: ``t_s``, ``q_nb_{w,x,y,z}``, ``roll_deg``/``pitch_deg``/``heading_deg``
     (ZYX, true heading 0-360), ``sigma_{n,e,d}_deg`` (one-sigma of the NED attitude error), the gyro bias
-    estimate ``gyro_bias_{x,y,z}_dph`` and the rejection flags.
+    estimate ``gyro_bias_{x,y,z}_dph``, ``gyro_sf_{x,y,z}_ppm`` (scale-factor estimate) and the rejection flags.
 ``errors.parquet``
     the realized errors (estimate minus exact truth) at the estimate times, deg: roll, pitch, heading
     (NaN where heading is masked near +-90 deg pitch), tilt, eps_D, their one-sigma, NEES, segment.
@@ -81,6 +81,9 @@ def estimate_table(est: Estimate) -> pa.Table:
         cols[f"sigma_{c}_deg"] = sig[:, i]
     for i, c in enumerate("xyz"):
         cols[f"gyro_bias_{c}_dph"] = est.gyro_bias_b[:, i] / DPH
+    if est.gyro_sf_b is not None:
+        for i, c in enumerate("xyz"):
+            cols[f"gyro_sf_{c}_ppm"] = est.gyro_sf_b[:, i] * 1e6
     cols["rejected_accel"] = np.asarray(est.rejected_accel, dtype=bool)
     cols["rejected_mag"] = np.asarray(est.rejected_mag, dtype=bool)
     return pa.table(cols).replace_schema_metadata({b"variant": est.variant.encode()})

@@ -28,10 +28,19 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
+import numba
 import numpy as np
 
 from ahrs.estimate import Estimate
-from ahrs.rotations import dcm_from_quat, euler_from_quat, quat_conj, quat_from_rotvec, quat_mul, rotvec_from_quat
+from ahrs.rotations import (
+    Euler,
+    dcm_from_quat,
+    euler_from_quat,
+    quat_conj,
+    quat_from_rotvec,
+    quat_mul,
+    rotvec_from_quat,
+)
 from sensors.truth import Truth
 
 __all__ = [
@@ -167,6 +176,355 @@ def truth_at(truth: Truth, t_s: np.ndarray, method: str = "slerp", tol_s: float 
     return out
 
 
+
+# --------------------------------------------------------------------------- compiled kernels
+#
+# Scoring a Monte Carlo seed is a few passes over every estimate sample; the numpy formulation above
+# (kept as the reference: attitude_error_n, euler_error_sigma, nees) makes ~100 temporaries of the
+# record's length.  These kernels do the same arithmetic in one pass per sample (same formulas and
+# operation order; transcendental functions from libm instead of numpy's SIMD versions: differences of
+# an ulp, ~1e-16 rad) and the statistics bit-identically to numpy (pairwise summation as numpy's
+# ``add.reduce``, the 'linear' percentile by selection).
+
+
+@numba.njit(cache=True, inline="always")
+def _pymod(a, b):
+    """``numpy.mod(a, b)`` for ``b > 0`` (floor modulo, result in [0, b))."""
+    m = np.fmod(a, b)
+    if m != 0.0:
+        if m < 0.0:
+            m += b
+    elif m == m:
+        m = 0.0
+    return m
+
+
+@numba.njit(cache=True, inline="always")
+def _wrap_pi1(a):
+    w = _pymod(a + math.pi, 2.0 * math.pi) - math.pi
+    return math.pi if w == -math.pi else w
+
+
+@numba.njit(cache=True, inline="always")
+def _euler_sigma(C, P, k, sr, cr, tp, cpp, J, sig):
+    """``sig[k] = sqrt(diag(J P_k J^T))``, ``J = -E(roll, pitch) C_bn`` (:func:`euler_error_jacobian`)."""
+    e01, e02, e11, e12, e21, e22 = sr * tp, cr * tp, cr, -sr, sr / cpp, cr / cpp
+    for j in range(3):  # C_bn[i, j] = C[j, i]
+        J[0, j] = -(C[j, 0] + e01 * C[j, 1] + e02 * C[j, 2])
+        J[1, j] = -(e11 * C[j, 1] + e12 * C[j, 2])
+        J[2, j] = -(e21 * C[j, 1] + e22 * C[j, 2])
+    for i in range(3):
+        v = 0.0
+        for a in range(3):
+            t = J[i, 0] * P[k, 0, a] + J[i, 1] * P[k, 1, a] + J[i, 2] * P[k, 2, a]
+            v += t * J[i, a]
+        sig[k, i] = math.sqrt(v) if v > 0.0 else 0.0 if v == v else np.nan
+
+
+@numba.njit(cache=True)
+def _errors_kernel(q_t, q_e, P, et_roll, et_pitch, et_heading, euler_ok, with_sigma):
+    """Per-sample errors of :func:`compute_errors` (see the reference functions for the definitions);
+    ``with_sigma`` False leaves the Euler-error sigmas NaN (a Monte Carlo row does not use them)."""
+    n = q_e.shape[0]
+    d_roll = np.empty(n)
+    d_pitch = np.empty(n)
+    d_head = np.empty(n)
+    eps = np.empty((n, 3))
+    tilt = np.empty(n)
+    ee_roll = np.empty(n)
+    ee_pitch = np.empty(n)
+    ee_head = np.empty(n)
+    sig = np.empty((n, 3))
+    nees_out = np.empty(n)
+    twopi = 2.0 * math.pi
+    C = np.empty((3, 3))
+    J = np.empty((3, 3))
+    A = np.empty((3, 4))
+    for k in range(n):
+        w, x, y, z = q_e[k, 0], q_e[k, 1], q_e[k, 2], q_e[k, 3]
+        # estimate Euler angles (euler_from_quat = euler_from_dcm(dcm_from_quat))
+        C[0, 0] = w * w + x * x - y * y - z * z
+        C[0, 1] = 2.0 * (x * y - w * z)
+        C[0, 2] = 2.0 * (x * z + w * y)
+        C[1, 0] = 2.0 * (x * y + w * z)
+        C[1, 1] = w * w - x * x + y * y - z * z
+        C[1, 2] = 2.0 * (y * z - w * x)
+        C[2, 0] = 2.0 * (x * z - w * y)
+        C[2, 1] = 2.0 * (y * z + w * x)
+        C[2, 2] = w * w - x * x - y * y + z * z
+        cp = math.hypot(C[2, 1], C[2, 2])
+        if cp < 1e-7:
+            roll = 0.0
+            head = math.atan2(-C[0, 1], C[1, 1])
+        else:
+            roll = math.atan2(C[2, 1], C[2, 2])
+            head = math.atan2(C[1, 0], C[0, 0])
+        pitch = math.atan2(-C[2, 0], cp)
+        head = _pymod(head, twopi)
+        ee_roll[k], ee_pitch[k], ee_head[k] = roll, pitch, head
+        # wrapped Euler errors, masked near gimbal lock of the truth
+        if euler_ok[k]:
+            d_roll[k] = _wrap_pi1(roll - et_roll[k])
+            d_head[k] = _wrap_pi1(head - et_heading[k])
+        else:
+            d_roll[k] = np.nan
+            d_head[k] = np.nan
+        d_pitch[k] = pitch - et_pitch[k]
+        # eps_n = rotvec(q_true * conj(q_est))
+        pw, px, py, pz = q_t[k, 0], q_t[k, 1], q_t[k, 2], q_t[k, 3]
+        qw, qx, qy, qz = w, -x, -y, -z
+        rw = pw * qw - px * qx - py * qy - pz * qz
+        rx = pw * qx + px * qw + py * qz - pz * qy
+        ry = pw * qy - px * qz + py * qw + pz * qx
+        rz = pw * qz + px * qy - py * qx + pz * qw
+        nq = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+        rw, rx, ry, rz = rw / nq, rx / nq, ry / nq, rz / nq
+        if rw < 0.0:
+            rw, rx, ry, rz = -rw, -rx, -ry, -rz
+        rw = min(max(rw, -1.0), 1.0)
+        s = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if s < 1e-12:
+            kk = 2.0 / (1.0 if rw == 0.0 else rw)
+        else:
+            kk = 2.0 * math.atan2(s, rw) / s
+        e0, e1, e2 = kk * rx, kk * ry, kk * rz
+        eps[k, 0], eps[k, 1], eps[k, 2] = e0, e1, e2
+        tilt[k] = math.hypot(e0, e1)
+        # one-sigma of the Euler errors: J = -E C_bn, diag(J P J^T)
+        if not with_sigma:
+            sig[k, 0] = sig[k, 1] = sig[k, 2] = np.nan
+        else:
+            # sin/cos of roll, tan/cos of pitch from the DCM they came from (atan2(y, x): sin y/r, cos x/r)
+            if cp < 1e-7:
+                sr, cr = 0.0, 1.0
+            else:
+                sr, cr = C[2, 1] / cp, C[2, 2] / cp
+            if cp > 0.0:
+                tp, cpp = -C[2, 0] / cp, cp / math.hypot(C[2, 0], cp)
+            else:  # exactly vertical: the (huge, finite) values of the rounded pitch
+                tp, cpp = math.tan(pitch), math.cos(pitch)
+            _euler_sigma(C, P, k, sr, cr, tp, cpp, J, sig)
+        # NEES e^T P^-1 e by Gaussian elimination with partial pivoting; NaN when P is singular
+        ok = np.isfinite(e0) and np.isfinite(e1) and np.isfinite(e2)
+        for i in range(3):
+            for j in range(3):
+                A[i, j] = P[k, i, j]
+                if not np.isfinite(A[i, j]):
+                    ok = False
+        if not ok:
+            nees_out[k] = np.nan
+            continue
+        A[0, 3], A[1, 3], A[2, 3] = e0, e1, e2
+        for c in range(3):
+            piv = c
+            for r in range(c + 1, 3):
+                if abs(A[r, c]) > abs(A[piv, c]):
+                    piv = r
+            if A[piv, c] == 0.0:
+                ok = False
+                break
+            if piv != c:
+                for j in range(4):
+                    A[c, j], A[piv, j] = A[piv, j], A[c, j]
+            for r in range(c + 1, 3):
+                f = A[r, c] / A[c, c]
+                for j in range(c, 4):
+                    A[r, j] -= f * A[c, j]
+        if not ok:
+            nees_out[k] = np.nan
+            continue
+        x2 = A[2, 3] / A[2, 2]
+        x1 = (A[1, 3] - A[1, 2] * x2) / A[1, 1]
+        x0 = (A[0, 3] - A[0, 1] * x1 - A[0, 2] * x2) / A[0, 0]
+        nees_out[k] = e0 * x0 + e1 * x1 + e2 * x2
+    return d_roll, d_pitch, d_head, eps, tilt, ee_roll, ee_pitch, ee_head, sig, nees_out
+
+
+@numba.njit(cache=True, inline="always")
+def _pairwise_leaf(a, lo, n):
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    m = n - (n % 8)
+    while i < m:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@numba.njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """``numpy.add.reduce`` of ``a[lo:lo + n]``: numpy's pairwise summation (blocks of 128 unrolled by 8, halves
+    split at a multiple of 8), the same additions in the same tree, evaluated with an explicit stack (a
+    recursive function cannot be loaded from numba's cache)."""
+    if n <= 128:
+        return _pairwise_leaf(a, lo, n)
+    t_lo = np.empty(256, np.int64)
+    t_n = np.empty(256, np.int64)
+    t_kind = np.empty(256, np.int64)  # 0: evaluate the range, 1: add the two values on top
+    vals = np.empty(128)
+    nt = 1
+    nv = 0
+    t_lo[0], t_n[0], t_kind[0] = lo, n, 0
+    while nt > 0:
+        nt -= 1
+        a_lo, a_n, kind = t_lo[nt], t_n[nt], t_kind[nt]
+        if kind == 1:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        elif a_n <= 128:
+            vals[nv] = _pairwise_leaf(a, a_lo, a_n)
+            nv += 1
+        else:
+            n2 = a_n // 2
+            n2 -= n2 % 8
+            t_lo[nt], t_n[nt], t_kind[nt] = 0, 0, 1
+            t_lo[nt + 1], t_n[nt + 1], t_kind[nt + 1] = a_lo + n2, a_n - n2, 0
+            t_lo[nt + 2], t_n[nt + 2], t_kind[nt + 2] = a_lo, n2, 0
+            nt += 3
+    return vals[0]
+
+
+@numba.njit(cache=True)
+def _group_stats(x, idx, starts):
+    """:func:`error_stats` (in rad) of ``x[idx[starts[g]:starts[g + 1]]]`` for every group ``g``: (G, 6) of
+    rms, max |e|, p95 |e|, mean, std, n.  Bit-identical to the numpy expressions of :func:`error_stats`."""
+    g_count = starts.shape[0] - 1
+    out = np.full((g_count, 6), np.nan)
+    big = 0
+    for g in range(g_count):
+        big = max(big, starts[g + 1] - starts[g])
+    buf = np.empty(big)
+    sq = np.empty(big)
+    for g in range(g_count):
+        m = 0
+        for i in range(starts[g], starts[g + 1]):
+            v = x[idx[i]]
+            if np.isfinite(v):
+                buf[m] = v
+                m += 1
+        out[g, 5] = m
+        if m == 0:
+            continue
+        for i in range(m):
+            sq[i] = buf[i] * buf[i]
+        out[g, 0] = math.sqrt((0.0 + _pairwise_sum(sq, 0, m)) / m)
+        mean = (0.0 + _pairwise_sum(buf, 0, m)) / m
+        out[g, 3] = mean
+        for i in range(m):
+            d = buf[i] - mean
+            sq[i] = d * d
+        out[g, 4] = math.sqrt((0.0 + _pairwise_sum(sq, 0, m)) / m)
+        amax = 0.0
+        for i in range(m):
+            sq[i] = abs(buf[i])
+            amax = max(amax, sq[i])
+        out[g, 1] = amax
+        # numpy's 'linear' percentile: virtual index (n - 1) q, lerp between the neighbouring order stats
+        vi = (m - 1) * 0.95
+        if vi >= m - 1:
+            out[g, 2] = amax
+            continue
+        lo = int(math.floor(vi))
+        part = np.partition(sq[:m], lo)
+        a = part[lo]
+        b = part[lo + 1]
+        for i in range(lo + 2, m):
+            b = min(b, part[i])
+        gam = vi - lo
+        diff = b - a
+        out[g, 2] = b - diff * (1.0 - gam) if gam >= 0.5 else a + diff * gam
+    return out
+
+
+def _stats_rows(rows: np.ndarray) -> list[ErrorStats]:
+    """ErrorStats (deg) from rows of :func:`_group_stats` (rad), as :func:`error_stats` converts them."""
+    out = []
+    for r in rows:
+        n = int(r[5])
+        if n == 0:
+            nan = float("nan")
+            out.append(ErrorStats(nan, nan, nan, nan, nan, 0))
+        else:
+            out.append(ErrorStats(rms_deg=float(r[0]) / DEG, max_deg=float(r[1]) / DEG, p95_deg=float(r[2]) / DEG,
+                                  mean_deg=float(r[3]) / DEG, std_deg=float(r[4]) / DEG, n=n))
+    return out
+
+
+class _Tables(NamedTuple):
+    """What scoring needs that depends only on the truth and the estimate times (cached per flight)."""
+
+    truth_euler: Any  # Euler of the resampled truth
+    euler_ok: np.ndarray  # |true pitch| below the heading/roll limit
+    scored: np.ndarray  # the statistics mask
+    seg_idx: np.ndarray  # scored sample indices grouped by segment (time order within a segment)
+    seg_starts: np.ndarray  # group boundaries in seg_idx, (G + 1,)
+    seg_info: list  # (index, name, t_start_s, t_end_s) of each group
+    whole_idx: np.ndarray  # all scored indices, time order
+    whole_starts: np.ndarray
+    rec_info: list  # (index, name, t0 of recovery, first sample index at or after t0), all segments but the last
+    hold_end: dict  # hold_s -> searchsorted(t, t + hold_s, 'right') (the recovery windows)
+
+
+def _segment_name(names: Sequence[str], idx: int) -> str:
+    return names[idx] if 0 <= idx < len(names) else f"segment{idx}"
+
+
+def _tables(tr: Truth, t_s: np.ndarray, heading_pitch_limit: float, skip_s: float, names: Sequence[str]) -> _Tables:
+    """The truth-only tables of :func:`score_run` for the resampled truth ``tr`` (cached on it)."""
+    cache = tr.__dict__.setdefault("_score_tables", {})
+    key = (float(heading_pitch_limit), float(skip_s), tuple(names))
+    if key in cache:
+        return cache[key]
+    et = euler_from_quat(tr.q_nb)
+    euler_ok = np.abs(et.pitch) < heading_pitch_limit
+    on_ground = np.asarray(tr.on_ground, dtype=bool)
+    scored = ~on_ground if np.any(~on_ground) else np.ones_like(on_ground)
+    scored = scored & (t_s >= t_s[0] + skip_s)
+    out = _Tables(et, euler_ok, scored, *_grouping(np.asarray(tr.segment), t_s, scored, names), {})
+    if len(cache) >= 4:
+        cache.pop(next(iter(cache)))
+    cache[key] = out
+    return out
+
+
+def _grouping(seg: np.ndarray, t_s: np.ndarray, scored: np.ndarray, names: Sequence[str]) -> tuple:
+    """``seg_idx, seg_starts, seg_info, whole_idx, whole_starts, rec_info`` of :class:`_Tables`."""
+    whole = np.flatnonzero(scored).astype(np.int64)
+    uniq, first = np.unique(seg, return_index=True)
+    last = seg.size - 1 - np.unique(seg[::-1], return_index=True)[1]  # last sample of each segment value
+    order = whole[np.argsort(seg[whole], kind="stable")]
+    gseg, gfirst = np.unique(seg[order], return_index=True)
+    info = []
+    for idx in gseg:
+        u = int(np.searchsorted(uniq, idx))
+        info.append((int(idx), _segment_name(names, int(idx)), float(t_s[first[u]]), float(t_s[last[u]])))
+    rec = []
+    for u, idx in enumerate(uniq[:-1]):
+        lst = int(last[u])
+        # the first sample after the segment is where recovery starts
+        t0 = float(t_s[lst + 1]) if lst + 1 < t_s.size else float(t_s[lst])
+        rec.append((int(idx), _segment_name(names, int(idx)), t0, int(np.searchsorted(t_s, t0, side="left"))))
+    return (order, np.append(gfirst, order.size).astype(np.int64), info, whole,
+            np.array([0, whole.size], dtype=np.int64), rec)
+
+
 # --------------------------------------------------------------------------- error series
 
 
@@ -276,35 +634,43 @@ def compute_errors(
 
     ``skip_s`` excludes the first seconds (alignment) from the statistics (``scored`` mask).
     """
-    tr = truth_at(truth, estimate.t_s, method=method)
-    et = euler_from_quat(tr.q_nb)
-    ee = euler_from_quat(estimate.q_nb)
-    euler_ok = np.abs(et.pitch) < heading_pitch_limit
-    d_roll = np.where(euler_ok, wrap_pi(ee.roll - et.roll), np.nan)
-    d_pitch = np.asarray(ee.pitch - et.pitch, dtype=float)
-    d_head = np.where(euler_ok, wrap_pi(ee.heading - et.heading), np.nan)
-    eps = attitude_error_n(tr.q_nb, estimate.q_nb)
-    on_ground = np.asarray(tr.on_ground, dtype=bool)
-    scored = ~on_ground if np.any(~on_ground) else np.ones_like(on_ground)
-    scored = scored & (estimate.t_s >= estimate.t_s[0] + skip_s)
-    return ErrorSeries(
-        t_s=np.asarray(estimate.t_s, dtype=float),
+    return _compute_errors(truth, estimate, method, heading_pitch_limit, skip_s)[0]
+
+
+def _compute_errors(truth: Truth, estimate: Estimate, method: str, heading_pitch_limit: float,
+                    skip_s: float, with_sigma: bool = True) -> tuple[ErrorSeries, _Tables]:
+    """:func:`compute_errors` and the truth-only tables it used (compiled kernel, every sample).
+
+    The reference composition (same definitions) is :func:`attitude_error_n`, :func:`euler_error_sigma`
+    and :func:`nees` on :func:`truth_at`."""
+    t_s = np.asarray(estimate.t_s, dtype=float)
+    tr = truth_at(truth, t_s, method=method)
+    tab = _tables(tr, t_s, heading_pitch_limit, skip_s, truth.segment_names)
+    et = tab.truth_euler
+    d_roll, d_pitch, d_head, eps, tilt, er, ep, eh, sig, nees_v = _errors_kernel(
+        np.ascontiguousarray(tr.q_nb, dtype=float), np.ascontiguousarray(estimate.q_nb, dtype=float),
+        np.ascontiguousarray(estimate.P_att_n, dtype=float), np.ascontiguousarray(et.roll, dtype=float),
+        np.ascontiguousarray(et.pitch, dtype=float), np.ascontiguousarray(et.heading, dtype=float), tab.euler_ok,
+        bool(with_sigma))
+    err = ErrorSeries(
+        t_s=t_s,
         roll=d_roll,
         pitch=d_pitch,
         heading=d_head,
         eps_n=eps,
-        tilt=np.hypot(eps[:, 0], eps[:, 1]),
+        tilt=tilt,
         heading_eps=eps[:, 2].copy(),
         truth_euler=et,
-        est_euler=ee,
+        est_euler=Euler(er, ep, eh),
         sigma_att_n=np.asarray(estimate.sigma_att_n, dtype=float),
-        sigma_euler=euler_error_sigma(estimate.q_nb, estimate.P_att_n),
-        nees=nees(eps, estimate.P_att_n),
+        sigma_euler=sig,
+        nees=nees_v,
         segment=np.asarray(tr.segment),
         segment_names=list(truth.segment_names),
-        scored=scored,
+        scored=tab.scored,
         omega_ib_b=np.asarray(tr.omega_ib_b, dtype=float),
     )
+    return err, tab
 
 
 def largest_maneuver_window(t_s: np.ndarray, roll_rate: np.ndarray, window_s: float = 45.0) -> tuple[float, float]:
@@ -381,17 +747,20 @@ class SegmentScore:
     stats: dict[str, ErrorStats]
 
 
-def segment_scores(err: ErrorSeries) -> list[SegmentScore]:
+def segment_scores(err: ErrorSeries, _tables: _Tables | None = None) -> list[SegmentScore]:
     """Per maneuver segment statistics of every axis (scored samples only), in flight order."""
-    out = []
-    for idx in np.unique(err.segment):
-        m = (err.segment == idx) & err.scored
-        if not np.any(m):
-            continue
-        t = err.t_s[err.segment == idx]
-        name = err.segment_names[idx] if 0 <= idx < len(err.segment_names) else f"segment{idx}"
-        out.append(SegmentScore(int(idx), name, float(t[0]), float(t[-1]), _axes_stats(err, m)))
-    return out
+    tab = _group_tables(err) if _tables is None else _tables
+    stats = {ax: _stats_rows(_group_stats(np.ascontiguousarray(err.axis(ax), dtype=float), tab.seg_idx,
+                                          tab.seg_starts)) for ax in AXES}
+    return [SegmentScore(idx, name, t0, t1, {ax: stats[ax][g] for ax in AXES})
+            for g, (idx, name, t0, t1) in enumerate(tab.seg_info)]
+
+
+def _group_tables(err: ErrorSeries) -> _Tables:
+    """:class:`_Tables` from an error series alone (callers outside :func:`score_run`)."""
+    return _Tables(err.truth_euler, None, err.scored,
+                   *_grouping(np.asarray(err.segment), np.asarray(err.t_s, dtype=float), np.asarray(err.scored, bool),
+                              err.segment_names), {})
 
 
 @dataclasses.dataclass
@@ -409,40 +778,42 @@ class Recovery:
     heading_s: float
 
 
-def _recovered_from(t: np.ndarray, e: np.ndarray, thr: float, hold_s: float) -> np.ndarray:
+def _recovered_from(t: np.ndarray, e: np.ndarray, thr: float, hold_s: float,
+                    end: np.ndarray | None = None) -> np.ndarray:
     """Indices ``i`` (sorted) where ``|e| < thr`` holds on all of ``[t_i, t_i + hold_s]`` (clipped to the record).
 
     One O(N) pass for the whole series; a segment's recovery is then a binary search (NaN counts as not
-    recovered)."""
+    recovered).  ``end``: ``searchsorted(t, t + hold_s, 'right')`` if already known."""
     above = ~(np.abs(e) < thr)
     cs = np.concatenate([[0], np.cumsum(above)])
-    j = np.searchsorted(t, t + hold_s, side="right")  # window [i, j)
+    j = np.searchsorted(t, t + hold_s, side="right") if end is None else end  # window [i, j)
     return np.flatnonzero(cs[j] - cs[: t.size] == 0)
 
 
-def _time_to_stay_below(t: np.ndarray, ok: np.ndarray, t0: float) -> float:
+def _time_to_stay_below(t: np.ndarray, ok: np.ndarray, t0: float, i0: int | None = None) -> float:
     """First ``t >= t0`` in the recovered set ``ok`` (from :func:`_recovered_from`), minus ``t0``."""
-    i0 = int(np.searchsorted(t, t0, side="left"))
+    if i0 is None:
+        i0 = int(np.searchsorted(t, t0, side="left"))
     k = int(np.searchsorted(ok, i0, side="left"))
     return float(t[ok[k]] - t0) if k < ok.size else float("nan")
 
 
 def recovery_times(
-    err: ErrorSeries, tilt_threshold: float = 0.1 * DEG, heading_threshold: float = 0.3 * DEG, hold_s: float = 5.0
+    err: ErrorSeries, tilt_threshold: float = 0.1 * DEG, heading_threshold: float = 0.3 * DEG, hold_s: float = 5.0,
+    _tables: _Tables | None = None,
 ) -> list[Recovery]:
     """Time to recover after each segment (except the last): tilt and ``|eps_D|`` below thresholds (rad)."""
     t = err.t_s
-    ok_tilt = _recovered_from(t, err.tilt, tilt_threshold, hold_s)
-    ok_head = _recovered_from(t, err.heading_eps, heading_threshold, hold_s)
-    seg = np.asarray(err.segment)
+    tab = _group_tables(err) if _tables is None else _tables
+    end = tab.hold_end.get(float(hold_s))
+    if end is None:
+        end = tab.hold_end[float(hold_s)] = np.searchsorted(t, t + hold_s, side="right")
+    ok_tilt = _recovered_from(t, err.tilt, tilt_threshold, hold_s, end)
+    ok_head = _recovered_from(t, err.heading_eps, heading_threshold, hold_s, end)
     out = []
-    for idx in np.unique(seg)[:-1]:
-        last = int(np.flatnonzero(seg == idx)[-1])
-        # the first sample after the segment is where recovery starts
-        t0 = float(t[last + 1]) if last + 1 < t.size else float(t[last])
-        name = err.segment_names[idx] if 0 <= idx < len(err.segment_names) else f"segment{idx}"
-        tilt_s, head_s = _time_to_stay_below(t, ok_tilt, t0), _time_to_stay_below(t, ok_head, t0)
-        out.append(Recovery(int(idx), name, t0, tilt_s, head_s))
+    for idx, name, t0, i0 in tab.rec_info:
+        tilt_s, head_s = _time_to_stay_below(t, ok_tilt, t0, i0), _time_to_stay_below(t, ok_head, t0, i0)
+        out.append(Recovery(idx, name, t0, tilt_s, head_s))
     return out
 
 
@@ -623,14 +994,18 @@ def _nanmax_or_inf(v: list[float]) -> float:
     return float("inf") if np.any(np.isnan(a)) else float(a.max())
 
 
-def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = None) -> tuple[RunScore, ErrorSeries]:
+def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = None,
+              detail: bool = True) -> tuple[RunScore, ErrorSeries]:
     """Score one run: table-4 statistics, tilt/heading, per segment, recovery, NEES, paper recorder.
 
     Returns the score and the realized error series (for the report, Rerun and the run directory).
+    ``detail=False`` computes only what :meth:`RunScore.flat` reads (a Monte Carlo row): no per-segment
+    statistics (``segments`` empty) and no Euler-error sigmas (``sigma_euler`` NaN); the rest is the same.
     """
     cfg = config or ScoreConfig()
-    err = compute_errors(truth, estimate, cfg.method, cfg.heading_pitch_limit, cfg.skip_s)
-    stats = _axes_stats(err, err.scored)
+    err, tab = _compute_errors(truth, estimate, cfg.method, cfg.heading_pitch_limit, cfg.skip_s, detail)
+    stats = {ax: _stats_rows(_group_stats(np.ascontiguousarray(err.axis(ax), dtype=float), tab.whole_idx,
+                                          tab.whole_starts))[0] for ax in AXES}
     nees_sum = monte_carlo_nees(err.nees[err.scored][None, :])
     rec = None
     if cfg.paper_recorder:
@@ -647,8 +1022,8 @@ def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = Non
         duration_s=float(err.t_s[-1] - err.t_s[0]),
         n_samples=len(err),
         stats=stats,
-        segments=segment_scores(err),
-        recovery=recovery_times(err, cfg.recover_tilt, cfg.recover_heading, cfg.recover_hold_s),
+        segments=segment_scores(err, tab) if detail else [],
+        recovery=recovery_times(err, cfg.recover_tilt, cfg.recover_heading, cfg.recover_hold_s, tab),
         nees=nees_sum,
         paper_recorder=rec,
         config=cfg,

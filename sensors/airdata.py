@@ -10,8 +10,8 @@ Each sample is delivered on the first IMU row whose time stamp is at or after ``
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-import scipy.signal
 
 
 def first_order_lag(x: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
@@ -20,8 +20,20 @@ def first_order_lag(x: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
     if lag_s <= 0.0 or x.size == 0:
         return x.copy()
     a = np.exp(-dt / lag_s)
-    # y[j+1] = a y[j] + (1-a) x[j]  ->  y = lfilter([0, 1-a], [1, -a], x) with y[0] = x[0]
-    y, _ = scipy.signal.lfilter([0.0, 1.0 - a], [1.0, -a], x, zi=[x[0]])
+    # y[j+1] = a y[j] + (1-a) x[j], y[0] = x[0]: scipy.signal.lfilter([0, 1-a], [1, -a], x, zi=[x[0]]),
+    # with its arithmetic (direct form II transposed), without importing scipy.signal (~0.6 s per process)
+    return _lag_df2t(np.ascontiguousarray(x), float(1.0 - a), float(-a))
+
+
+@numba.njit(cache=True)
+def _lag_df2t(x, b1, a1):
+    """``lfilter([0, b1], [1, a1], x, zi=[x[0]])``: ``y_n = 0 x_n + z``, ``z = x_n b1 - y_n a1``."""
+    y = np.empty(x.size)
+    z = x[0]
+    for n in range(x.size):
+        yn = z + 0.0 * x[n]
+        y[n] = yn
+        z = x[n] * b1 - yn * a1
     return y
 
 

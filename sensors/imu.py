@@ -198,6 +198,148 @@ def integrate_increments(w_s, f_s, sat_g, sat_a, bounds, dt, raw):
     return dth, dv, og, oa
 
 
+@numba.njit(cache=True, fastmath=False)
+def sense_increments(omega, omega_dot, f_cg, dt, r_imu, T_g, G_g, nl_g, range_g, T_a, nl_a, range_a, tau_g, tau_a,
+                     bounds, raw):
+    """:func:`sense_substeps` followed by :func:`integrate_increments`, fused: each sub-step is sensed when the
+    composition first reaches it (the same arithmetic in the same order, so the outputs are bit-identical to
+    the two-pass form) and the per-sub-step arrays of the whole truth are never stored.
+
+    Returns ``dtheta``, ``dv``, and the overrange flags (K, 3) as :func:`integrate_increments`.
+    """
+    n = omega.shape[0]
+    k_count = bounds.shape[0] - 1
+    dth = np.empty((k_count, 3))
+    dv = np.empty((k_count, 3))
+    og = np.zeros((k_count, 3), dtype=np.bool_)
+    oa = np.zeros((k_count, 3), dtype=np.bool_)
+    ag = np.exp(-dt / tau_g) if tau_g > 0.0 else 0.0
+    cg = tau_g * (1.0 - ag) / dt if tau_g > 0.0 else 0.0
+    aa = np.exp(-dt / tau_a) if tau_a > 0.0 else 0.0
+    ca = tau_a * (1.0 - aa) / dt if tau_a > 0.0 else 0.0
+    yg = np.empty(3)
+    ya = np.empty(3)
+    wb = np.empty(3)
+    fb = np.empty(3)
+    fi = np.empty(3)
+    cw = np.empty(3)  # the current sub-step's sensed rate, specific force and saturation flags
+    cf = np.empty(3)
+    csg = np.zeros(3, dtype=np.bool_)
+    csa = np.zeros(3, dtype=np.bool_)
+    jc = -1  # the sub-step held in cw, cf, csg, csa
+    rx, ry, rz = r_imu[0], r_imu[1], r_imu[2]
+    for k in range(k_count):
+        s = bounds[k]
+        b = bounds[k + 1]
+        qw, qx, qy, qz = 1.0, 0.0, 0.0, 0.0
+        vx, vy, vz = 0.0, 0.0, 0.0
+        tx, ty, tz = 0.0, 0.0, 0.0
+        while s < b:
+            j = int(np.floor(s))
+            e = min(j + 1.0, b)
+            h = (e - s) * dt
+            s = e
+            if j >= n:
+                j = n - 1
+            while jc < j:  # sense the sub-steps up to j (sense_substeps, one step at a time)
+                jc += 1
+                wx, wy, wz = omega[jc, 0], omega[jc, 1], omega[jc, 2]
+                dx, dy, dz = omega_dot[jc, 0], omega_dot[jc, 1], omega_dot[jc, 2]
+                c0, c1, c2 = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+                fi[0] = f_cg[jc, 0] + (dy * rz - dz * ry) + (wy * c2 - wz * c1)
+                fi[1] = f_cg[jc, 1] + (dz * rx - dx * rz) + (wz * c0 - wx * c2)
+                fi[2] = f_cg[jc, 2] + (dx * ry - dy * rx) + (wx * c1 - wy * c0)
+                if jc == 0:
+                    for i in range(3):
+                        yg[i] = omega[0, i]
+                        ya[i] = fi[i]
+                for i in range(3):
+                    x = omega[jc, i]
+                    wb[i] = x + (yg[i] - x) * cg
+                    yg[i] = x + (yg[i] - x) * ag
+                    x = fi[i]
+                    fb[i] = x + (ya[i] - x) * ca
+                    ya[i] = x + (ya[i] - x) * aa
+                for i in range(3):
+                    v = T_g[i, 0] * wb[0] + T_g[i, 1] * wb[1] + T_g[i, 2] * wb[2]
+                    v += G_g[i, 0] * fb[0] + G_g[i, 1] * fb[1] + G_g[i, 2] * fb[2]
+                    v += nl_g[i] * v * abs(v) / range_g
+                    csg[i] = False
+                    if v > range_g:
+                        v = range_g
+                        csg[i] = True
+                    elif v < -range_g:
+                        v = -range_g
+                        csg[i] = True
+                    cw[i] = v
+                    a = T_a[i, 0] * fb[0] + T_a[i, 1] * fb[1] + T_a[i, 2] * fb[2]
+                    a += nl_a[i] * a * a / range_a
+                    csa[i] = False
+                    if a > range_a:
+                        a = range_a
+                        csa[i] = True
+                    elif a < -range_a:
+                        a = -range_a
+                        csa[i] = True
+                    cf[i] = a
+            wx, wy, wz = cw[0], cw[1], cw[2]
+            fx, fy, fz = cf[0], cf[1], cf[2]
+            for i in range(3):
+                if csg[i]:
+                    og[k, i] = True
+                if csa[i]:
+                    oa[k, i] = True
+            if raw:
+                tx += wx * h
+                ty += wy * h
+                tz += wz * h
+                vx += fx * h
+                vy += fy * h
+                vz += fz * h
+                continue
+            w2 = wx * wx + wy * wy + wz * wz
+            th2 = w2 * h * h
+            if th2 < 1e-4:
+                ca2 = h * h * (0.5 - th2 / 24.0 + th2 * th2 / 720.0)
+                cb = h * h * h * (1.0 / 6.0 - th2 / 120.0 + th2 * th2 / 5040.0)
+                ks = 0.5 * h * (1.0 - th2 / 24.0 + th2 * th2 / 1920.0)
+                ch = 1.0 - th2 / 8.0 + th2 * th2 / 384.0
+            else:
+                th = np.sqrt(th2)
+                wn = th / h
+                ca2 = (1.0 - np.cos(th)) / w2
+                cb = (th - np.sin(th)) / (w2 * wn)
+                ks = np.sin(0.5 * th) / wn
+                ch = np.cos(0.5 * th)
+            c1x, c1y, c1z = wy * fz - wz * fy, wz * fx - wx * fz, wx * fy - wy * fx
+            c2x, c2y, c2z = wy * c1z - wz * c1y, wz * c1x - wx * c1z, wx * c1y - wy * c1x
+            px = h * fx + ca2 * c1x + cb * c2x
+            py = h * fy + ca2 * c1y + cb * c2y
+            pz = h * fz + ca2 * c1z + cb * c2z
+            ux, uy, uz = 2.0 * (qy * pz - qz * py), 2.0 * (qz * px - qx * pz), 2.0 * (qx * py - qy * px)
+            vx += px + qw * ux + (qy * uz - qz * uy)
+            vy += py + qw * uy + (qz * ux - qx * uz)
+            vz += pz + qw * uz + (qx * uy - qy * ux)
+            ew, ex, ey, ez = ch, ks * wx, ks * wy, ks * wz
+            nw = qw * ew - qx * ex - qy * ey - qz * ez
+            nx = qw * ex + qx * ew + qy * ez - qz * ey
+            ny = qw * ey - qx * ez + qy * ew + qz * ex
+            nz = qw * ez + qx * ey - qy * ex + qz * ew
+            qw, qx, qy, qz = nw, nx, ny, nz
+        if raw:
+            dth[k, 0], dth[k, 1], dth[k, 2] = tx, ty, tz
+        else:
+            nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            qw, qx, qy, qz = qw / nq, qx / nq, qy / nq, qz / nq
+            if qw < 0.0:
+                qw, qx, qy, qz = -qw, -qx, -qy, -qz
+            sv = np.sqrt(qx * qx + qy * qy + qz * qz)
+            kk = 2.0 * np.arctan2(sv, qw) / sv if sv > 1e-9 else 2.0 / qw * (1.0 + sv * sv / (3.0 * qw * qw))
+            dth[k, 0], dth[k, 1], dth[k, 2] = kk * qx, kk * qy, kk * qz
+        dv[k, 0], dv[k, 1], dv[k, 2] = vx, vy, vz
+    return dth, dv, og, oa
+
+
 def sample_bounds(n_truth: int, truth_dt: float, imu_dt: float, jitter: np.ndarray | None) -> np.ndarray:
     """IMU sample instants as fractional truth-step indices: ``bounds[0] = 0``, ``bounds[k] = k * ratio + jitter``.
 

@@ -12,6 +12,8 @@ All functions draw from the explicit ``rng`` in a fixed order, so a seed fixes e
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.fft
 
@@ -37,19 +39,30 @@ def flicker_rate(rng: np.random.Generator, n: int, dt: float, bias_instability: 
     length and truncated so that the 1/f band extends a factor of two below ``1 / (n dt)``: the floor
     then holds for averaging times up to a good fraction of the record.
     """
-    w = rng.standard_normal((n, 3))  # drawn even when B = 0 so later draws do not shift
     if bias_instability == 0.0 or n < 2:
+        rng.standard_normal((n, 3))  # drawn even when B = 0 so later draws do not shift
         return np.zeros((n, 3))
     m = scipy.fft.next_fast_len(2 * n, real=True)
-    w2 = np.concatenate([w, rng.standard_normal((m - n, 3))], axis=0)
+    w2 = np.empty((m, 3))
+    rng.standard_normal(out=w2[:n])  # the same stream as drawing (n, 3) and then (m - n, 3)
+    rng.standard_normal(out=w2[n:])
     spec = scipy.fft.rfft(w2, axis=0)
+    del w2
+    spec *= _flicker_gain(m, float(dt), float(bias_instability))[:, None]
+    x = scipy.fft.irfft(spec, n=m, axis=0)
+    return x[:n]
+
+
+@functools.lru_cache(maxsize=8)
+def _flicker_gain(m: int, dt: float, bias_instability: float) -> np.ndarray:
+    """The spectral gain of :func:`flicker_rate` for an ``m``-point series (the same for every seed)."""
     f = scipy.fft.rfftfreq(m, dt)
     h = bias_instability**2 / np.pi
     # white noise of unit variance has one-sided PSD 2 dt; the gain makes it h / f
     gain = np.zeros_like(f)
     gain[1:] = np.sqrt(h / (f[1:] * 2.0 * dt))
-    x = scipy.fft.irfft(spec * gain[:, None], n=m, axis=0)
-    return x[:n]
+    gain.flags.writeable = False
+    return gain
 
 
 def random_walk_rate(rng: np.random.Generator, n: int, dt: float, density: float) -> np.ndarray:

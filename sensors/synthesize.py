@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import datetime as _dt
 
+import numba
 import numpy as np
 
 from ahrs import earth, geomag
@@ -93,6 +94,34 @@ def _triad(g: np.random.Generator, *, sf_ppm, nl_ppm, mis_mrad, bias_room, bias_
                        range=float(rng_limit), tau_bandwidth_s=tau)
 
 
+@numba.njit(cache=True)
+def _bias_and_counts(b0, c1, c2, d_temp, flicker, rwalk, inc, dt_k, white, quantum):
+    """Slowly varying bias and quantized increments of one triad, (K, 3) each, in one pass:
+
+    ``b = b0 + c1 dT + c2 dT^2 + flicker + rwalk`` and ``Q[inc + b dt_k + white]`` with the pulse counter of
+    :func:`sensors.noise.quantize_carry` (remainder carried; ``quantum`` 0 = none).  The same operations in
+    the same order as the numpy expressions they replace, so the outputs are bit-identical to them."""
+    k_count = inc.shape[0]
+    b = np.empty((k_count, 3))
+    out = np.empty((k_count, 3))
+    for i in range(3):
+        s = 0.0
+        c_prev = 0.0
+        for k in range(k_count):
+            d = d_temp[k]
+            bb = (((b0[i] + c1[i] * d) + c2[i] * (d * d)) + flicker[k, i]) + rwalk[k, i]
+            b[k, i] = bb
+            x = (inc[k, i] + bb * dt_k[k]) + white[k, i]
+            if quantum > 0.0:
+                s += x
+                c = np.floor(s / quantum)
+                out[k, i] = (c - c_prev) * quantum
+                c_prev = c
+            else:
+                out[k, i] = x
+    return b, out
+
+
 def _rows_at_or_after(t_arrive: np.ndarray, t0: float, imu_dt: float, k_count: int) -> np.ndarray:
     """Index of the first IMU row with ``t_s >= t_arrive`` (``t_s[k] = t0 + (k+1) imu_dt``); -1 if none."""
     k = np.ceil((t_arrive - t0) / imu_dt - 1.0 - 1e-9).astype(np.int64)
@@ -109,15 +138,41 @@ def _place(values: np.ndarray, rows: np.ndarray, k_count: int) -> np.ndarray:
     return out
 
 
-def check_inputs(truth: Truth, spec: SensorSpec) -> tuple[float, float]:
-    """Validate truth against the spec; returns ``(truth_dt, imu_dt)``.  Raises :class:`SynthesisError`."""
+def _truth_cached(truth: Truth, key: tuple, make):
+    """``make()`` computed once per truth object and key: what depends only on the truth (and the fixed parts
+    of the spec) is reused by every seed of a Monte Carlo.  Kept in the truth's ``__dict__`` beside its
+    fields (never pickled, see :meth:`sensors.truth.Truth.__getstate__`); callers must not modify it."""
+    cache = truth.__dict__.setdefault("_sensed", {})
+    if key not in cache:
+        if len(cache) >= 16:
+            cache.pop(next(iter(cache)))
+        cache[key] = make()
+    return cache[key]
+
+
+def _truth_facts(truth: Truth) -> tuple[int, float, bool, str | None]:
+    """``(n, dt, uniform, first non-finite field)`` of the truth: the truth-only part of :func:`check_inputs`."""
     n = len(truth)
     if n < 2:
-        raise SynthesisError("truth: at least 2 samples are needed")
+        return n, 0.0, False, None
     t = truth.t_s
     dts = np.diff(t)
     dt = (t[-1] - t[0]) / (n - 1)
-    if not np.all(np.isfinite(t)) or dt <= 0 or np.max(np.abs(dts - dt)) > 1e-6 * dt + 1e-9:
+    uniform = bool(np.all(np.isfinite(t)) and dt > 0 and np.max(np.abs(dts - dt)) <= 1e-6 * dt + 1e-9)
+    bad = None
+    for f in ("omega_ib_b", "omega_dot_ib_b", "f_b", "q_nb", "lat", "lon", "alt"):
+        if not np.all(np.isfinite(getattr(truth, f))):
+            bad = f
+            break
+    return n, float(dt), uniform, bad
+
+
+def check_inputs(truth: Truth, spec: SensorSpec) -> tuple[float, float]:
+    """Validate truth against the spec; returns ``(truth_dt, imu_dt)``.  Raises :class:`SynthesisError`."""
+    n, dt, uniform, bad = _truth_cached(truth, ("facts",), lambda: _truth_facts(truth))
+    if n < 2:
+        raise SynthesisError("truth: at least 2 samples are needed")
+    if not uniform:
         raise SynthesisError("truth: t_s must be finite, increasing and uniformly spaced")
     imu_dt = 1.0 / spec.imu_rate_hz
     if imu_dt < dt * (1 - 1e-9):
@@ -127,9 +182,8 @@ def check_inputs(truth: Truth, spec: SensorSpec) -> tuple[float, float]:
             raise SynthesisError(f"sensors.{name}: {rate} Hz must not exceed imu_rate_hz {spec.imu_rate_hz} Hz")
     if (n - 1) * dt < imu_dt:
         raise SynthesisError("truth: shorter than one IMU interval")
-    for f in ("omega_ib_b", "omega_dot_ib_b", "f_b", "q_nb", "lat", "lon", "alt"):
-        if not np.all(np.isfinite(getattr(truth, f))):
-            raise SynthesisError(f"truth: {f} contains NaN or infinite values")
+    if bad is not None:
+        raise SynthesisError(f"truth: {bad} contains NaN or infinite values")
     return float(dt), imu_dt
 
 
@@ -196,28 +250,28 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
     dt_k = np.diff(bounds) * truth_dt
 
     # ---- sub-step sensing and composition
-    w_s, f_s, sat_g, sat_a = imu.sense_substeps(
+    inc_g, inc_a, over_g, over_a = imu.sense_increments(
         np.ascontiguousarray(truth.omega_ib_b, dtype=float), np.ascontiguousarray(truth.omega_dot_ib_b, dtype=float),
         np.ascontiguousarray(truth.f_b, dtype=float), truth_dt, accel.lever_arm_b, gyro.T, gyro.g_sensitivity,
         gyro.nonlinearity, gyro.range, accel.T, accel.nonlinearity, accel.range, gyro.tau_bandwidth_s,
-        accel.tau_bandwidth_s)
-    inc_g, inc_a, over_g, over_a = imu.integrate_increments(w_s, f_s, sat_g, sat_a, bounds, truth_dt,
-                                                           spec.increments == "raw")
-    del w_s, f_s, sat_g, sat_a
+        accel.tau_bandwidth_s, bounds, spec.increments == "raw")
 
     # ---- temperature, slowly varying biases, noise, quantization
     temp_true = temperature_profile(tau - t0, spec.temperature)
-    d_temp = (temp_true - spec.temperature.ref_c)[:, None]
-    b_g = (gyro.bias_room + gyro.bias_turn_on + gyro.temp_c1 * d_temp + gyro.temp_c2 * d_temp**2
-           + noise.flicker_rate(g_gn, k_count, imu_dt, gs.bias_instability_deg_hr * DEG_HR)
-           + noise.random_walk_rate(g_gn, k_count, imu_dt, gs.rrw_deg_hr_rthr * DEG_HR / RT_HR))
-    dtheta = inc_g + b_g * dt_k[:, None] + noise.white_increments(g_gn, k_count, dt_k, gs.arw_deg_rthr * DEG / RT_HR)
-    dtheta = noise.quantize_carry(dtheta, gyro.quantum)
-    b_a = (accel.bias_room + accel.bias_turn_on + accel.temp_c1 * d_temp + accel.temp_c2 * d_temp**2
-           + noise.flicker_rate(g_an, k_count, imu_dt, acs.bias_instability_mg * MG)
-           + noise.random_walk_rate(g_an, k_count, imu_dt, acs.rrw_mps2_rthr / RT_HR))
-    dv = inc_a + b_a * dt_k[:, None] + noise.white_increments(g_an, k_count, dt_k, acs.vrw_mps_rthr / RT_HR)
-    dv = noise.quantize_carry(dv, accel.quantum)
+    d_temp = temp_true - spec.temperature.ref_c
+    # b = b_room + b_turn_on + c1 dT + c2 dT^2 + flicker + random walk; increment = Q[inc + b dt + white]
+    # (draws in this order; :func:`_bias_and_counts` does the arithmetic of the numpy expressions in one pass)
+    fl = noise.flicker_rate(g_gn, k_count, imu_dt, gs.bias_instability_deg_hr * DEG_HR)
+    rw = noise.random_walk_rate(g_gn, k_count, imu_dt, gs.rrw_deg_hr_rthr * DEG_HR / RT_HR)
+    wn = noise.white_increments(g_gn, k_count, dt_k, gs.arw_deg_rthr * DEG / RT_HR)
+    b_g, dtheta = _bias_and_counts(gyro.bias_room + gyro.bias_turn_on, gyro.temp_c1, gyro.temp_c2, d_temp, fl, rw,
+                                   inc_g, dt_k, wn, float(gyro.quantum))
+    fl = noise.flicker_rate(g_an, k_count, imu_dt, acs.bias_instability_mg * MG)
+    rw = noise.random_walk_rate(g_an, k_count, imu_dt, acs.rrw_mps2_rthr / RT_HR)
+    wn = noise.white_increments(g_an, k_count, dt_k, acs.vrw_mps_rthr / RT_HR)
+    b_a, dv = _bias_and_counts(accel.bias_room + accel.bias_turn_on, accel.temp_c1, accel.temp_c2, d_temp, fl, rw,
+                               inc_a, dt_k, wn, float(accel.quantum))
+    del fl, rw, wn
     temp_meas = temp_true + g_temp.standard_normal(k_count) * spec.temperature.noise_c
     if spec.temperature.quantum_c > 0:
         temp_meas = np.round(temp_meas / spec.temperature.quantum_c) * spec.temperature.quantum_c
@@ -225,7 +279,9 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
     # ---- magnetometer
     t_end = t0 + (n_truth - 1) * truth_dt
     t_m = t0 + np.arange(int(np.floor((t_end - t0) * ms.rate_hz + 1e-9)) + 1) / ms.rate_hz
-    m_b, _ = magnetometer.body_field(truth, t_m, mag.lever_arm_b, geomag.decimal_year(meta_date), ms.field_grid_s)
+    year = geomag.decimal_year(meta_date)
+    m_b = _truth_cached(truth, ("mag_b", float(ms.rate_hz), tuple(mag.lever_arm_b.tolist()), year, ms.field_grid_s),
+                        lambda: magnetometer.body_field(truth, t_m, mag.lever_arm_b, year, ms.field_grid_s)[0])
     m_s = magnetometer.apply_iron_and_sensor(m_b, t_m, mag.soft_iron, mag.hard_iron_b, mag.load_steps, mag.C_sb,
                                              mag.nonorthogonality)
     m_s = m_s + g_mag.standard_normal(m_s.shape) * ms.noise_nT * geomag.NT
@@ -236,17 +292,20 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
     # ---- air data
     ad = spec.airdata
     t_a = t0 + np.arange(int(np.floor((t_end - t0) * ad.rate_hz + 1e-9)) + 1) / ad.rate_hz
-    tas = airdata.sample(truth.t_s, airdata.first_order_lag(truth.tas, truth_dt, ad.tas_lag_s), t_a)
-    alt = airdata.sample(truth.t_s, airdata.first_order_lag(truth.alt_pressure, truth_dt, ad.alt_lag_s), t_a)
-    tas = tas + g_air.standard_normal(t_a.size) * ad.tas_noise_mps
+    tas0, alt0 = _truth_cached(truth, ("airdata", float(ad.rate_hz), ad.tas_lag_s, ad.alt_lag_s), lambda: (
+        airdata.sample(truth.t_s, airdata.first_order_lag(truth.tas, truth_dt, ad.tas_lag_s), t_a),
+        airdata.sample(truth.t_s, airdata.first_order_lag(truth.alt_pressure, truth_dt, ad.alt_lag_s), t_a)))
+    tas = tas0 + g_air.standard_normal(t_a.size) * ad.tas_noise_mps
     tas = np.where(tas >= ad.tas_valid_min_mps, tas, np.nan)  # the air-data computer's validity flag
-    alt = alt + g_air.standard_normal(t_a.size) * ad.alt_noise_m
+    alt = alt0 + g_air.standard_normal(t_a.size) * ad.alt_noise_m
     air_rows = _rows_at_or_after(t_a, t0, imu_dt, k_count)
 
     log = SensorLog(t_s=t_s, dtheta_b=dtheta, dv_b=dv, mag_b=mag_col, tas=_place(tas, air_rows, k_count),
                     alt=_place(alt, air_rows, k_count), temp_c=temp_meas)
     overrange = ((over_g * faults.GYRO_BITS).sum(axis=1) + (over_a * faults.ACCEL_BITS).sum(axis=1)).astype(np.uint8)
-    log, overrange, records = faults.apply_faults(log, overrange, spec.faults, imu_dt)
+    records: list = []
+    if spec.faults:  # (apply_faults works on a copy; without faults the log just made is final)
+        log, overrange, records = faults.apply_faults(log, overrange, spec.faults, imu_dt)
 
     series = ErrorSeries(t_s=t_s, sample_time_s=tau, temp_true_c=temp_true, gyro_bias_s=b_g, accel_bias_s=b_a,
                          gyro_overrange=over_g, accel_overrange=over_a, mag_sample_time_s=t_m, mag_row=mag_rows)

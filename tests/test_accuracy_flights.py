@@ -23,6 +23,7 @@ import pytest
 from flights import flown
 
 from ahrs.run import field_grid
+from ahrs.variants import DEFAULT_VARIANT
 from runner.pipeline import installation_spec, run_seed
 from runner.scoring import monte_carlo_nees
 from sensors.spec import ideal_spec
@@ -36,9 +37,13 @@ def monte_carlo(name: str):
     """Per-seed RMS (roll, pitch, heading; deg), the Monte Carlo NEES summary and per-seed swing residuals."""
     f, swing = flown(name), flown("swing")
     grid = field_grid(f.truth.lat[0], f.truth.lon[0], 2026.45)
-    rms, nees, resid = [], [], []
+    rms, nees, resid, sf_z, sf_err, sf_true = [], [], [], [], [], []
     for s in SEEDS:
-        r = run_seed(f, s, swing=swing, grid=grid)
+        r = run_seed(f, s, swing=swing, grid=grid, variant=DEFAULT_VARIANT)
+        g = r.realized.gyro  # the end-of-flight scale-factor estimate against the injected repeatability
+        sf_z.append((r.estimate.gyro_sf_b[-1] - g.scale_factor) / r.estimate.sigma_gyro_sf_b[-1])
+        sf_err.append(r.estimate.gyro_sf_b[-1] - g.scale_factor)
+        sf_true.append(g.scale_factor)
         st = r.score.stats
         rms.append([st["roll"].rms_deg, st["pitch"].rms_deg, st["heading"].rms_deg])
         nees.append(r.errors.nees[r.errors.scored][::20])
@@ -48,8 +53,10 @@ def monte_carlo(name: str):
     ns = monte_carlo_nees(np.array(nees))
     p50, p95 = np.percentile(rms, 50, axis=0), np.percentile(rms, 95, axis=0)
     print(f"{name}: RMS p50 roll/pitch/heading {np.round(p50, 3)} p95 {np.round(p95, 3)} deg; swing residual max "
-          f"{max(resid):.3f} deg; NEES mean {ns.mean_nees:.2f} inside {ns.frac_inside:.3f} above {ns.frac_above:.3f}")
-    return rms, ns, np.array(resid)
+          f"{max(resid):.3f} deg; NEES mean {ns.mean_nees:.2f} inside {ns.frac_inside:.3f} above {ns.frac_above:.3f}; "
+          f"scale-factor |error| / sigma at the end p50/p90 per axis "
+          f"{np.round(np.percentile(np.abs(sf_z), 50, 0), 2)} / {np.round(np.percentile(np.abs(sf_z), 90, 0), 2)}")
+    return rms, ns, np.array(resid), (np.array(sf_err), np.array(sf_true), np.array(sf_z))
 
 
 def _gate(name, axis, reason=None):
@@ -60,25 +67,25 @@ def _gate(name, axis, reason=None):
 # measured on seeds 1000-1019 with `.venv/bin/python -m pytest -s tests/test_accuracy_flights.py` (2026-12-13)
 ACCURACY_CASES = [
     _gate("flight1", "roll"), _gate("flight1", "pitch"), _gate("flight1", "heading"),
-    _gate("flight2", "roll", "p95 roll RMS 0.172 deg vs target 0.15 (sustained turns: unmodelled angle of attack)"),
-    _gate("flight2", "pitch", "p95 pitch RMS 0.183 deg vs target 0.15 (sustained turns: unmodelled angle of attack)"),
+    _gate("flight2", "roll", "p95 roll RMS 0.173 deg vs target 0.15 (roll-in/out transients: flow-angle rate)"),
+    _gate("flight2", "pitch", "p95 pitch RMS 0.181 deg vs target 0.15 (roll-in/out transients: flow-angle rate)"),
     _gate("flight2", "heading"),
-    _gate("flight3", "roll", "p95 roll RMS 0.298 deg vs target 0.15 (split-S / loops at 5 g)"),
-    _gate("flight3", "pitch", "p95 pitch RMS 0.294 deg vs target 0.15 (split-S / loops at 5 g)"),
+    _gate("flight3", "roll"),
+    _gate("flight3", "pitch", "p95 pitch RMS 0.211 deg vs target 0.15 (TAS noise through the TAS rate)"),
     _gate("flight3", "heading"),
 ]
 _NEES = "NEES inside the 95 % band {:.3f} of the time vs target 0.90"
 NEES_CASES = [
-    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.396) + " (mean 3.03)")),
-    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.578) + " (mean 2.65)")),
-    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.312) + " (mean 1.92)")),
+    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.412) + " (mean 3.36)")),
+    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.367) + " (mean 2.26)")),
+    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.221) + " (mean 1.72)")),
 ]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name,axis", ACCURACY_CASES)
 def test_monte_carlo_p95_rms(name, axis):
-    rms, _, _ = monte_carlo(name)
+    rms, _, _, _ = monte_carlo(name)
     i = ("roll", "pitch", "heading").index(axis)
     p95 = float(np.percentile(rms[:, i], 95))
     assert p95 <= LIMIT_DEG[axis], f"{name} {axis}: p95 of per-run RMS {p95:.3f} deg > {LIMIT_DEG[axis]} deg"
@@ -87,16 +94,28 @@ def test_monte_carlo_p95_rms(name, axis):
 @pytest.mark.slow
 def test_swing_residual_below_0p1_deg():
     """The same seeds calibrate the same unit on the same swing for every flight: flight1's run checks it."""
-    _, _, resid = monte_carlo("flight1")
+    _, _, resid, _ = monte_carlo("flight1")
     assert np.all(resid < 0.1), f"swing residual max {resid.max():.3f} deg (seed {SEEDS[int(np.argmax(resid))]})"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NEES_CASES)
 def test_monte_carlo_nees_inside_band(name):
-    _, ns, _ = monte_carlo(name)
+    _, ns, _, _ = monte_carlo(name)
     assert ns.frac_inside >= 0.90, \
         f"{name}: NEES inside the 95 % band {ns.frac_inside:.3f} of the time (mean {ns.mean_nees:.2f})"
+
+
+@pytest.mark.slow
+def test_scale_factor_states_learn_on_the_aerobatic_sortie():
+    """Flight 3's loops and rolls make the roll- and pitch-axis scale factors observable: at the end the
+    estimate's error is under half the injected repeatability (RMS over the seeds), and it stays inside
+    what its sigma claims (90 % of |error| / sigma below 2.5).  The yaw axis is not learned (the heading
+    update may not touch the scale factors, EkfSettings.mag_heading_consider): consistency only."""
+    _, _, _, (err, true, z) = monte_carlo("flight3")
+    rms_err, rms_true = np.sqrt(np.mean(err**2, axis=0)), np.sqrt(np.mean(true**2, axis=0))
+    assert np.all(rms_err[:2] < 0.5 * rms_true[:2]), f"scale-factor error RMS {rms_err * 1e6} ppm vs {rms_true * 1e6}"
+    assert np.all(np.percentile(np.abs(z), 90, axis=0) < 2.5), f"|error| / sigma p90 {np.percentile(np.abs(z), 90, 0)}"
 
 
 @pytest.mark.slow

@@ -33,7 +33,8 @@ def test_accel_jacobian_matches_finite_difference():
         return -dcm_from_quat(_true_q(q, e)).T @ G_N
     H = ekf.accel_jacobian(Q0, G_N)
     np.testing.assert_allclose(H[:, :3], _fd(f, Q0), atol=1e-6)
-    np.testing.assert_array_equal(H[:, 6:], np.eye(3))
+    np.testing.assert_array_equal(H[:, 6:9], np.eye(3))
+    np.testing.assert_array_equal(H[:, 9:], np.zeros((3, 3)))
 
 
 def test_mag_jacobian_matches_finite_difference():
@@ -56,8 +57,8 @@ def test_transition_bias_block_matches_strapdown():
     db = np.array([2e-4, -1e-4, 3e-4])
     w = np.array([0.5, -0.2, 0.3])
     dt, n = 0.005, 40
-    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(9))
-    st_est = EkfState(Q0, -db, np.zeros(3), np.eye(9))  # estimated bias off by db: omega_est = omega + db
+    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(12))
+    st_est = EkfState(Q0, -db, np.zeros(3), np.eye(12))  # estimated bias off by db: omega_est = omega + db
     C_int = np.zeros((3, 3))
     for _ in range(n):
         C_int += dcm_from_quat(st_est.q_nb) * dt
@@ -70,10 +71,38 @@ def test_transition_bias_block_matches_strapdown():
     np.testing.assert_allclose(eps, Phi[:3, 3:6] @ db, rtol=2e-3, atol=1e-9)
 
 
+def test_transition_scale_factor_block_matches_strapdown():
+    """eps after T with a scale-factor error ds (true minus estimate) equals Phi_eps_s ds, with
+    ``C_phi = sum C_nb diag(phi)`` accumulated as the loops do (eq. 6 with the scale-factor term)."""
+    model = model_for("paper9_sf")
+    s_true = np.array([3e-4, -2e-4, 1e-4])
+    ds = np.array([2e-4, -3e-4, 1.5e-4])
+    w = np.array([1.5, -0.8, 0.6])  # a rolling, pitching pull: rad/s
+    # the loops take C_nb at the start of each sample: exact to first order in |phi|/2 per sample (0.04 % here)
+    dt, n = 0.0005, 400
+    meas = (1.0 + s_true) * w * dt
+    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(12), s_true)
+    st_est = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(12), s_true - ds)
+    C_phi = np.zeros((3, 3))
+    for _ in range(n):
+        C0 = dcm_from_quat(st_est.q_nb)
+        st_true, _ = ekf.propagate_attitude(st_true, meas, np.zeros(3), np.zeros(3), dt, 0.0)
+        st_est, phi = ekf.propagate_attitude(st_est, meas, np.zeros(3), np.zeros(3), dt, 0.0)
+        C_phi += C0 * phi[None, :]
+    C_e, C_t = dcm_from_quat(st_est.q_nb), dcm_from_quat(st_true.q_nb)
+    E = C_e @ C_t.T
+    eps = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    iv = Interval(n * dt, np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3), 0.0, None, C_phi)
+    Phi = ekf.transition(iv, model)
+    assert np.linalg.norm(eps) > 1e-5  # the test has something to measure
+    np.testing.assert_allclose(eps, Phi[:3, 9:12] @ ds, rtol=2e-3, atol=1e-10)
+    assert not np.any(ekf.transition(iv, model_for("paper9"))[:3, 9:12])  # the paper's filter has no such states
+
+
 def _random_state():
-    A = RNG.normal(size=(9, 9))
-    P = A @ A.T * 1e-4 + np.eye(9) * 1e-5
-    return EkfState(Q0, RNG.normal(size=3) * 1e-5, RNG.normal(size=3) * 0.1, P)
+    A = RNG.normal(size=(12, 12))
+    P = A @ A.T * 1e-4 + np.eye(12) * 1e-5
+    return EkfState(Q0, RNG.normal(size=3) * 1e-5, RNG.normal(size=3) * 0.1, P, RNG.normal(size=3) * 1e-4)
 
 
 def test_joseph_update_equals_filterpy():
@@ -82,12 +111,13 @@ def test_joseph_update_equals_filterpy():
     R = np.eye(3) * 0.02
     r = RNG.normal(size=3) * 0.05
     res = ekf.joseph_update(st, r, H, R, gate=1e9)
-    kf = KalmanFilter(dim_x=9, dim_z=3)
-    kf.x, kf.P, kf.R, kf.H = np.zeros(9), st.P.copy(), R, H
+    kf = KalmanFilter(dim_x=12, dim_z=3)
+    kf.x, kf.P, kf.R, kf.H = np.zeros(12), st.P.copy(), R, H
     kf.update(r)
     np.testing.assert_allclose(res.state.P, kf.P, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(res.state.bias_b - st.bias_b, kf.x[3:6], rtol=1e-9, atol=1e-18)
     np.testing.assert_allclose(res.state.accel_b - st.accel_b, kf.x[6:9], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(res.state.sf_b - st.sf_b, kf.x[9:12], rtol=1e-9, atol=1e-18)
     eps = kf.x[:3]
     np.testing.assert_allclose(res.state.q_nb, quat_mul(quat_from_rotvec(-eps), st.q_nb), atol=1e-14)
     assert abs(res.nis - kf.y @ np.linalg.solve(kf.S, kf.y)) < 1e-9
@@ -106,10 +136,10 @@ def test_gate_rejects_outlier_and_keeps_state():
 
 def test_predict_lifts_maneuver_variance_and_keeps_symmetry():
     model = model_for("paper9")
-    st = EkfState(Q0, np.zeros(3), np.ones(3), np.eye(9) * 1e-6)
+    st = EkfState(Q0, np.zeros(3), np.ones(3), np.eye(12) * 1e-6)
     iv = Interval(0.04, dcm_from_quat(Q0) * 0.04, np.array([0.1, 0, 0]), np.zeros(3), np.full(3, 5.0), 0.0)
     new = ekf.predict_covariance(st, iv, model)
-    assert np.all(np.diag(new.P)[6:] >= 25.0 - 1e-12)
+    assert np.all(np.diag(new.P)[6:9] >= 25.0 - 1e-12)
     np.testing.assert_allclose(new.P, new.P.T)
     np.testing.assert_allclose(new.accel_b, np.exp(-model.alpha * 0.04))
     assert np.all(np.linalg.eigvalsh(new.P) > 0)
@@ -144,8 +174,10 @@ def test_heading_update_is_a_consider_update_for_tilt():
     H = ekf.heading_jacobian(M_N)
     R = np.array([[model.r_mag / (M_N[0] ** 2 + M_N[1] ** 2) + model.r_heading_floor]])
     K = st.P @ H.T / (H @ st.P @ H.T + R)
-    K[:2] = 0.0
-    IKH = np.eye(9) - K @ H
+    frozen = list(ekf.HEADING_FROZEN[model.heading_consider])
+    assert frozen == [0, 1, 9, 10, 11]  # tilt and the scale factors (EkfSettings.mag_heading_consider)
+    K[frozen] = 0.0
+    IKH = np.eye(12) - K @ H
     np.testing.assert_allclose(res.state.P, IKH @ st.P @ IKH.T + K @ R @ K.T, atol=1e-18)
 
 
@@ -155,7 +187,7 @@ def test_scale_factor_noise_grows_coherently_over_a_maneuver():
     model = model_for("paper9")
     C = dcm_from_quat(Q0)
     run = np.zeros(3)
-    total = np.zeros((9, 9))
+    total = np.zeros((12, 12))
     for _ in range(10):
         iv = Interval(0.04, C * 0.04, np.array([0.1, 0.0, 0.0]), np.zeros(3), np.zeros(3), 0.0, run)
         total += ekf.process_noise(iv, C, model)
@@ -167,7 +199,7 @@ def test_scale_factor_noise_grows_coherently_over_a_maneuver():
 
 def test_attitude_floor_raises_only_small_variances():
     model = model_for("paper9")
-    P = np.eye(9) * 1e-12
+    P = np.eye(12) * 1e-12
     P[2, 2] = 1.0
     out = ekf.attitude_floor(P, model)
     assert out[0, 0] == model.tilt_floor and out[1, 1] == model.tilt_floor and out[2, 2] == 1.0

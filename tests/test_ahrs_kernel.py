@@ -13,7 +13,8 @@ from ahrs.run import numpy_loop, prepare
 PROFILE = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
 
 
-@pytest.mark.parametrize("variant,mag", [("paper9", "heading"), ("paper9", "vector"), ("no_maneuver_states", "heading"),
+@pytest.mark.parametrize("variant,mag", [("paper9_sf", "heading"), ("paper9_sf", "vector"),
+                                         ("paper9", "heading"), ("paper9", "vector"), ("no_maneuver_states", "heading"),
                                          ("no_airdata_mean", "heading"), ("gyro_only", "heading")])
 def test_kernel_equals_numpy_reference(variant, mag):
     r = synth(profile=PROFILE, errors=TABLE12, seed=3)

@@ -62,3 +62,64 @@ def test_monte_carlo_accuracy_and_nees():
     inside = np.mean((avg > lo) & (avg < hi))
     print(f"NEES band [{lo:.2f}, {hi:.2f}], mean {avg.mean():.2f}, inside {inside:.3f}, above {np.mean(avg > hi):.3f}")
     assert np.mean(avg > hi) < 0.10  # never overconfident for more than 10 % of the time
+
+
+def test_log_without_airspeed_runs_the_no_airdata_model():
+    """No airspeed sample in the log: the paper's filter cannot form a_bar (eq. 3), so it runs the
+    ``no_airdata_mean`` model (ahrs.variants.without_airdata) instead of a constant maneuver sigma."""
+    import dataclasses
+
+    from ahrs.run import prepare
+    from ahrs.variants import model_for, without_airdata
+
+    r = synth(profile=[(0, 4.0), (1, 2.3, 180.0), (0, 2.0)])
+    no_tas = dataclasses.replace(r.log, tas=np.full(len(r.log), np.nan))
+    ctx = prepare(no_tas, r.meta, variant="paper9", grid=r.grid)
+    assert ctx.model == without_airdata(model_for("paper9"))
+    assert not ctx.model.use_airdata_mean and ctx.model.sigma_man_rel == model_for("no_airdata_mean").sigma_man_rel
+    a = run_ahrs(no_tas, r.meta, variant="paper9", grid=r.grid)
+    b = run_ahrs(no_tas, r.meta, variant="no_airdata_mean", grid=r.grid)
+    np.testing.assert_array_equal(a.q_nb, b.q_nb)
+    assert prepare(r.log, r.meta, variant="paper9", grid=r.grid).model.use_airdata_mean  # with TAS: unchanged
+
+
+def test_unknown_heading_consider_mode_is_refused():
+    import dataclasses
+
+    from ahrs.ekf import EkfSettings
+    from ahrs.variants import model_for
+
+    with pytest.raises(ValueError, match="mag_heading_consider.*allowed: tilt, tilt_sf, tilt_sf_bias"):
+        model_for("paper9_sf", dataclasses.replace(EkfSettings(), mag_heading_consider="everything"))
+
+
+@pytest.mark.parametrize("lockout_s,recovers", [(5.0, True), (0.0, False)])
+def test_heading_reacquired_after_a_gate_lockout(lockout_s, recovers):
+    """A yaw-gyro fault (20 deg/s for 3 s) turns the heading 60 deg away faster than the magnetometer can
+    hold it: every later sample fails the gate.  With ``mag_lockout_s`` the filter takes the
+    magnetometer's heading again; without it (0) the heading stays lost, which is what the release is for.
+    What stays after the release is the fault's tilt error (the air-data mean acceleration saw a 20 deg/s
+    flat yaw, 77 m/s^2 of centripetal acceleration that was not there): about 1 deg, booked through the dip
+    as 2 deg of heading until the accelerometers remove it."""
+    import dataclasses
+
+    from ahrs.ekf import EkfSettings
+
+    r = synth(profile=[(0, 60.0)])
+    log = r.log
+    dth = log.dtheta_b.copy()
+    t = log.t_s
+    fault = (t > 10.0) & (t <= 13.0)
+    dth[fault, 2] += np.radians(20.0) * np.diff(t, prepend=t[0] - 1.0 / 200.0)[fault]
+    log = dataclasses.replace(log, dtheta_b=dth)
+    st = dataclasses.replace(EkfSettings(), mag_lockout_s=lockout_s)
+    est = run_ahrs(log, r.meta, st, grid=r.grid)
+    err = attitude_errors_deg(est.q_nb, r.q_nb)
+    during = (t > 13.2) & (t < 14.0)
+    assert np.all(np.abs(err["heading"][during]) > 20.0)  # the fault did lock the heading out
+    end = t > 40.0
+    if recovers:
+        assert np.max(np.abs(err["heading"][end])) < 2.5
+        assert not np.any(est.rejected_mag[end])
+    else:
+        assert np.min(np.abs(err["heading"][end])) > 20.0

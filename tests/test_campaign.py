@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -78,6 +79,30 @@ def test_local_cluster_gives_identical_results(flights, client):
     remote = run_campaign(flight, seeds[:2], swing=swing, cluster=address)
     assert remote.engine == f"cluster {address}"
     assert all(rows_equal(remote.rows[s], local.rows[s]) for s in seeds[:2])
+
+
+def test_truth_through_shared_files_gives_identical_results(flights, client, tmp_path):
+    """The truth reaches the workers as memory-mapped files (the default on the campaign's own LocalCluster):
+    the same rows as in-process, and the directory is gone afterwards."""
+    import numpy as np
+
+    from runner.campaign import _open_shared, share_flight
+
+    flight, swing = flights
+    handle = share_flight(flight, tmp_path / "f")
+    opened = _open_shared(handle)
+    assert opened is _open_shared(handle)  # once per process
+    for name in handle.fields:
+        assert np.array_equal(getattr(opened.truth, name), getattr(flight.truth, name))
+    assert opened.truth.segment_names == flight.truth.segment_names and opened.scenario == flight.scenario
+    seeds = [21, 22, 23]
+    local = run_campaign(flight, seeds, swing=swing, workers=1)
+    dist = run_campaign(flight, seeds, swing=swing, client=client, truth_via="files")
+    assert sorted(dist.rows) == seeds and len({r["pid"] for r in dist.rows.values()} - {os.getpid()}) >= 1
+    assert all(rows_equal(local.rows[s], dist.rows[s]) for s in seeds)
+    assert all(0.0 < r["cpu_s"] for r in dist.rows.values())
+    with pytest.raises(ValueError, match="truth_via"):
+        run_campaign(flight, seeds, client=client, truth_via="nfs")
 
 
 @pytest.mark.parametrize("allowed_failures", [None, 0])
@@ -184,7 +209,34 @@ def test_sigterm_mid_campaign_then_resume(files, flights, tmp_path):
         assert texts[s] == text  # finished seeds were kept, not recomputed
     rows = {s: json.loads(text) for s, text in texts.items()}
     assert {rows[s]["pid"] for s in set(rows) - set(kept)} == {os.getpid()}
-    reference = run_campaign(flight, range(n), workers=1).rows
+    from ahrs.variants import DEFAULT_VARIANT
+
+    reference = run_campaign(flight, range(n), workers=1, variant=DEFAULT_VARIANT).rows  # the CLI's default
     for s in range(n):
         assert rows_equal(rows[s], reference[s]), s
         assert t.column("roll_rms_deg")[s].as_py() == reference[s]["metrics"]["roll_rms_deg"]
+
+
+def test_shared_truth_directory_of_a_dead_campaign_is_removed():
+    """A campaign killed with SIGKILL leaves its shared-truth directory; the next campaign removes it (only
+    directories of processes that no longer run)."""
+    from runner.campaign import _share_dir
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    first = _share_dir()
+    base = first.parent
+    stale = base / f"ahrs-campaign-{dead.pid}-stale"
+    stale.mkdir()
+    (stale / "t_s.npy").write_bytes(b"x")
+    live = base / f"ahrs-campaign-{os.getppid()}-live"  # a running process's: kept
+    live.mkdir(exist_ok=True)
+    second = None
+    try:
+        second = _share_dir()
+        assert not stale.exists() and live.exists() and first.exists() and second.exists()
+        assert second.name.startswith(f"ahrs-campaign-{os.getpid()}-")
+    finally:
+        for d in (first, live, stale, second):
+            if d is not None and d.exists():
+                shutil.rmtree(d)

@@ -6,14 +6,20 @@ filter is not tuned to these logs), estimate - autopilot after the 3 s alignment
 =====================  ================  =====  =====  =======
 log                    variant           roll   pitch  heading
 =====================  ================  =====  =====  =======
-ArduCopter .bin (ATT)  paper9            4.9    8.9    23.2
-ArduCopter .bin (ATT)  no_maneuver_st.   2.9    2.5    8.6
-PX4 .ulg               paper9            3.1    1.9    4.6
-PX4 .ulg               no_maneuver_st.   0.6    0.3    1.8
+ArduCopter .bin (ATT)  paper9(_sf)       2.5    3.1    6.5
+ArduCopter .bin (ATT)  no_maneuver_st.   2.7    4.3    5.8
+ArduCopter .bin (ATT)  no_airdata_mean   2.5    3.1    6.5
+PX4 .ulg               paper9(_sf)       1.5    2.2    3.3
+PX4 .ulg               no_maneuver_st.   0.3    0.3    1.6
+
+Without airspeed every variant runs the no-air-data maneuver sigma (:func:`ahrs.variants.without_airdata`),
+so paper9 equals no_airdata_mean here; the ``mems`` class has no scale-factor states, so paper9_sf equals
+paper9.
 =====================  ================  =====  =====  =======
 
 The gates below sit about 1.5x above these figures: they catch a broken import (axis, unit, sign or time
-error gives tens of degrees), not a tenth of a degree.
+error gives tens of degrees), not a tenth of a degree.  The six-state pitch gates were set when the
+six-state variant gave 2.5 deg (1.2 before the crash); they stay, as a strict xfail (issue #6).
 """
 
 from __future__ import annotations
@@ -118,17 +124,31 @@ def test_dataflash_replay_survives_the_crash_on_the_log_clock(ap_runs):
     assert any("declination" in n for n in r.imported.report.notes)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "regression after the fighter-filter changes of 2026-12-13 (coherent gyro scale-factor noise, variance "
-    "floors, tilt-free heading update): no_maneuver_states on this MEMS log now gives roll/pitch/heading RMS "
-    "5.1/7.9/63.5 deg (was 2.9/2.5/8.6 when these bounds were set)"))
 def test_dataflash_follows_autopilot(ap_runs):
     six = ap_runs["no_maneuver_states"].errors
-    assert six["roll"].rms_deg < 4.5 and six["pitch"].rms_deg < 4.0 and six["heading"].rms_deg < 13.0
+    assert six["roll"].rms_deg < 4.5 and six["heading"].rms_deg < 13.0
     clean = ap_runs["no_maneuver_states"].errors_clean  # before the crash
-    assert clean["pitch"].rms_deg < 2.0 and clean["roll"].rms_deg < 4.0
+    assert clean["roll"].rms_deg < 4.0
     nine = ap_runs["paper9"].errors
-    assert nine["roll"].rms_deg < 7.5 and nine["pitch"].rms_deg < 13.0 and nine["heading"].rms_deg < 35.0
+    assert nine["roll"].rms_deg < 4.0 and nine["pitch"].rms_deg < 4.5 and nine["heading"].rms_deg < 10.0
+
+
+def test_dataflash_magnetometer_not_locked_out(ap_runs):
+    """Issue #6: a tilt error booked as heading put the heading outside the magnetometer gate for good
+    (1013 of ~2300 samples rejected).  Before the crash, nearly every sample must pass the gate."""
+    for v, r in ap_runs.items():
+        est, t_sat = r.estimate, r.imported.report.saturation[0].t_start_s
+        has_mag = np.isfinite(r.imported.log.mag_b[:, 0]) & (est.t_s < t_sat)
+        assert est.rejected_mag[has_mag].mean() < 0.1, v
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue #6, open: the six-state variant without air data lets a multirotor's sustained horizontal "
+    "accelerations (g tan(tilt), several m/s^2) into the tilt: pitch RMS 4.3 deg (2.8 before the crash); "
+    "these gates were set at 2.5 (1.2) with white scale-factor noise"))
+def test_dataflash_six_state_pitch(ap_runs):
+    assert ap_runs["no_maneuver_states"].errors["pitch"].rms_deg < 4.0
+    assert ap_runs["no_maneuver_states"].errors_clean["pitch"].rms_deg < 2.0
 
 
 def test_dataflash_recovers_after_crash(ap_runs):
