@@ -108,6 +108,15 @@ class EkfSettings:
       correct the scale factors, 0.14 deg when it may not).  "tilt" leaves only the tilt alone (the
       paper's 9 states), "tilt_sf_bias" also the gyro bias.
 
+    * ``airdata_bandwidth_rad_s`` 1.0: the second-order trackers that give TAS, altitude and their rates.
+      Without air-data-rate lag, the TAS rate ``Vdot`` is what tells pitch from the along-track
+      acceleration, so its noise is pitch noise: ``sigma_Vdot = sigma_V sqrt(w^3 / (4 f))`` (0.3 m/s TAS
+      noise at 16 Hz: 0.07 m/s^2 = 0.4 deg at ``w`` = 1.5 rad/s, 0.04 m/s^2 at 1.0), against a lag of about
+      ``2 / w`` seconds in the rate through speed changes, which the ``vdot_rel`` term of the maneuver sigma
+      covers.  Measured (20 seeds each): 1.0 against 1.5 lowers the p95 of pitch RMS on flight 3 from 0.21
+      to 0.18 deg and of roll / pitch on flight 2 from 0.17 / 0.18 to 0.13 / 0.15 deg (seeds 1000-1019), and
+      from 0.23 / 0.23 to 0.16 / 0.17 deg on seeds 2000-2019, where the heading p95 rose from 0.25 to 0.31.
+
     Air-data mean acceleration (eq. 3).  The air velocity in body axes is
     ``V_b = V (cos a cos b, sin b, sin a cos b)`` with the angle of attack ``a`` and the sideslip ``b`` from
     the lift and side-force equations of the airframe, ``a = a0 + (W/S)/CL_a * (-f_z) / q``,
@@ -158,7 +167,7 @@ class EkfSettings:
     mag_latency_s: float = 0.0  # serial latency of the fluxgate (sample time = arrival - latency), s
     gate_accel_chi2: float = 16.27  # 3 dof, 99.9 %
     gate_mag_chi2: float = 10.83  # 1 dof, 99.9 % (16.27 used for the vector form)
-    airdata_bandwidth_rad_s: float = 1.5
+    airdata_bandwidth_rad_s: float = 1.0  # TAS / altitude trackers (see the docstring)
     align_duration_s: float = 3.0
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # IMU position from the CG, body FRD
     gyro_bias_tc_deg_hr_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)  # temperature compensation
