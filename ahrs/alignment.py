@@ -15,12 +15,16 @@ Heading: the alignment nulls the heading residual ``eps_D + H_N eps_N + H_E eps_
 :func:`ahrs.ekf.heading_jacobian`, so ``eps = J (eps_N, eps_E, -v)`` with
 ``J = [[1,0,0],[0,1,0],[-H_N,-H_E,1]]`` and ``P = J diag(sigma_t^2, sigma_t^2, sigma_v^2) J^T``: the tilt
 error leaks into heading through the dip of the field, and the two are correlated.
+
+The window sums run compiled (:func:`_window_sums`, numba); :func:`window_sums_reference` is the readable
+numpy form they are tested against (``tests/test_speed_prep.py``).
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from ahrs.ekf import DEG, EkfSettings, heading_jacobian
@@ -55,18 +59,13 @@ def alignment_covariance(sigma_tilt: float, sigma_heading: float, m_n: np.ndarra
     return J @ np.diag([sigma_tilt**2, sigma_tilt**2, sigma_heading**2]) @ J.T
 
 
-def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.ndarray, a_bar_b: np.ndarray,
-          m_n: np.ndarray, g: float, settings: EkfSettings, sigma_abar: float,
-          start_heading_deg: float | None = None) -> Alignment:
-    """Align over a window of n samples (rows ``0..n-1``; row 0's increments are not used: ``b_0`` is the
-    body frame at ``t[0]``).
+def window_sums_reference(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.ndarray,
+                          a_bar_b: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """The sums of :func:`align` over a window, readable numpy form (the specification of :func:`_window_sums`).
 
-    Args:
-        dtheta_b, dv_b: increments, rad and m/s, (n, 3).  dt_s: sample intervals, s, (n,).
-        mag_b: calibrated field, T, (n, 3), NaN rows where no sample.  a_bar_b: air-data mean acceleration,
-        m/s^2, (n, 3) (zero on the ground).  m_n: WMM field, T.  g: gravity, m/s^2.
-        sigma_abar: one-sigma of the unknown mean acceleration over the window, m/s^2.
-        start_heading_deg: heading used when the window has no magnetometer sample.
+    The body frame ``b_k`` relative to ``b_0`` is ``q_rel`` (two-sample coning, not renormalized); the
+    specific force minus the mean acceleration is resolved in ``b_0`` with the attitude of the middle of each
+    sample, the field with the attitude at the sample.  Returns ``(f_sum (m/s), m_sum (T), m_count, t_sum (s))``.
     """
     n = dtheta_b.shape[0]
     q_rel = np.array([1.0, 0.0, 0.0, 0.0])
@@ -88,6 +87,82 @@ def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.nd
         if np.all(np.isfinite(mag_b[k])):
             m_sum += dcm_from_quat(q_rel) @ mag_b[k]
             m_count += 1
+    return f_sum, m_sum, m_count, t_sum
+
+
+@numba.njit(cache=True, inline="always")
+def _qexp(t0, t1, t2):
+    """``exp(theta / 2)`` as :func:`ahrs.rotations.quat_from_rotvec` (same small-angle series)."""
+    a = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    k = 0.5 - a * a / 48.0 if a < 1e-4 else np.sin(0.5 * a) / a
+    return np.cos(0.5 * a), k * t0, k * t1, k * t2
+
+
+@numba.njit(cache=True, inline="always")
+def _qmul(p0, p1, p2, p3, q0, q1, q2, q3):
+    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
+            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
+
+
+@numba.njit(cache=True, inline="always")
+def _rot_add(acc, w, x, y, z, v0, v1, v2):
+    """``acc += dcm_from_quat((w, x, y, z)) @ v`` (the same element formulas)."""
+    acc[0] += (w * w + x * x - y * y - z * z) * v0 + 2.0 * (x * y - w * z) * v1 + 2.0 * (x * z + w * y) * v2
+    acc[1] += 2.0 * (x * y + w * z) * v0 + (w * w - x * x + y * y - z * z) * v1 + 2.0 * (y * z - w * x) * v2
+    acc[2] += 2.0 * (x * z - w * y) * v0 + 2.0 * (y * z + w * x) * v1 + (w * w - x * x - y * y + z * z) * v2
+
+
+@numba.njit(cache=True)
+def _window_sums(dtheta_b, dv_b, dt_s, mag_b, a_bar_b):
+    """Compiled :func:`window_sums_reference` (same arithmetic, scalars, no allocation in the loop)."""
+    n = dtheta_b.shape[0]
+    f_sum = np.zeros(3)
+    m_sum = np.zeros(3)
+    m_count = 0
+    t_sum = 0.0
+    q0, q1, q2, q3 = 1.0, 0.0, 0.0, 0.0
+    p0, p1, p2 = (dtheta_b[1, 0], dtheta_b[1, 1], dtheta_b[1, 2]) if n > 1 else (0.0, 0.0, 0.0)
+    if np.isfinite(mag_b[0, 0]) and np.isfinite(mag_b[0, 1]) and np.isfinite(mag_b[0, 2]):
+        for i in range(3):
+            m_sum[i] += mag_b[0, i]
+        m_count += 1
+    for k in range(1, n):
+        d0, d1, d2 = dtheta_b[k, 0], dtheta_b[k, 1], dtheta_b[k, 2]
+        f0 = d0 + (p1 * d2 - p2 * d1) / 12.0
+        f1 = d1 + (p2 * d0 - p0 * d2) / 12.0
+        f2 = d2 + (p0 * d1 - p1 * d0) / 12.0
+        p0, p1, p2 = d0, d1, d2
+        e0, e1, e2, e3 = _qexp(0.5 * f0, 0.5 * f1, 0.5 * f2)
+        c0, c1, c2, c3 = _qmul(q0, q1, q2, q3, e0, e1, e2, e3)
+        e0, e1, e2, e3 = _qexp(f0, f1, f2)
+        q0, q1, q2, q3 = _qmul(q0, q1, q2, q3, e0, e1, e2, e3)
+        dt = dt_s[k]
+        _rot_add(f_sum, c0, c1, c2, c3, dv_b[k, 0] - a_bar_b[k, 0] * dt, dv_b[k, 1] - a_bar_b[k, 1] * dt,
+                 dv_b[k, 2] - a_bar_b[k, 2] * dt)
+        t_sum += dt
+        if np.isfinite(mag_b[k, 0]) and np.isfinite(mag_b[k, 1]) and np.isfinite(mag_b[k, 2]):
+            _rot_add(m_sum, q0, q1, q2, q3, mag_b[k, 0], mag_b[k, 1], mag_b[k, 2])
+            m_count += 1
+    return f_sum, m_sum, m_count, t_sum
+
+
+def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.ndarray, a_bar_b: np.ndarray,
+          m_n: np.ndarray, g: float, settings: EkfSettings, sigma_abar: float,
+          start_heading_deg: float | None = None) -> Alignment:
+    """Align over a window of n samples (rows ``0..n-1``; row 0's increments are not used: ``b_0`` is the
+    body frame at ``t[0]``).
+
+    Args:
+        dtheta_b, dv_b: increments, rad and m/s, (n, 3).  dt_s: sample intervals, s, (n,).
+        mag_b: calibrated field, T, (n, 3), NaN rows where no sample.  a_bar_b: air-data mean acceleration,
+        m/s^2, (n, 3) (zero on the ground).  m_n: WMM field, T.  g: gravity, m/s^2.
+        sigma_abar: one-sigma of the unknown mean acceleration over the window, m/s^2.
+        start_heading_deg: heading used when the window has no magnetometer sample.
+    """
+    arrs = (np.ascontiguousarray(a, dtype=float) for a in (dtheta_b, dv_b, dt_s, mag_b, a_bar_b))
+    f_sum, m_sum, m_count, t_sum = _window_sums(*arrs)
     f_mean = f_sum / max(t_sum, 1e-12)
     roll, pitch = level(f_mean)
     sigma_f2 = settings.accel_noise_mps2**2 / max(t_sum * settings.filter_rate_hz, 1.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numba
 import numpy as np
 
 
@@ -132,8 +133,135 @@ def swing_attitude(log, meta, m_window_s: float = 1.0,
     clips in a jolt between two swings (the nose raised onto the run-up pad) costs tilt, which the
     accelerometers restore, and hardly any heading.
     """
-    from ahrs.earth import earth_rate_n
     from ahrs.rotations import Euler, quat_from_euler
+
+    roll, pitch, heading = swing_angles(log, meta, m_window_s, zero_rate_deg_s)
+    q = quat_from_euler(Euler(roll=roll, pitch=pitch, heading=np.mod(heading, 2 * np.pi)))
+    return roll, pitch, heading, q
+
+
+def earth_rate_b(w_ie_n: np.ndarray, cr: np.ndarray, sr: np.ndarray, cp: np.ndarray, sp: np.ndarray,
+                 heading: np.ndarray) -> np.ndarray:
+    """``C_bn w_ie_n`` (rad/s, (N, 3)) for ZYX Euler angles given by the cosines and sines of roll and pitch and
+    the heading (rad): ``Rx(roll)^T Ry(pitch)^T Rz(heading)^T w`` product by product, without the (N, 3, 3)
+    matrices (equal to ``einsum("nji,j->ni", dcm_from_euler_arrays(...), w)`` to rounding)."""
+    ch, sh = np.cos(heading), np.sin(heading)
+    u = ch * w_ie_n[0] + sh * w_ie_n[1]
+    v = ch * w_ie_n[1] - sh * w_ie_n[0]
+    z1 = sp * u + cp * w_ie_n[2]
+    out = np.empty((np.size(heading), 3))
+    out[:, 0] = cp * u - sp * w_ie_n[2]
+    out[:, 1] = cr * v + sr * z1
+    out[:, 2] = cr * z1 - sr * v
+    return out
+
+
+def swing_angles(log, meta, m_window_s: float = 1.0,
+                 zero_rate_deg_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(roll, pitch, heading)`` (rad, (N,)) of :func:`swing_attitude` (heading not wrapped), compiled:
+    :func:`_swing_tilt` and :func:`_swing_heading` (numba) around the numpy running mean of ``|w|^2``;
+    :func:`swing_angles_reference` is the readable form they are tested against."""
+    from ahrs.earth import earth_rate_n
+
+    t = np.ascontiguousarray(log.t_s, dtype=float)
+    n = t.size
+    k = max(int(meta.imu_rate_hz), 1)
+    if n < 2 * k + 2:  # shorter than the smoothing windows: the reference handles the edge cases
+        return swing_angles_reference(log, meta, m_window_s, zero_rate_deg_s)
+    half = max(int(round(0.5 * m_window_s * meta.imu_rate_hz)), 1)
+    dt, w, roll, pitch, w2 = _swing_tilt(t, np.ascontiguousarray(log.dv_b, dtype=float),
+                                         np.ascontiguousarray(log.dtheta_b, dtype=float), 1.0 / meta.imu_rate_hz, half)
+    wn = np.sqrt(np.convolve(w2, np.ones(k) / k, mode="same"))
+    still = wn < np.radians(zero_rate_deg_s)
+    still[:k] = still[-k:] = False
+    w_ie_n = earth_rate_n(np.float64(np.radians(meta.lat_deg)))
+    psi0 = float(np.radians(meta.start_heading_deg or 0.0))
+    heading = _swing_heading(w, dt, roll, pitch, still, still.sum() > 10 * k, np.asarray(w_ie_n, float), psi0)
+    return roll, pitch, heading
+
+
+@numba.njit(cache=True)
+def _swing_tilt(t, dv_in, dth_in, dt0, half):
+    """The first half of :func:`swing_angles_reference`: ``dt``, the rates ``w`` (non-finite increments as
+    ``numpy.nan_to_num``), roll and pitch from the centred running mean of the specific force, ``|w|^2``."""
+    n = t.shape[0]
+    big = np.finfo(np.float64).max
+    dt = np.empty(n)
+    w = np.empty((n, 3))
+    w2 = np.empty(n)
+    cs = np.zeros((n + 1, 3))
+    ct = np.zeros(n + 1)
+    for i in range(n):
+        dt[i] = dt0 if i == 0 else t[i] - t[i - 1]
+        ct[i + 1] = ct[i] + dt[i]
+        for j in range(3):
+            v = dv_in[i, j]
+            if not np.isfinite(v):
+                v = 0.0 if np.isnan(v) else (big if v > 0 else -big)
+            cs[i + 1, j] = cs[i, j] + v
+            a = dth_in[i, j]
+            if not np.isfinite(a):
+                a = 0.0 if np.isnan(a) else (big if a > 0 else -big)
+            w[i, j] = a / dt[i]
+        w2[i] = w[i, 0] * w[i, 0] + w[i, 1] * w[i, 1] + w[i, 2] * w[i, 2]
+    roll = np.empty(n)
+    pitch = np.empty(n)
+    for i in range(n):
+        lo = min(max(i - half, 0), n)
+        hi = min(max(i + half + 1, 0), n)
+        span = ct[hi] - ct[lo]
+        f0 = (cs[hi, 0] - cs[lo, 0]) / span
+        f1 = (cs[hi, 1] - cs[lo, 1]) / span
+        f2 = (cs[hi, 2] - cs[lo, 2]) / span
+        roll[i] = np.arctan2(-f1, -f2)
+        pitch[i] = np.arctan2(f0, np.hypot(f1, f2))
+    return dt, w, roll, pitch, w2
+
+
+@numba.njit(cache=True)
+def _swing_heading(w, dt, roll, pitch, still, use_bias, w_ie_n, psi0):
+    """The heading iterations of :func:`swing_angles_reference` (Earth rate resolved with the previous pass's
+    heading, the bias from the still rows from the second pass on), as scalars per row."""
+    n = w.shape[0]
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    heading = np.full(n, psi0)
+    ch = np.full(n, np.cos(psi0))
+    sh = np.full(n, np.sin(psi0))
+    wN, wE, wD = w_ie_n[0], w_ie_n[1], w_ie_n[2]
+    b0 = b1 = b2 = 0.0
+    for it in range(3):
+        if it > 0:
+            for i in range(n):
+                ch[i], sh[i] = np.cos(heading[i]), np.sin(heading[i])
+        if it > 0 and use_bias:
+            s0 = s1 = s2 = 0.0
+            m = 0
+            for i in range(n):
+                if still[i]:
+                    u = ch[i] * wN + sh[i] * wE
+                    v = ch[i] * wE - sh[i] * wN
+                    z1 = sp[i] * u + cp[i] * wD
+                    s0 += w[i, 0] - b0 - (cp[i] * u - sp[i] * wD)
+                    s1 += w[i, 1] - b1 - (cr[i] * v + sr[i] * z1)
+                    s2 += w[i, 2] - b2 - (cr[i] * z1 - sr[i] * v)
+                    m += 1
+            b0, b1, b2 = b0 + s0 / m, b1 + s1 / m, b2 + s2 / m
+        acc = 0.0
+        for i in range(1, n):
+            u = ch[i] * wN + sh[i] * wE
+            v = ch[i] * wE - sh[i] * wN
+            z1 = sp[i] * u + cp[i] * wD
+            y = w[i, 1] - b1 - (cr[i] * v + sr[i] * z1)
+            z = w[i, 2] - b2 - (cr[i] * z1 - sr[i] * v)
+            acc += (sr[i] * y + cr[i] * z) / cp[i] * dt[i]
+            heading[i] = psi0 + acc
+    return heading
+
+
+def swing_angles_reference(log, meta, m_window_s: float = 1.0,
+                           zero_rate_deg_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Readable numpy form of :func:`swing_angles` (its specification)."""
+    from ahrs.earth import earth_rate_n
 
     t = np.asarray(log.t_s, float)
     n = t.size
@@ -150,6 +278,7 @@ def swing_attitude(log, meta, m_window_s: float = 1.0,
     f = (cs[hi] - cs[lo]) / (ct[hi] - ct[lo])[:, None]
     roll = np.arctan2(-f[:, 1], -f[:, 2])
     pitch = np.arctan2(f[:, 0], np.hypot(f[:, 1], f[:, 2]))
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
     w = dth / dt[:, None]
     lat = np.radians(meta.lat_deg)
     w_ie_n = earth_rate_n(np.float64(lat))
@@ -164,17 +293,16 @@ def swing_attitude(log, meta, m_window_s: float = 1.0,
     still[:k] = still[-k:] = False
     bias = np.zeros(3)
     for it in range(3):
-        C = dcm_from_euler_arrays(roll, pitch, heading)
-        w_nb = w - bias - np.einsum("nji,j->ni", C, w_ie_n)
+        w_ie_b = earth_rate_b(w_ie_n, cr, sr, cp, sp, heading)
+        w_nb = w - bias - w_ie_b
         if it > 0 and still.sum() > 10 * k:
             bias = bias + np.mean(w_nb[still], axis=0)
-            w_nb = w - bias - np.einsum("nji,j->ni", C, w_ie_n)
-        rate = (np.sin(roll) * w_nb[:, 1] + np.cos(roll) * w_nb[:, 2]) / np.cos(pitch)
+            w_nb = w - bias - w_ie_b
+        rate = (sr * w_nb[:, 1] + cr * w_nb[:, 2]) / cp
         inc = rate * dt
         inc[0] = 0.0
         heading = psi0 + np.cumsum(inc)
-    q = quat_from_euler(Euler(roll=roll, pitch=pitch, heading=np.mod(heading, 2 * np.pi)))
-    return roll, pitch, heading, q
+    return roll, pitch, heading
 
 
 def dcm_from_euler_arrays(roll: np.ndarray, pitch: np.ndarray, heading: np.ndarray) -> np.ndarray:
@@ -256,16 +384,17 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     rows = np.flatnonzero(np.all(np.isfinite(mag), axis=1))
     if rows.size == 0:
         raise ValueError("columns 'mag_*_nT' are empty on every row; a swing needs the magnetometer")
-    roll, pitch, heading, q = swing_attitude(log, meta)
+    roll, pitch, heading = swing_angles(log, meta)
     segs = swing_segments(log, meta)
-    C = dcm_from_euler_arrays(roll, pitch, heading)
-    first = segs[0]
-    m1 = np.full_like(mag, np.nan)
-    m1[first] = mag[first]
+    # the attitude matrices are needed at the magnetometer samples only
+    C = dcm_from_euler_arrays(roll[rows], pitch[rows], heading[rows])
+    in_first = np.zeros(mag.shape[0], bool)
+    in_first[segs[0]] = True
+    m1 = np.where(in_first[rows, None], mag[rows], np.nan)
     s, P = calibrate_swing(m1, C, m_n, sigma_nT)
     cal = card_from_s(s)
     if len(segs) > 1:
-        cal = estimate_vertical_terms(mag, C, m_n, cal, ridge=1e-6)
+        cal = estimate_vertical_terms(mag[rows], C, m_n, cal, ridge=1e-6)
     pick = rows[np.linspace(0, rows.size - 1, n_table).astype(int)]
     ahrs_h = np.mod(np.degrees(heading[pick]), 360.0)
     raw_h = tilt_compensated_heading_deg(mag[pick], roll[pick], pitch[pick], m_n)

@@ -6,7 +6,7 @@ Per IMU sample ``k`` (increments over ``(t[k-1], t[k]]``):
    tracker (:func:`ahrs.strapdown.track_second_order`);
 2. gyro: bias and temperature compensated increment, saturation check, two-sample coning (``raw``
    increments only: the metadata's ``increments`` decides, :func:`increments_raw`);
-3. accelerometers: lever-arm compensation to the CG (vectorized, in :func:`prepare_inputs`); rotation and
+3. accelerometers: lever-arm compensation to the CG (in :func:`prepare_inputs`, compiled); rotation and
    sculling compensation (``raw`` only, :mod:`ahrs.strapdown`);
 4. the air-data mean acceleration ``a_bar_b`` (eq. 3) with the flow angles of the airframe's lift and
    side-force equations, and the maneuver one-sigma
@@ -349,10 +349,31 @@ def check_time(t_s: np.ndarray) -> None:
 
 
 def prepare_inputs(log: SensorLog, meta: SensorMeta, settings: EkfSettings, model: Model,
-                   mag_cal: MagCal | None) -> LoopInputs:
-    """Validate time, apply temperature compensation and the deviation card, flag bad rows."""
+                   mag_cal: MagCal | None, backend: str = "numba") -> LoopInputs:
+    """Validate time, apply temperature compensation and the deviation card, flag bad rows.
+
+    ``backend="numba"``: one compiled pass (:func:`ahrs.prep_kernel.prep_pass`); ``"numpy"``: the readable
+    vectorized form below, its specification (``tests/test_speed_prep.py`` holds them equal).
+    """
     check_time(log.t_s)
     n = len(log)
+    if backend == "numba":
+        from ahrs.prep_kernel import prep_pass
+
+        cal = mag_cal
+        dt, dth, dv, bad_gyro, bad_accel, mag = prep_pass(
+            np.ascontiguousarray(log.t_s, float), np.ascontiguousarray(log.dtheta_b, float),
+            np.ascontiguousarray(log.dv_b, float), np.ascontiguousarray(log.temp_c, float),
+            np.asarray(settings.gyro_bias_tc_deg_hr_per_c, float) * ekf.DEG_HR,
+            np.asarray(settings.accel_bias_tc_mg_per_c, float) * 1e-3 * earth.G0, float(settings.temp_ref_c),
+            np.asarray(settings.lever_arm_m, float), float(model.f_max), 1.0 / meta.imu_rate_hz,
+            np.ascontiguousarray(cal.A if cal is not None else np.eye(3), float),
+            np.ascontiguousarray(cal.c if cal is not None else np.zeros(3), float),
+            np.ascontiguousarray(log.mag_b, float), cal is not None)
+        return LoopInputs(dt, dth, dv, bad_gyro, bad_accel, mag, np.asarray(log.tas, float),
+                          np.asarray(log.alt, float))
+    if backend != "numpy":
+        raise ValueError(f"backend: {backend!r}; allowed: numba, numpy")
     dt = np.empty(n)
     dt[0] = 1.0 / meta.imu_rate_hz
     dt[1:] = np.diff(log.t_s)

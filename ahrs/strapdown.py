@@ -68,7 +68,8 @@ def lever_arm_dv_series(dtheta_b: np.ndarray, dv_b: np.ndarray, dt: np.ndarray, 
     """Velocity increments (m/s, (N, 3)) at the CG from those at the IMU at ``r_b`` (m), vectorized.
 
     Rates ``w_k = dtheta_k / dt_k`` (rad/s); ``omega_dot x r`` integrated over a sample is the change of the
-    instantaneous rate, ``(w_{k+1} - w_{k-1}) / 2`` (one-sided at the ends and next to ``bad`` rows).
+    instantaneous rate, ``(w_{k+1} - w_{k-1}) / 2`` (one-sided at the ends; zero next to ``bad`` rows).
+    The readable form of step 4 of :func:`ahrs.prep_kernel.prep_pass`, which the replay runs compiled.
     """
     r = np.asarray(r_b, float)
     if not np.any(r):

@@ -64,6 +64,49 @@ def _components(flight, swing, spec, seed: int, variant: str) -> dict[str, float
     return out
 
 
+def _breakdown(flight, swing, spec, seed: int, variant: str) -> dict[str, float]:
+    """Wall time of the pieces of the swing calibration and of run_ahrs (timed again, apart from the stages)."""
+    import numpy as np
+
+    from ahrs import run as R
+    from ahrs.compass_cal import run_swing
+    from ahrs.kernel import kernel_loop
+    from ahrs.variants import model_for, without_airdata
+    from runner.pipeline import _site_grid, ahrs_settings
+    from sensors.synthesize import sensor_meta, synthesize
+
+    out = {}
+    cal = None
+    if swing is not None:
+        slog, _ = synthesize(swing.truth, spec, swing.scenario.start.date, np.random.default_rng(seed))
+        smeta = sensor_meta(swing.truth, spec, swing.scenario.start.date,
+                            start_heading_deg=swing.scenario.segments[0].start_heading_deg)
+        t = time.perf_counter()
+        cal = run_swing(slog, smeta).cal
+        out["swing: run_swing"] = time.perf_counter() - t
+    log, _ = synthesize(flight.truth, spec, flight.scenario.start.date, np.random.default_rng(seed))
+    meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
+    settings = ahrs_settings(spec)
+    grid = _site_grid(meta.lat_deg, meta.lon_deg, meta.date)
+    model = model_for(variant, settings)
+    t = time.perf_counter()
+    inp = R.prepare_inputs(log, meta, settings, model, cal)
+    out["run_ahrs: prepare_inputs"] = time.perf_counter() - t
+    if not np.any(np.isfinite(inp.tas)):
+        model = without_airdata(model)
+    lat0, lon0 = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
+    alt0 = float(inp.alt[np.isfinite(inp.alt)][0]) if np.any(np.isfinite(inp.alt)) else meta.alt_m
+    m_n = R.field_at(grid, lat0, lon0, alt0)
+    t = time.perf_counter()
+    R.initial_alignment(inp, meta, settings, model, m_n, R.gravity(lat0, alt0))
+    out["run_ahrs: initial_alignment"] = time.perf_counter() - t
+    ctx = R.prepare(log, meta, settings, variant, cal, grid)
+    t = time.perf_counter()
+    kernel_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
+    out["run_ahrs: filter loop (numba)"] = time.perf_counter() - t
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(REPO / "scenarios" / "flight1.yaml"))
@@ -109,6 +152,7 @@ def main() -> int:
     t_local = (time.perf_counter() - t) / a.local_seeds
     cpu_local = sum(r["cpu_s"] for r in local.rows.values()) / a.local_seeds
     comp = _components(flight, swing, spec, 1, variant)
+    parts = _breakdown(flight, swing, spec, 1, variant)
     assert len(local.rows) == a.local_seeds
 
     t = time.perf_counter()
@@ -151,6 +195,8 @@ def main() -> int:
     for k, v in comp.items():
         if not k.startswith("_"):
             print(f"    {k:34s} {v:8.2f} s  = {v * us:8.2f} us / IMU sample")
+    for k, v in parts.items():  # timed apart, not in the projection
+        print(f"      {k:40s} {v:8.3f} s")
     print(f"{a.seeds} seeds on a LocalCluster of {a.workers} workers: {t_dist:.1f} s wall "
           f"(start-up + warm-up ~{startup:.1f} s, then {per_seed_cluster:.2f} s / seed = "
           f"{per_seed_cluster * us:.2f} us / IMU sample of wall time)")

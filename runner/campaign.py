@@ -61,7 +61,7 @@ def row_of(res: SeedResult, wall_s: float = float("nan")) -> Row:
     row: Row = {"seed": int(res.seed), "metrics": {k: float(v) for k, v in res.score.flat().items()},
                 "wall_s": float(wall_s), "pid": os.getpid()}
     if res.swing is not None:
-        from runner.report import calibration_rows
+        from runner.calibration_table import calibration_rows
 
         _, summ = calibration_rows(list(zip(res.swing.heading_compass_cal_deg, res.swing.heading_ahrs_deg,
                                             strict=True)))

@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from runner.calibration_table import calibration_rows  # noqa: E402
 from runner.scoring import (  # noqa: E402
     DEG,
     ErrorSeries,
@@ -37,7 +38,6 @@ from runner.scoring import (  # noqa: E402
     RunScore,
     _parse_gate,
     largest_maneuver_window,
-    wrap_pi,
 )
 
 __all__ = [
@@ -419,21 +419,6 @@ def _segments_table(score: RunScore) -> str:
         "eps_D recovery (s)",
     ]
     return _table(hdr, rows, "seg")
-
-
-def calibration_rows(rows: Sequence[tuple[float, float]]) -> tuple[list[list[Any]], dict[str, float]]:
-    """Table 3: (compass heading, AHRS heading) in deg -> rows with the difference and its fixed part.
-
-    The difference is AHRS minus compass, wrapped to (-180, 180]; the fixed offset is its mean and the
-    relative error the difference minus that mean (the paper: ~0.2 deg fixed, < 0.1 deg relative).
-    """
-    c = np.array([r[0] for r in rows], dtype=float)
-    a = np.array([r[1] for r in rows], dtype=float)
-    d = np.rad2deg(wrap_pi(np.deg2rad(a - c)))
-    mean = float(np.mean(d)) if d.size else float("nan")
-    out = [[str(i + 1), c[i], a[i], d[i], d[i] - mean] for i in range(d.size)]
-    summary = {"fixed_offset_deg": mean, "max_relative_deg": float(np.max(np.abs(d - mean))) if d.size else math.nan}
-    return out, summary
 
 
 def _calibration_table(rows: Sequence[tuple[float, float]]) -> str:
