@@ -236,6 +236,27 @@ def _is_worker_loss(exc: BaseException) -> bool:
     return isinstance(exc, lost)
 
 
+def _probe_scheduler(address: str, timeout_s: float = 5.0) -> None:
+    """A quick TCP probe of a ``tcp://host:port`` (or ``host:port``) scheduler address, so that a wrong address
+    fails at once with a clear error instead of after Dask's connect timeout; other schemes go to Dask as is."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if "://" in address and not address.startswith("tcp://"):
+        return
+    try:
+        u = urlsplit(address if "://" in address else f"tcp://{address}")
+        host, port = u.hostname, u.port or 8786
+    except ValueError as exc:
+        raise CampaignError(f"--cluster {address}: not a scheduler address ({exc}); expected tcp://host:port") from None
+    if not host:
+        raise CampaignError(f"--cluster {address}: not a scheduler address; expected tcp://host:port")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise CampaignError(f"--cluster {address}: no Dask scheduler answers at {host}:{port} ({exc})") from None
+
+
 def run_campaign(
     flight: FlightResult,
     seeds: Iterable[int],
@@ -295,6 +316,7 @@ def run_campaign(
     own_cluster = own_client = None
     if client is None:
         if cluster is not None:
+            _probe_scheduler(cluster)
             try:
                 client = own_client = Client(cluster, timeout="30s")
             except (OSError, TimeoutError, ValueError) as exc:

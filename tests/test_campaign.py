@@ -240,3 +240,22 @@ def test_shared_truth_directory_of_a_dead_campaign_is_removed():
         for d in (first, live, stale, second):
             if d is not None and d.exists():
                 shutil.rmtree(d)
+
+
+@pytest.mark.parametrize("address,match", [("tcp://127.0.0.1:{port}", "no Dask scheduler answers at 127.0.0.1"),
+                                           ("tcp://[::1", "not a scheduler address")])
+def test_wrong_cluster_address_is_one_clear_error(flights, address, match):
+    """A wrong ``--cluster`` fails at once with one line naming the address (no scheduler listens on a port
+    just freed), instead of waiting for Dask's connect timeout."""
+    import socket
+
+    from runner.campaign import CampaignError
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    flight, swing = flights
+    addr = address.format(port=port)
+    with pytest.raises(CampaignError, match=match) as exc:
+        run_campaign(flight, [1, 2], swing=swing, cluster=addr)
+    assert addr in str(exc.value) and "\n" not in str(exc.value)

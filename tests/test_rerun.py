@@ -142,3 +142,104 @@ def test_transform_quaternions_are_display_attitudes(saved, run):
     want = RL.quat_display(est.q_nb[0])
     assert abs(abs(q @ want) - 1.0) < 1e-6
     assert EST_DECIM == 4
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_listening(port: int, proc, timeout_s: float = 20.0) -> None:
+    import socket
+    import time
+
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        assert proc.poll() is None, "the Rerun receiver exited"
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise AssertionError(f"nothing listens on port {port}")
+
+
+def _rows(path) -> Counter:
+    rows: Counter = Counter()
+    for ch in RrdReader(path).stream().to_chunks():
+        if not ch.is_static:
+            rows[ch.entity_path] += ch.num_rows
+    return rows
+
+
+def _stop(proc) -> None:
+    import signal
+
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=10)
+    except Exception:
+        proc.kill()
+        proc.wait()
+
+
+RECEIVED = ("/attitude_deg/roll", "/error_deg/tilt", "/error_deg/eps_D")
+
+
+def test_connect_streams_to_a_running_rerun_server(run, saved, tmp_path):
+    """``connect URL``: the stream reaches a real Rerun gRPC receiver (the ``rerun`` CLI saving what it
+    gets, no display needed) with the same rows as the saved recording."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    truth, est, slog = run
+    port, out = _free_port(), tmp_path / "received.rrd"
+    exe = Path(sys.executable).with_name("rerun")
+    proc = subprocess.Popen([str(exe), "--save", str(out), "--port", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_listening(port, proc)
+        rec = RL.log_run(truth, est, slog, [(1.0, "run started")], f"connect rerun+http://127.0.0.1:{port}/proxy",
+                         rate_3d_hz=20.0, recording_id="test-connect")
+        rec.disconnect()
+    finally:
+        _stop(proc)
+    got, want = _rows(out), saved[2]
+    for ent in RECEIVED:
+        assert got[ent] == want[ent] > 0, ent
+
+
+def test_spawn_starts_the_viewer_found_on_path(run, saved, tmp_path, monkeypatch):
+    """``spawn``: Rerun starts the ``rerun`` executable found on PATH and streams to it.  The viewer here
+    is a stand-in that runs the real ``rerun`` CLI headless, saving what it receives."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    truth, est, slog = run
+    out, bindir = tmp_path / "spawned.rrd", tmp_path / "bin"
+    bindir.mkdir()
+    exe = Path(sys.executable).with_name("rerun")
+    stub = bindir / "rerun"
+    stub.write_text(f'#!/bin/sh\necho "$@" > "{tmp_path}/args"\nexec "{exe}" --save "{out}" "$@"\n')
+    stub.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bindir}:{Path(sys.executable).parent}:/usr/bin:/bin")
+    rec = RL.log_run(truth, est, slog, [(1.0, "run started")], "spawn", rate_3d_hz=20.0, recording_id="test-spawn")
+    rec.flush()
+    rec.disconnect()
+    args = (tmp_path / "args").read_text()
+    port = int(args.split("--port=")[1].split()[0])
+    subprocess.run(["pkill", "-INT", "-f", f"--save {out}"], check=False)
+    import time
+
+    t_end = time.monotonic() + 10.0
+    while time.monotonic() < t_end and subprocess.run(["pgrep", "-f", f"--save {out}"],
+                                                       capture_output=True).returncode == 0:
+        time.sleep(0.1)
+    assert port > 0
+    got, want = _rows(out), saved[2]
+    for ent in RECEIVED:
+        assert got[ent] == want[ent] > 0, ent
