@@ -29,6 +29,8 @@ import numpy as np
 
 from ahrs.ekf import DEG, EkfSettings, heading_jacobian
 from ahrs.rotations import Euler, dcm_from_quat, quat_from_euler, quat_from_rotvec, quat_mul
+from ahrs.scalar_ops import qexp as _qexp
+from ahrs.scalar_ops import qmul as _qmul
 
 
 class Alignment(NamedTuple):
@@ -88,22 +90,6 @@ def window_sums_reference(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarr
             m_sum += dcm_from_quat(q_rel) @ mag_b[k]
             m_count += 1
     return f_sum, m_sum, m_count, t_sum
-
-
-@numba.njit(cache=True, inline="always")
-def _qexp(t0, t1, t2):
-    """``exp(theta / 2)`` as :func:`ahrs.rotations.quat_from_rotvec` (same small-angle series)."""
-    a = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-    k = 0.5 - a * a / 48.0 if a < 1e-4 else np.sin(0.5 * a) / a
-    return np.cos(0.5 * a), k * t0, k * t1, k * t2
-
-
-@numba.njit(cache=True, inline="always")
-def _qmul(p0, p1, p2, p3, q0, q1, q2, q3):
-    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
-            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
-            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
 
 
 @numba.njit(cache=True, inline="always")

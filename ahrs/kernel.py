@@ -19,66 +19,18 @@ import numpy as np
 from ahrs import earth
 from ahrs.ekf import EkfState
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
+from ahrs.scalar_ops import cross3 as _cross
+from ahrs.scalar_ops import dcm_into as _dcm_into
+from ahrs.scalar_ops import mtv as _mtv
+from ahrs.scalar_ops import mv as _mv
+from ahrs.scalar_ops import qexp as _qexp
+from ahrs.scalar_ops import qmul as _qmul
+from ahrs.scalar_ops import qnorm as _qnorm
 
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
 _HIST = HIST
 _N = 12  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b
-
-
-@numba.njit(cache=True, inline="always")
-def _qmul(p0, p1, p2, p3, q0, q1, q2, q3):
-    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
-            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
-            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
-
-
-@numba.njit(cache=True, inline="always")
-def _qexp(t0, t1, t2):
-    a = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-    k = 0.5 - a * a / 48.0 if a < 1e-4 else np.sin(0.5 * a) / a
-    return np.cos(0.5 * a), k * t0, k * t1, k * t2
-
-
-@numba.njit(cache=True, inline="always")
-def _qnorm(q0, q1, q2, q3):
-    s = 1.0 / np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    if q0 * s < 0.0:
-        s = -s
-    return q0 * s, q1 * s, q2 * s, q3 * s
-
-
-@numba.njit(cache=True, inline="always")
-def _dcm_into(C, w, x, y, z):
-    C[0, 0] = w * w + x * x - y * y - z * z
-    C[0, 1] = 2.0 * (x * y - w * z)
-    C[0, 2] = 2.0 * (x * z + w * y)
-    C[1, 0] = 2.0 * (x * y + w * z)
-    C[1, 1] = w * w - x * x + y * y - z * z
-    C[1, 2] = 2.0 * (y * z - w * x)
-    C[2, 0] = 2.0 * (x * z - w * y)
-    C[2, 1] = 2.0 * (y * z + w * x)
-    C[2, 2] = w * w - x * x - y * y + z * z
-
-
-@numba.njit(cache=True, inline="always")
-def _cross(a0, a1, a2, b0, b1, b2):
-    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-
-
-@numba.njit(cache=True, inline="always")
-def _mv(C, x0, x1, x2):
-    return (C[0, 0] * x0 + C[0, 1] * x1 + C[0, 2] * x2,
-            C[1, 0] * x0 + C[1, 1] * x1 + C[1, 2] * x2,
-            C[2, 0] * x0 + C[2, 1] * x1 + C[2, 2] * x2)
-
-
-@numba.njit(cache=True, inline="always")
-def _mtv(C, x0, x1, x2):
-    return (C[0, 0] * x0 + C[1, 0] * x1 + C[2, 0] * x2,
-            C[0, 1] * x0 + C[1, 1] * x1 + C[2, 1] * x2,
-            C[0, 2] * x0 + C[1, 2] * x1 + C[2, 2] * x2)
 
 
 @numba.njit(cache=True)

@@ -41,6 +41,7 @@ from ahrs.rotations import (
     quat_mul,
     rotvec_from_quat,
 )
+from ahrs.scalar_ops import dcm_into
 from sensors.truth import Truth
 
 __all__ = [
@@ -243,15 +244,7 @@ def _errors_kernel(q_t, q_e, P, et_roll, et_pitch, et_heading, euler_ok, with_si
     for k in range(n):
         w, x, y, z = q_e[k, 0], q_e[k, 1], q_e[k, 2], q_e[k, 3]
         # estimate Euler angles (euler_from_quat = euler_from_dcm(dcm_from_quat))
-        C[0, 0] = w * w + x * x - y * y - z * z
-        C[0, 1] = 2.0 * (x * y - w * z)
-        C[0, 2] = 2.0 * (x * z + w * y)
-        C[1, 0] = 2.0 * (x * y + w * z)
-        C[1, 1] = w * w - x * x + y * y - z * z
-        C[1, 2] = 2.0 * (y * z - w * x)
-        C[2, 0] = 2.0 * (x * z - w * y)
-        C[2, 1] = 2.0 * (y * z + w * x)
-        C[2, 2] = w * w - x * x - y * y + z * z
+        dcm_into(C, w, x, y, z)
         cp = math.hypot(C[2, 1], C[2, 2])
         if cp < 1e-7:
             roll = 0.0

@@ -1,0 +1,67 @@
+"""Scalar quaternion and 3-vector helpers for the compiled loops (numba, inlined; conventions of :mod:`ahrs`).
+
+They work on scalars and return tuples (kept in registers) so that the hot loops allocate nothing; each
+repeats the formula of its readable numpy twin in :mod:`ahrs.rotations` (``qmul`` = ``quat_mul``, ``qexp``
+= ``quat_from_rotvec``, ``qnorm`` = ``quat_normalize`` with a non-negative scalar part, ``dcm_into`` =
+``dcm_from_quat``).  Shared by :mod:`ahrs.kernel`, :mod:`ahrs.alignment` and :mod:`runner.scoring`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, inline="always")
+def qmul(p0, p1, p2, p3, q0, q1, q2, q3):
+    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
+            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
+
+
+@numba.njit(cache=True, inline="always")
+def qexp(t0, t1, t2):
+    a = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    k = 0.5 - a * a / 48.0 if a < 1e-4 else np.sin(0.5 * a) / a
+    return np.cos(0.5 * a), k * t0, k * t1, k * t2
+
+
+@numba.njit(cache=True, inline="always")
+def qnorm(q0, q1, q2, q3):
+    s = 1.0 / np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    if q0 * s < 0.0:
+        s = -s
+    return q0 * s, q1 * s, q2 * s, q3 * s
+
+
+@numba.njit(cache=True, inline="always")
+def dcm_into(C, w, x, y, z):
+    C[0, 0] = w * w + x * x - y * y - z * z
+    C[0, 1] = 2.0 * (x * y - w * z)
+    C[0, 2] = 2.0 * (x * z + w * y)
+    C[1, 0] = 2.0 * (x * y + w * z)
+    C[1, 1] = w * w - x * x + y * y - z * z
+    C[1, 2] = 2.0 * (y * z - w * x)
+    C[2, 0] = 2.0 * (x * z - w * y)
+    C[2, 1] = 2.0 * (y * z + w * x)
+    C[2, 2] = w * w - x * x - y * y + z * z
+
+
+@numba.njit(cache=True, inline="always")
+def cross3(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@numba.njit(cache=True, inline="always")
+def mv(C, x0, x1, x2):
+    return (C[0, 0] * x0 + C[0, 1] * x1 + C[0, 2] * x2,
+            C[1, 0] * x0 + C[1, 1] * x1 + C[1, 2] * x2,
+            C[2, 0] * x0 + C[2, 1] * x1 + C[2, 2] * x2)
+
+
+@numba.njit(cache=True, inline="always")
+def mtv(C, x0, x1, x2):
+    return (C[0, 0] * x0 + C[1, 0] * x1 + C[2, 0] * x2,
+            C[0, 1] * x0 + C[1, 1] * x1 + C[2, 1] * x2,
+            C[0, 2] * x0 + C[1, 2] * x1 + C[2, 2] * x2)
