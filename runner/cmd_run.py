@@ -3,7 +3,7 @@
 ::
 
     ahrs-testbed run SCENARIO.yaml [--seeds N] [--first-seed S] [--cluster ADDRESS] [--workers N]
-                     [--rerun spawn | save PATH.rrd | connect [URL] | none] [--results DIR] [--quiet]
+                     [--rerun spawn [PORT] | save PATH.rrd | connect [URL] | none] [--results DIR] [--quiet]
                      [--swing SWING.yaml | none] [--variant V] [--resume DIR] [--mavlink TARGET]
 
 Writes ``<results>/<scenario>/<UTC stamp>/`` atomically (see :mod:`runner.run_outputs` for the files):
@@ -75,7 +75,8 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes (default: all cores; 1 = in-process)")
     p.add_argument("--rerun", nargs="+", metavar="MODE",
-                   help="spawn | save PATH.rrd | connect [URL] | none (default: save recording.rrd in the run dir)")
+                   help="spawn [PORT] | save PATH.rrd | connect [URL] | none "
+                        "(default: save recording.rrd in the run dir)")
     p.add_argument("--results", default="results", metavar="DIR", help="results root (default: ./results)")
     p.add_argument("--swing", metavar="SWING", help="compass-swing scenario for the calibration, or 'none'")
     p.add_argument("--variant", default=DEFAULT_VARIANT, choices=VARIANTS,

@@ -71,14 +71,15 @@ XYZ_RGB = [(220, 60, 60), (50, 160, 70), (60, 90, 220)]
 
 @dataclasses.dataclass(frozen=True)
 class RerunTarget:
-    """Where the stream goes: ``mode`` is 'spawn', 'save' (``arg`` = .rrd path) or 'connect' (``arg`` = URL)."""
+    """Where the stream goes: ``mode`` is 'spawn' (``arg`` = viewer port, None: Rerun's 9876), 'save' (``arg`` =
+    .rrd path) or 'connect' (``arg`` = URL)."""
 
     mode: str
     arg: str | None = None
 
 
 def parse_target(target: str | Sequence[str] | RerunTarget) -> RerunTarget:
-    """``"spawn"``, ``"save PATH.rrd"``, ``"connect [URL]"`` (a string or the argv words) -> RerunTarget.
+    """``"spawn [PORT]"``, ``"save PATH.rrd"``, ``"connect [URL]"`` (a string or the argv words) -> RerunTarget.
 
     Raises ValueError with one line naming what is allowed.
     """
@@ -88,12 +89,14 @@ def parse_target(target: str | Sequence[str] | RerunTarget) -> RerunTarget:
         words = target.split(maxsplit=1)
     else:
         words = [str(w) for w in target]
-    allowed = "--rerun: expected 'spawn', 'save PATH.rrd' or 'connect [URL]'"
+    allowed = "--rerun: expected 'spawn [PORT]', 'save PATH.rrd' or 'connect [URL]'"
     if not words:
         raise ValueError(f"{allowed}, got nothing")
     mode, rest = words[0], words[1:]
     if mode == "spawn" and not rest:
         return RerunTarget("spawn")
+    if mode == "spawn" and len(rest) == 1 and rest[0].isdigit() and 0 < int(rest[0]) < 65536:
+        return RerunTarget("spawn", rest[0])
     if mode == "save" and len(rest) == 1 and rest[0].strip():
         if not rest[0].endswith(".rrd"):
             raise ValueError(f"{allowed}; the save path must end in .rrd, got {rest[0]!r}")
@@ -301,7 +304,7 @@ def log_run(
     Args:
         truth, estimate, sensor_log: the run (``sensor_log`` may be None: no sensor views).
         events: run events, each ``(t_s, text)``, ``(t_s, level, text)`` or ``{'t_s', 'text', 'level'}``.
-        target: 'spawn', 'save PATH.rrd' or 'connect [URL]' (see :func:`parse_target`).  A saved file is
+        target: 'spawn [PORT]', 'save PATH.rrd' or 'connect [URL]' (see :func:`parse_target`).  A saved file is
             written to a temporary name and renamed when complete; an existing file is an error unless
             ``overwrite``.
         err: the realized errors if already computed (:func:`runner.scoring.compute_errors`).
@@ -327,7 +330,7 @@ def log_run(
         if tgt.mode == "save":
             rec.save(tmp, default_blueprint=bp)
         elif tgt.mode == "spawn":
-            rec.spawn(default_blueprint=bp)
+            rec.spawn(port=int(tgt.arg) if tgt.arg else 9876, default_blueprint=bp)
         else:
             rec.connect_grpc(tgt.arg, default_blueprint=bp)
         _log_all(rr, rec, truth, estimate, sensor_log, events, err, rate_3d_hz, rate_scalar_hz, mesh_scale_path)

@@ -101,10 +101,11 @@ def test_refuses_to_overwrite(saved, run):
 
 def test_parse_target():
     assert RL.parse_target("spawn") == RL.RerunTarget("spawn")
+    assert RL.parse_target("spawn 9900") == RL.RerunTarget("spawn", "9900")
     assert RL.parse_target(["save", "a/b.rrd"]) == RL.RerunTarget("save", "a/b.rrd")
     assert RL.parse_target("connect") == RL.RerunTarget("connect", RL.DEFAULT_CONNECT_URL)
     assert RL.parse_target("connect rerun+http://h:1/proxy").arg == "rerun+http://h:1/proxy"
-    for bad in ("", "save", "save x.txt", "spawn now", "stream x"):
+    for bad in ("", "save", "save x.txt", "spawn now", "spawn 0", "spawn 70000", "stream x"):
         with pytest.raises(ValueError, match="--rerun"):
             RL.parse_target(bad)
 
@@ -144,6 +145,19 @@ def test_transform_quaternions_are_display_attitudes(saved, run):
     assert EST_DECIM == 4
 
 
+
+def _rerun_binary():
+    """The ``rerun`` CLI binary itself (the venv's ``rerun`` script is a Python wrapper that starts it as a
+    child, which a signal to the wrapper would leave running)."""
+    from pathlib import Path
+
+    rerun_cli = pytest.importorskip("rerun_cli")
+    exe = Path(rerun_cli.__file__).with_name("rerun")
+    if not exe.exists():
+        pytest.skip("the rerun CLI binary is not installed")
+    return exe
+
+
 def _free_port() -> int:
     import socket
 
@@ -158,7 +172,7 @@ def _wait_listening(port: int, proc, timeout_s: float = 20.0) -> None:
 
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
-        assert proc.poll() is None, "the Rerun receiver exited"
+        assert proc is None or proc.poll() is None, "the Rerun receiver exited"
         with socket.socket() as s:
             if s.connect_ex(("127.0.0.1", port)) == 0:
                 return
@@ -174,15 +188,24 @@ def _rows(path) -> Counter:
     return rows
 
 
-def _stop(proc) -> None:
+def _stop(pid: int) -> None:
+    """SIGINT (the receiver finishes its file), then SIGKILL if it does not exit within 10 s."""
+    import os
     import signal
+    import time
 
-    proc.send_signal(signal.SIGINT)
     try:
-        proc.wait(timeout=10)
-    except Exception:
-        proc.kill()
-        proc.wait()
+        os.kill(pid, signal.SIGINT)
+    except ProcessLookupError:
+        return
+    t_end = time.monotonic() + 10.0
+    while time.monotonic() < t_end:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    os.kill(pid, signal.SIGKILL)
 
 
 RECEIVED = ("/attitude_deg/roll", "/error_deg/tilt", "/error_deg/eps_D")
@@ -192,13 +215,10 @@ def test_connect_streams_to_a_running_rerun_server(run, saved, tmp_path):
     """``connect URL``: the stream reaches a real Rerun gRPC receiver (the ``rerun`` CLI saving what it
     gets, no display needed) with the same rows as the saved recording."""
     import subprocess
-    import sys
-    from pathlib import Path
 
     truth, est, slog = run
     port, out = _free_port(), tmp_path / "received.rrd"
-    exe = Path(sys.executable).with_name("rerun")
-    proc = subprocess.Popen([str(exe), "--save", str(out), "--port", str(port)],
+    proc = subprocess.Popen([str(_rerun_binary()), "--save", str(out), "--port", str(port)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait_listening(port, proc)
@@ -206,40 +226,34 @@ def test_connect_streams_to_a_running_rerun_server(run, saved, tmp_path):
                          rate_3d_hz=20.0, recording_id="test-connect")
         rec.disconnect()
     finally:
-        _stop(proc)
+        _stop(proc.pid)
+        proc.wait()
     got, want = _rows(out), saved[2]
     for ent in RECEIVED:
         assert got[ent] == want[ent] > 0, ent
 
 
 def test_spawn_starts_the_viewer_found_on_path(run, saved, tmp_path, monkeypatch):
-    """``spawn``: Rerun starts the ``rerun`` executable found on PATH and streams to it.  The viewer here
-    is a stand-in that runs the real ``rerun`` CLI headless, saving what it receives."""
-    import subprocess
+    """``spawn PORT``: Rerun starts the ``rerun`` executable found on PATH and streams to it.  The viewer
+    here is a stand-in that runs the real ``rerun`` CLI headless, saving what it receives."""
+    import os
     import sys
     from pathlib import Path
 
     truth, est, slog = run
-    out, bindir = tmp_path / "spawned.rrd", tmp_path / "bin"
+    out, bindir, port = tmp_path / "spawned.rrd", tmp_path / "bin", _free_port()
     bindir.mkdir()
-    exe = Path(sys.executable).with_name("rerun")
     stub = bindir / "rerun"
-    stub.write_text(f'#!/bin/sh\necho "$@" > "{tmp_path}/args"\nexec "{exe}" --save "{out}" "$@"\n')
+    stub.write_text(f'#!/bin/sh\necho $$ "$@" > "{tmp_path}/args"\nexec "{_rerun_binary()}" --save "{out}" "$@"\n')
     stub.chmod(0o755)
-    monkeypatch.setenv("PATH", f"{bindir}:{Path(sys.executable).parent}:/usr/bin:/bin")
-    rec = RL.log_run(truth, est, slog, [(1.0, "run started")], "spawn", rate_3d_hz=20.0, recording_id="test-spawn")
+    monkeypatch.setenv("PATH", f"{bindir}:{Path(sys.executable).parent}:{os.environ.get('PATH', '/usr/bin:/bin')}")
+    rec = RL.log_run(truth, est, slog, [(1.0, "run started")], f"spawn {port}", rate_3d_hz=20.0,
+                     recording_id="test-spawn")
     rec.flush()
     rec.disconnect()
-    args = (tmp_path / "args").read_text()
-    port = int(args.split("--port=")[1].split()[0])
-    subprocess.run(["pkill", "-INT", "-f", f"--save {out}"], check=False)
-    import time
-
-    t_end = time.monotonic() + 10.0
-    while time.monotonic() < t_end and subprocess.run(["pgrep", "-f", f"--save {out}"],
-                                                       capture_output=True).returncode == 0:
-        time.sleep(0.1)
-    assert port > 0
+    words = (tmp_path / "args").read_text().split()  # the stub's pid (exec keeps it), then Rerun's arguments
+    _stop(int(words[0]))
+    assert f"--port={port}" in words
     got, want = _rows(out), saved[2]
     for ent in RECEIVED:
         assert got[ent] == want[ent] > 0, ent
