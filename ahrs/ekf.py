@@ -55,8 +55,8 @@ DEG_RTHR = DEG / 60.0  # deg/sqrt(h) in rad/sqrt(s)
 N_STATES = 12
 I_EPS, I_BIAS, I_ACC, I_SF = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 #: what the magnetic-heading update may leave uncorrected (a consider update), by name -> state indices
-HEADING_CONSIDER = ("tilt", "tilt_sf", "tilt_sf_bias")
 HEADING_FROZEN = {"tilt": (0, 1), "tilt_sf": (0, 1, 9, 10, 11), "tilt_sf_bias": (0, 1, 3, 4, 5, 9, 10, 11)}
+HEADING_CONSIDER = tuple(HEADING_FROZEN)  # the names, in the order the kernel's parameter encodes them
 
 
 @dataclasses.dataclass(frozen=True)

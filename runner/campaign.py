@@ -49,6 +49,7 @@ import numpy as np
 from ahrs.variants import DEFAULT_VARIANT
 from runner.flight import FlightResult
 from runner.pipeline import SeedResult, run_seed
+from runner.results import pid_alive
 from runner.scoring import ScoreConfig
 
 __all__ = ["CampaignResult", "row_of", "run_campaign", "seed_row"]
@@ -151,19 +152,9 @@ def _share_dir() -> Path:
             pid = int(old.name.split("-")[2])
         except (IndexError, ValueError):
             continue
-        if pid != os.getpid() and not _alive(pid):
+        if pid != os.getpid() and not pid_alive(pid):
             shutil.rmtree(old, ignore_errors=True)
     return Path(tempfile.mkdtemp(prefix=f"ahrs-campaign-{os.getpid()}-", dir=base))
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process
-        return True
-    return True
 
 
 @dataclasses.dataclass

@@ -44,3 +44,14 @@ class RunDir:
         os.rename(self.path, final)
         self.final = final
         return False
+
+
+def pid_alive(pid: int) -> bool:
+    """True while process ``pid`` exists on this machine (another user's process counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -36,7 +36,7 @@ import yaml
 
 from ahrs.estimate import Estimate
 from ahrs.rotations import euler_from_quat
-from runner.results import RunDir
+from runner.results import RunDir, pid_alive
 from runner.scoring import ErrorSeries
 from runner.truth_io import atomic_write
 
@@ -223,7 +223,7 @@ class CampaignDir(RunDir):
         if not (resume / "campaign.json").is_file():
             raise CampaignDirError(f"--resume {resume}: campaign.json is missing; nothing to resume from")
         pid = int(m.group("pid"))
-        if pid != os.getpid() and _alive(pid):
+        if pid != os.getpid() and pid_alive(pid):
             raise CampaignDirError(f"--resume {resume}: process {pid} is still running this campaign; "
                                    "wait for it or stop it first")
         super().__init__(resume.parent.parent, resume.parent.name, stamp=m.group("stamp"))
@@ -253,13 +253,3 @@ class CampaignDir(RunDir):
 
     kept = False
 
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process
-        return True
-    return True
