@@ -37,6 +37,8 @@ class SwingResult:
     heading_ahrs_deg: np.ndarray
     heading_compass_raw_deg: np.ndarray
     heading_compass_cal_deg: np.ndarray
+    gyro_scale: float = 0.0  # heading gyro scale error estimated by the swing (``kinematic``), fraction
+    turn_lever_arm_m: tuple[float, float] = (0.0, 0.0)  # IMU offset from the turn axis (x, y body), m
 
 
 def swing_observation(m_raw_xy: np.ndarray) -> np.ndarray:
@@ -91,6 +93,58 @@ def calibrate_swing(m_raw_b: np.ndarray, C_nb_gyro: np.ndarray, m_n: np.ndarray,
     s = kf.x.reshape(2, 3).copy()
     s[:, 0] *= UT
     return s, kf.P.copy()
+
+
+def calibrate_swing_scale(m_raw_b: np.ndarray, C_nb_gyro: np.ndarray, m_n: np.ndarray, turn_rad: np.ndarray,
+                          sigma_nT: float = 100.0, prior_sigma_offset_nT: float = 20000.0,
+                          prior_sigma_soft: float = 0.5,
+                          prior_sigma_scale: float = 0.01) -> tuple[np.ndarray, float, np.ndarray]:
+    """Beyond the paper: the 6-state KF of :func:`calibrate_swing` with the gyro heading scale error as a 7th
+    (constant) state.  Returns ``(s, kappa, P)`` (``P`` 7 x 7, the last state ``kappa``).
+
+    The paper takes the gyro-propagated heading of the swing as exact, but a scale-factor error ``kappa`` of the
+    heading gyro makes it ``psi_g = psi0 + (1 + kappa) (psi - psi0)``: the reference is off by ``kappa`` times the
+    angle turned, ``turn_rad = psi_g - psi0`` (unwrapped; 0.24 deg after a full turn for a 3-sigma 670 ppm
+    FOG).  As a function of heading that error is a sawtooth with its jump at the start heading, which the
+    deviation model (harmonics 0-2 of heading) cannot follow: the eq. 2 fit takes its mean and first two
+    harmonics into the card, and the heading table still differs by ``kappa 360 deg`` at the start heading
+    before and after the turn.  With ``m_b(psi) = m_b(psi_g) - kappa turn dm_b/dpsi`` and
+    ``dm_b/dpsi = C_bn (m_n x e_z)``, the observation becomes ``z = m_b(psi_g) = s [1, m_x, m_y]^T +
+    kappa turn (C_bn (m_n x e_z))_xy``: linear in the 7 states, solved through the same sufficient statistic
+    (one :class:`filterpy.kalman.KalmanFilter` update).  ``kappa`` is observable from a swing that closes its
+    circle (a full turn: the start heading is seen with ``turn = 0`` and ``turn = 2 pi``).
+    """
+    from filterpy.kalman import KalmanFilter
+
+    ok = np.all(np.isfinite(m_raw_b), axis=1)
+    mr = m_raw_b[ok, :2] / UT
+    mn = np.broadcast_to(np.asarray(m_n, float), m_raw_b.shape)[ok]
+    Cb = C_nb_gyro[ok]
+    mb = np.einsum("nji,nj->ni", Cb, mn)[:, :2] / UT
+    dmb = np.einsum("nji,nj->ni", Cb, np.cross(mn, [0.0, 0.0, 1.0]))[:, :2] / UT
+    tr = np.asarray(turn_rad, float)[ok]
+    n = mr.shape[0]
+    Hs = np.zeros((n, 2, 7))  # the rows of H for the x and y components of every sample
+    X = np.hstack([np.ones((n, 1)), mr])
+    Hs[:, 0, :3] = X
+    Hs[:, 1, 3:6] = X
+    Hs[:, :, 6] = tr[:, None] * dmb
+    r_inv = 1.0 / (sigma_nT * 1e-3) ** 2
+    info = np.einsum("nki,nkj->ij", Hs, Hs) * r_inv
+    b = np.einsum("nki,nk->i", Hs, mb) * r_inv
+    kf = KalmanFilter(dim_x=7, dim_z=7)
+    kf.x = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    kf.P = np.diag([(prior_sigma_offset_nT * 1e-3) ** 2, prior_sigma_soft**2, prior_sigma_soft**2] * 2
+                   + [prior_sigma_scale**2])
+    kf.F = np.eye(7)
+    kf.Q = np.zeros((7, 7))
+    if n:
+        L = np.linalg.cholesky(info + 1e-12 * np.eye(7))
+        kf.R = np.eye(7)
+        kf.update(np.linalg.solve(L, b), H=L.T)
+    s = kf.x[:6].reshape(2, 3).copy()
+    s[:, 0] *= UT
+    return s, float(kf.x[6]), kf.P.copy()
 
 
 def card_from_s(s: np.ndarray) -> MagCal:
@@ -332,6 +386,66 @@ def swing_segments(log, meta, min_gap_s: float = 5.0) -> list[np.ndarray]:
     return [np.arange(cuts[i], cuts[i + 1]) for i in range(len(cuts) - 1)]
 
 
+def _skew(w: np.ndarray) -> np.ndarray:
+    """``[w x]`` (..., 3, 3)."""
+    S = np.zeros(w.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return S
+
+
+def _centred_mean(x: np.ndarray, half: int) -> np.ndarray:
+    """Centred running mean over rows ``i - half .. i + half`` (truncated at the ends), any trailing shape."""
+    n = x.shape[0]
+    cs = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
+    lo = np.clip(np.arange(n) - half, 0, n)
+    hi = np.clip(np.arange(n) + half + 1, 0, n)
+    return (cs[hi] - cs[lo]) / (hi - lo).reshape((-1,) + (1,) * (x.ndim - 1))
+
+
+def swing_tilt_lever_arm(log, meta, m_window_s: float = 1.0, highpass_s: float = 20.0,
+                         prior_sigma_m: float = 20.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Beyond the paper: roll and pitch through the swing (rad) from the accelerometers with the IMU's own
+    turn kinematics removed, and the IMU's horizontal offset from the turn axis ``r = (r_x, r_y)`` (m, body).
+
+    :func:`swing_attitude` levels with the specific force, but an IMU a few metres from the axis the aircraft
+    turns about senses ``w' x r + w x (w x r)`` on top of gravity: at 2 deg/s and 6 m the centripetal term is
+    0.7 mg along x (a 0.04 deg pitch error for the whole turn) and the angular acceleration at the start and
+    stop of the turn tilts roll by tenths of a degree.  The reference field ``C_bn m_n`` of the swing KF tilts
+    with it (``m_D`` into the body x axis: ~30 nT), which the deviation card and the gyro scale state of
+    :func:`calibrate_swing_scale` would otherwise absorb.  ``r`` is the least-squares fit of the high-passed
+    (``highpass_s`` centred running mean removed) ``m_window_s`` mean specific force to the equally filtered
+    mean lever-arm matrix: the turn's steps in ``w^2`` and spikes in ``w'`` are fast, the ground's slope under
+    the turning aircraft is slow.  Ridge toward 0 with ``prior_sigma_m`` (a swing without steps gives ``r = 0``).
+    """
+    t = np.asarray(log.t_s, float)
+    n = t.size
+    dt = np.empty(n)
+    dt[1:] = np.diff(t)
+    dt[0] = 1.0 / meta.imu_rate_hz
+    f = np.nan_to_num(np.asarray(log.dv_b, float)) / dt[:, None]
+    w = np.nan_to_num(np.asarray(log.dtheta_b, float)) / dt[:, None]
+    half = max(int(round(0.5 * m_window_s * meta.imu_rate_hz)), 1)
+    f_bar = _centred_mean(f, half)
+    w_bar = _centred_mean(w, half)
+    # the window mean of w' telescopes: (w at its last row - w before its first row) / its span
+    lo = np.clip(np.arange(n) - half - 1, 0, n - 1)
+    hi = np.clip(np.arange(n) + half, 0, n - 1)
+    span = np.maximum(t[hi] - t[lo], dt)
+    wdot_bar = (w[hi] - w[lo]) / span[:, None]
+    Sw = _skew(w_bar)
+    A = (_skew(wdot_bar) + Sw @ Sw)[:, :, :2]  # f_imu = f_axis + A r (r_z: no lever effect of a yaw turn)
+    hp = max(int(round(0.5 * highpass_s * meta.imu_rate_hz)), 1)
+    X = (A - _centred_mean(A, hp)).reshape(-1, 2)
+    y = (f_bar - _centred_mean(f_bar, hp)).reshape(-1)
+    sigma_f = 1e-3  # m/s^2: the residual slope and wobble of the ground in the filtered force
+    r = np.linalg.solve(X.T @ X + (sigma_f / prior_sigma_m) ** 2 * np.eye(2), X.T @ y)
+    fc = f_bar - A @ r
+    roll = np.arctan2(-fc[:, 1], -fc[:, 2])
+    pitch = np.arctan2(fc[:, 0], np.hypot(fc[:, 1], fc[:, 2]))
+    return roll, pitch, r
+
+
 def estimate_vertical_terms(m_raw_b: np.ndarray, C_nb: np.ndarray, m_n: np.ndarray, base: MagCal,
                             ridge: float = 1e-3) -> MagCal:
     """Beyond the paper: the full 3-D card ``m_b = A m_raw + c`` from in-flight (or a second, tilted swing's)
@@ -356,7 +470,8 @@ def estimate_vertical_terms(m_raw_b: np.ndarray, C_nb: np.ndarray, m_n: np.ndarr
     return MagCal(A, c)
 
 
-def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float = 100.0) -> SwingResult:
+def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float = 100.0,
+              kinematic: bool = True) -> SwingResult:
     """Calibrate from a ground swing log (:class:`ahrs.sensor_log.SensorLog`, metadata with the true start
     heading), vectorized throughout.
 
@@ -368,6 +483,13 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
        degrees) the full 3-D card ``m_b = A m_raw + c`` (the vertical hard/soft-iron terms included) is fitted
        on both swings by :func:`estimate_vertical_terms`, regularized toward the 2-D card.  With one swing
        the card is the 2-D one.
+    With ``kinematic`` (default; beyond the paper) the swing's own kinematic errors are estimated rather than
+    taken into the card: the tilt comes from :func:`swing_tilt_lever_arm` (the IMU's centripetal and
+    tangential acceleration about the turn axis removed), and the KF of step 2 carries the heading gyro's
+    scale error as a 7th state (:func:`calibrate_swing_scale`); the swing heading is corrected with it
+    (``psi0 + (psi_g - psi0) / (1 + kappa)``) before step 3 and the table.  Without it a 600 ppm scale error
+    (3 sigma of a 200 ppm FOG) leaves the reference 0.2 deg apart at the start heading before and after the
+    turn, which no deviation card can follow (residual 0.145 deg on the table).
     4. The heading table (the paper's table 3) compares the tilt-compensated compass heading (raw and
        calibrated) with the AHRS heading at ``n_table`` evenly spaced magnetometer samples of the swings.
 
@@ -391,7 +513,17 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     in_first = np.zeros(mag.shape[0], bool)
     in_first[segs[0]] = True
     m1 = np.where(in_first[rows, None], mag[rows], np.nan)
-    s, P = calibrate_swing(m1, C, m_n, sigma_nT)
+    kappa, r_turn = 0.0, np.zeros(2)
+    if kinematic:
+        roll, pitch, r_turn = swing_tilt_lever_arm(log, meta)
+        C = dcm_from_euler_arrays(roll[rows], pitch[rows], heading[rows])
+        psi0 = float(np.radians(meta.start_heading_deg or 0.0))
+        s, kappa, P7 = calibrate_swing_scale(m1, C, m_n, heading[rows] - psi0, sigma_nT)
+        P = P7[:6, :6].copy()
+        heading = psi0 + (heading - psi0) / (1.0 + kappa)
+        C = dcm_from_euler_arrays(roll[rows], pitch[rows], heading[rows])
+    else:
+        s, P = calibrate_swing(m1, C, m_n, sigma_nT)
     cal = card_from_s(s)
     if len(segs) > 1:
         cal = estimate_vertical_terms(mag[rows], C, m_n, cal, ridge=1e-6)
@@ -399,4 +531,4 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     ahrs_h = np.mod(np.degrees(heading[pick]), 360.0)
     raw_h = tilt_compensated_heading_deg(mag[pick], roll[pick], pitch[pick], m_n)
     cal_h = tilt_compensated_heading_deg(cal.apply(mag[pick]), roll[pick], pitch[pick], m_n)
-    return SwingResult(s, P, cal, ahrs_h, raw_h, cal_h)
+    return SwingResult(s, P, cal, ahrs_h, raw_h, cal_h, float(kappa), (float(r_turn[0]), float(r_turn[1])))

@@ -90,6 +90,7 @@ class Controller:
         self.p_int = 0.0
         self.g_int = 0.0
         self.v_int = 0.0
+        self.throttle_base = 0.45  # speed-loop operating point; reset_refs moves it to the trimmed throttle
         self.p_max = math.radians(self.env.roll_rate_max_deg_s)
         self.p_last: float | None = None
         self.nz_last: float = 1.0
@@ -166,7 +167,7 @@ class Controller:
         elev = max(-1.0, min(0.44, elev))
         if cmd.throttle is None:
             e_v = self.tas_ref - s.tas
-            thr = 0.45 + ap.speed_kp_per_mps * e_v + self.v_int
+            thr = self.throttle_base + ap.speed_kp_per_mps * e_v + self.v_int
             if 0.0 < thr < 1.0:
                 self.v_int += ap.speed_ki_per_m * e_v * dt
                 self.v_int = max(-0.5, min(0.6, self.v_int))
@@ -610,8 +611,17 @@ class ManeuverAutopilot:
         self.finished = False
         self.seg_t0 = 0.0
 
-    def reset_refs(self, s: APState) -> None:
+    def reset_refs(self, s: APState, trim_throttle: float | None = None) -> None:
+        """Take over from the trim: hold its altitude, heading and speed.
+
+        With ``trim_throttle`` the transfer is bumpless: the speed loop starts at the trimmed throttle, so
+        the first seconds are as steady as the trim (a 0.45 operating point against a 0.38 trim gave the
+        F-16 1.3 m/s^2 of unrequested acceleration at t = 0, which an AHRS aligning in flight then has
+        to sort out from tilt).
+        """
         self.c.alt_ref, self.c.heading_ref, self.c.tas_ref = s.alt, s.heading, s.tas
+        if trim_throttle is not None:
+            self.c.throttle_base = trim_throttle
 
     def _next_segment(self, s: APState) -> None:
         self.segment += 1

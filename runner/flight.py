@@ -203,6 +203,7 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
     throttle = pm.get_node("fcs/throttle-cmd-norm")
     speedbrake = pm.get_node("fcs/speedbrake-cmd-norm", True)
     n2 = pm.get_node("propulsion/engine/n2")
+    trim_throttle = throttle.get_double_value()
     rudder.set_double_value(0.0)
 
     dt = 1.0 / scenario.rates.sim_hz
@@ -224,7 +225,7 @@ def fly(scenario: Scenario, aircraft: Aircraft, source: str = "", progress: bool
                 row = buf[k * NCOL : (k + 1) * NCOL]
                 s = _state_from_row(row, k * dt)
                 if first:
-                    ap.reset_refs(s)
+                    ap.reset_refs(s, trim_throttle)
                     first = False
                 try:
                     if n2.get_double_value() < 40.0:

@@ -1,5 +1,8 @@
-# A quick-look sampler of every airborne maneuver (about 4 minutes: the F-16 FCS limits pitch rate to
-# about 12 deg/s, so each loop-type figure takes 25-40 s).
+# A quick-look sampler of every airborne maneuver (about 4.5 minutes: the F-16 FCS limits pitch rate to
+# about 12 deg/s, so each loop-type figure takes 25-40 s).  It opens with 20 s of level cruise: the AHRS
+# aligns in flight on the first 3 s, where the TAS-rate fit leaves about 0.3 deg of tilt (one sigma), and
+# needs steady flight to refine that before the first roll (with 3 s of cruise, seed 509 of the demo
+# started its maneuvers 0.6 deg out in pitch and kept it for three minutes).
 name: demo
 description: Sampler of the maneuver library for quick looks.
 aircraft: f16
@@ -8,7 +11,7 @@ monte_carlo: {seeds: 6, first_seed: 500}
 # A safety net on the sampler: the paper's headline figures (0.8 deg attitude, 1 deg heading)
 gates: {tilt_rms_p95_deg: 0.8, heading_eps_rms_p95_deg: 1.0}
 segments:
-  - {type: cruise, duration_s: 3}
+  - {type: cruise, duration_s: 20}
   - {type: aileron_roll, rolls: 1, rate_deg_s: 150, direction: right}
   - {type: hesitation_roll, points: 4, rate_deg_s: 150, pause_s: 0.5, direction: left}
   - {type: level_turn, bank_deg: 70, heading_change_deg: 60, direction: left}

@@ -79,3 +79,64 @@ def test_vertical_terms_from_banked_flight_improve_heading():
     m_n = np.mean(np.einsum("nij,nj->ni", dcm_from_quat(r.q_nb), r.m_b_true), axis=0)
     cal3 = estimate_vertical_terms(r.log.mag_b, dcm_from_quat(est1.q_nb), m_n, MagCal())
     assert abs(cal3.c[2] + 2500e-9) < 300e-9
+
+
+def _swing_with_kinematic_errors(sf_z: float, lever_x_m: float, seed: int = 0):
+    """One level ground swing (standstill, a full right turn at 2 deg/s with 2 s ramps, standstill) sensed by
+    an IMU ``lever_x_m`` ahead of the turn axis (its centripetal and tangential acceleration in the
+    accelerometers) with a heading-gyro scale error ``sf_z``; hard and soft iron, 5 nT noise."""
+    import datetime as dt
+
+    from ahrs import geomag
+    from ahrs.rotations import Euler, dcm_from_euler
+    from ahrs.sensor_log import SensorLog, SensorMeta
+
+    rng = np.random.default_rng(seed)
+    rate_hz, lat_deg, lon_deg, date = 100.0, 47.0, 8.0, dt.date(2025, 6, 1)
+    lat = np.radians(lat_deg)
+    m_n = geomag.field_n(lat, np.radians(lon_deg), 0.0, geomag.decimal_year(date))
+    w_max, ramp, settle = np.radians(2.0), 2.0, 30.0
+    cruise = 2 * np.pi / w_max - ramp  # the ramps turn w_max * ramp / 2 each: one full turn in all
+    t = np.arange(1, int((2 * settle + 2 * ramp + cruise) * rate_hz) + 1) / rate_hz
+    tau = t - settle
+    wz = w_max * np.clip(np.minimum(tau, ramp + cruise + ramp - tau) / ramp, 0.0, 1.0)
+    heading = np.radians(352.5) + np.cumsum(wz) / rate_hz
+    roll, pitch = np.radians(0.3), np.radians(0.6)
+    C = dcm_from_euler(Euler(roll=np.full(t.size, roll), pitch=np.full(t.size, pitch), heading=heading))
+    w_ie = 7.292115e-5 * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+    w_b = np.einsum("nji,nj->ni", C, np.stack([0 * wz, 0 * wz, wz], axis=-1) + w_ie)
+    wdot_b = np.gradient(w_b, 1 / rate_hz, axis=0)
+    r = np.array([lever_x_m, 0.0, 0.0])
+    f_b = np.einsum("nji,j->ni", C, [0.0, 0.0, -9.80665]) + np.cross(wdot_b, r) + np.cross(w_b, np.cross(w_b, r))
+    dth = w_b * np.array([1.0, 1.0, 1.0 + sf_z]) / rate_hz + rng.normal(0.0, np.radians(0.02 / 60) / np.sqrt(rate_hz),
+                                                                      (t.size, 3))
+    dv = f_b / rate_hz + rng.normal(0.0, 0.02 / 60 / np.sqrt(rate_hz), (t.size, 3))
+    K = np.array([[1.02, 0.01, 0.005], [-0.01, 0.98, 0.01], [0.0, 0.0, 1.0]])
+    mag = np.einsum("nji,j->ni", C, m_n) @ K.T + np.array([200.0, -150.0, 0.0]) * 1e-9 \
+        + rng.normal(0.0, 5e-9, (t.size, 3))
+    mag[np.arange(t.size) % 4 != 0] = np.nan
+    log = SensorLog(t, dth, dv, mag, np.full(t.size, np.nan), np.full(t.size, np.nan), np.full(t.size, np.nan))
+    return log, SensorMeta(lat_deg, lon_deg, date, rate_hz, start_heading_deg=352.5)
+
+
+def _table_residual_deg(res) -> float:
+    return float(np.max(np.abs((res.heading_compass_cal_deg - res.heading_ahrs_deg + 180.0) % 360.0 - 180.0)))
+
+
+def test_swing_estimates_gyro_scale_and_turn_lever_arm():
+    """A 700 ppm heading-gyro scale error makes the gyro reference 0.25 deg apart at the start heading before
+    and after the full turn, a sawtooth in heading no deviation card follows, and the IMU 6 m ahead of the
+    turn axis tilts the accelerometer levelling by 0.04 deg while turning: the paper's 6-state swing leaves
+    more than 0.1 deg on the heading table; the 7-state swing (gyro scale) with the lever-arm-corrected tilt
+    recovers both and the table residual."""
+    log, meta = _swing_with_kinematic_errors(sf_z=700e-6, lever_x_m=6.0)
+    assert _table_residual_deg(run_swing(log, meta, kinematic=False)) > 0.1
+    res = run_swing(log, meta)
+    assert abs(res.gyro_scale - 700e-6) < 100e-6
+    assert abs(res.turn_lever_arm_m[0] - 6.0) < 0.3 and abs(res.turn_lever_arm_m[1]) < 0.3
+    assert _table_residual_deg(res) < 0.05
+    # without kinematic errors the extra states stay at zero
+    log0, meta0 = _swing_with_kinematic_errors(sf_z=0.0, lever_x_m=0.0, seed=1)
+    res0 = run_swing(log0, meta0)
+    assert abs(res0.gyro_scale) < 100e-6 and np.all(np.abs(res0.turn_lever_arm_m) < 0.3)
+    assert _table_residual_deg(res0) < 0.05

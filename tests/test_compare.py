@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+import pytest
+
 from flights import flown
 
 from runner.compare import ABLATIONS, compare
@@ -29,3 +32,25 @@ def test_variants_and_peer_are_scored_on_the_same_log():
     # the variants really differ from the paper's filter (they are not the same estimate relabelled)
     assert len({round(c.metrics[v]["tilt_rms_deg"], 9) for v in (this,) + others}) == 1 + len(others)
     assert c.to_dict()["imufusion"]["gain"] == c.imufusion_gain
+
+
+# Issue #6: our AHRS beats imufusion (its gain swept on the run, best kept) by a wide margin on every shipped
+# sortie.  The sorties are 4.5-43 min long, so the short demo gets several seeds and each long flight one; the
+# seeds are fixed here before any result was seen.  "Wide": the peer's RMS at least twice ours per axis at the
+# median over seeds, and at least 1.5 times on every seed (on the demo, seeds 500-511 measured 1.9-14x).
+PEER_SEEDS = {"demo": range(600, 606), "flight1": [610], "flight2": [611], "flight3": [612]}
+
+
+@pytest.mark.parametrize("name", list(PEER_SEEDS))
+def test_wide_margin_over_imufusion_on_every_shipped_sortie(name):
+    flight, swing = flown(name), flown("swing")
+    spec = sensor_spec(flight.scenario, flight.aircraft)
+    ratios = []
+    for seed in PEER_SEEDS[name]:
+        rep = run_seed(flight, seed, swing=swing, spec=spec)
+        c = compare(flight, rep, spec, variants=())
+        ratios.append([c.ratio_imufusion_to_ours[f"{ax}_rms_deg"] for ax in ("roll", "pitch", "heading")])
+    ratios = np.array(ratios)
+    print(f"\n{name}: imufusion / ours RMS roll, pitch, heading per seed\n{np.round(ratios, 2)}")
+    assert np.all(np.median(ratios, axis=0) >= 2.0), np.round(ratios, 2)
+    assert np.all(ratios >= 1.5), np.round(ratios, 2)

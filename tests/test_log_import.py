@@ -145,7 +145,10 @@ def test_dataflash_magnetometer_not_locked_out(ap_runs):
 @pytest.mark.xfail(strict=True, reason=(
     "issue #6, open: the six-state variant without air data lets a multirotor's sustained horizontal "
     "accelerations (g tan(tilt), several m/s^2) into the tilt: pitch RMS 4.3 deg (2.8 before the crash); "
-    "these gates were set at 2.5 (1.2) with white scale-factor noise"))
+    "these gates were set at 2.5 (1.2) with white scale-factor noise.  Measured driver: the coherent 2 % "
+    "scale-factor noise (MEMS gyro_sf_coherence_s 1 s) books tilt variance in every lean, so the accelerometer, "
+    "whose maneuver noise | |f| - g | is second order in the tilt, pulls the tilt toward the acceleration; "
+    "meeting the gates needs kernel changes (scale factors as consider states, sqrt(|f|^2 - g^2))"))
 def test_dataflash_six_state_pitch(ap_runs):
     assert ap_runs["no_maneuver_states"].errors["pitch"].rms_deg < 4.0
     assert ap_runs["no_maneuver_states"].errors_clean["pitch"].rms_deg < 2.0

@@ -250,7 +250,7 @@ def test_swing_calibration_unchanged(seed):
         log.dtheta_b[5000, 2] = np.nan
         log.dv_b[7000:7003] = np.nan
     assert len(swing_segments(log, meta)) == 2
-    res = run_swing(log, meta)
+    res = run_swing(log, meta, kinematic=False)
     s, P, cal, ahrs_h, raw_h, cal_h = _old_run_swing(log, meta)
     np.testing.assert_allclose(res.s, s, rtol=1e-12, atol=0)
     np.testing.assert_allclose(res.P, P, rtol=1e-12, atol=1e-12 * np.max(np.abs(P)))
