@@ -3,7 +3,7 @@ gyro scale-factor states beyond the paper.
 
 State (eq. 5, plus ``ds_b``), each block resolved as named:
 
-    dx = [eps_n (3), db_b (3), da_b (3), ds_b (3)]
+    dx = [eps_n (3), db_b (3), da_b (3), ds_b (3), dV, dVd]
 
 ``eps_n = (eps_N, eps_E, eps_D)`` (rad) is the attitude error in NED, defined by
 ``C_nb_est = exp([eps_n x]) C_nb_true`` (a right-handed tilt of the estimated n-frame); it is reset to
@@ -19,16 +19,31 @@ of the 9-state filter.  The same rotations make ``ds_b`` observable.  The paper'
 variant with these states switched off (:mod:`ahrs.variants`).
 The nominal state carries ``q_nb``, the bias, the estimate of ``da_b`` and the scale-factor estimate.
 
+Airspeed states (beyond the paper, ``use_air_states``): the true airspeed ``V`` (m/s) and its rate ``Vd``
+(m/s^2), with TAS as their measurement.  The paper (and the ``paper9`` variant) takes ``Vd`` for eq. 3 from
+a fixed-bandwidth tracker of TAS, whose noise (0.04 m/s^2 at 1 rad/s from 0.3 m/s of TAS noise) is pitch
+noise of 0.2 deg and whose lag through a loop (``2 jerk / w``, several m/s^2) is covered only by a wider
+maneuver sigma.  As states, ``Vd`` enters the accelerometer measurement through ``a_bar`` (``d a_bar / d Vd
+= u``, the flow direction) and TAS through ``V``: the accelerometers give the fast part of the speed change
+(the attitude known from the gyros), TAS the slow part, and a pitch error, which the x accelerometer cannot
+tell from a speed change, is seen in the TAS it makes drift.  ``Vd`` is a random walk driven by the jerk,
+one-sigma ``jerk_base + g |omega_nb|`` over a second (thrust and drag transients; the gravity component
+along a turning flight path changes at ``g cos(gamma) gamma'``).
+
 Continuous error dynamics (eq. 6, with the Earth/transport-rate term the paper neglects)::
 
     eps'  = -omega_in_n x eps + C_nb db + C_nb diag(omega_ib_b) ds + w_g
     db'   = w_b
     da'   = -alpha da + w_a
     ds'   = w_s
+    dV'   = dVd,  dVd' = w_j
 
 Measurements:
     accelerometer (eq. 7): ``f_b = a_bar_b + da_b - C_bn g_n + v_f`` so that
-        ``f_meas - f_pred = C_bn [g_n x] eps + da + v_f``, ``H = [C_bn [g_n x], 0, I]``;
+        ``f_meas - f_pred = C_bn [g_n x] eps + da + (d a_bar/dV) dV + (d a_bar/dVd) dVd + v_f``,
+        ``H = [C_bn [g_n x], 0, I, 0, d a_bar/dV, d a_bar/dVd]`` (the last two with airspeed states);
+    true airspeed (airspeed states): ``TAS = V(t_s - lag) + v_V`` at its sample time ``t_s``, with
+        ``H = [0, ..., 1, -(t_end - t_s + lag)]`` against the states at the interval end ``t_end``;
     magnetometer, vector form (eq. 8): ``m_meas - C_bn m_n = -C_bn [m_n x] eps + v_m``
         (the paper writes this ``[m_b x] dp`` with the error resolved in b; with eps in n and the sign
         convention above, ``H = [-C_bn [m_n x], 0, 0] = [-[m_b x] C_bn, 0, 0]``);
@@ -52,10 +67,12 @@ from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_norma
 DEG = np.pi / 180.0
 DEG_HR = DEG / 3600.0
 DEG_RTHR = DEG / 60.0  # deg/sqrt(h) in rad/sqrt(s)
-N_STATES = 12
-I_EPS, I_BIAS, I_ACC, I_SF = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+N_STATES = 14
+I_EPS, I_BIAS, I_ACC, I_SF, I_AIR = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 14)
+I_V, I_VD = 12, 13
 #: what the magnetic-heading update may leave uncorrected (a consider update), by name -> state indices
-HEADING_FROZEN = {"tilt": (0, 1), "tilt_sf": (0, 1, 9, 10, 11), "tilt_sf_bias": (0, 1, 3, 4, 5, 9, 10, 11)}
+HEADING_FROZEN = {"tilt": (0, 1), "tilt_sf": (0, 1, 9, 10, 11, 12, 13),
+                  "tilt_sf_bias": (0, 1, 3, 4, 5, 9, 10, 11, 12, 13)}
 HEADING_CONSIDER = tuple(HEADING_FROZEN)  # the names, in the order the kernel's parameter encodes them
 
 
@@ -116,6 +133,20 @@ class EkfSettings:
       covers.  Measured (20 seeds each): 1.0 against 1.5 lowers the p95 of pitch RMS on flight 3 from 0.21
       to 0.18 deg and of roll / pitch on flight 2 from 0.17 / 0.18 to 0.13 / 0.15 deg (seeds 1000-1019), and
       from 0.23 / 0.23 to 0.16 / 0.17 deg on seeds 2000-2019, where the heading p95 rose from 0.25 to 0.31.
+      With ``airspeed_states`` (the default) the tracker gives only the altitude rate, and TAS is a measurement.
+
+    * ``airspeed_states`` True: ``V`` and ``Vd`` are filter states (module docstring); ``tas_noise_mps`` 0.3 is
+      the air-data computer's datasheet noise and ``tas_lag_s`` its first-order TAS lag (from its interface
+      document; 0.1 s on the simulated installation): the TAS of a loop's 10 m/s^2 speed change lags by 1 m/s,
+      three sigma of its noise, which the states would otherwise read as a speed error and pass into pitch.
+      ``airspeed_jerk_base_mps3`` 1.0 is the thrust / drag change over a second (an engine spooling from idle to
+      military power changes thrust over mass by ~5 m/s^2 in ~5 s), ``airspeed_jerk_rel`` 1.0 takes the
+      gravity component along a turning flight path (``g |omega_nb|`` bounds ``g cos(gamma) gamma'``).  The
+      ``vdot_rel`` term of the maneuver sigma (the tracker's lag) is then dropped.  Measured (seeds 1000-1019,
+      p95 of RMS roll / pitch / heading, deg): flight 2 0.142 / 0.144 / 0.170 with the tracker, 0.124 / 0.109 /
+      0.146 with the states; flight 3 0.140 / 0.172 / 0.197 against 0.097 / 0.102 / 0.129.  Without the TAS lag
+      flight 3's pitch was 0.157; keeping the ``vdot_rel`` term gave flight 3 0.126 / 0.141 / 0.175 but flight 2
+      0.161 / 0.157 / 0.239.
 
     Air-data mean acceleration (eq. 3).  The air velocity in body axes is
     ``V_b = V (cos a cos b, sin b, sin a cos b)`` with the angle of attack ``a`` and the sideslip ``b`` from
@@ -168,6 +199,12 @@ class EkfSettings:
     gate_accel_chi2: float = 16.27  # 3 dof, 99.9 %
     gate_mag_chi2: float = 10.83  # 1 dof, 99.9 % (16.27 used for the vector form)
     airdata_bandwidth_rad_s: float = 1.0  # TAS / altitude trackers (see the docstring)
+    airspeed_states: bool = True  # V and Vd as filter states with TAS as a measurement (module docstring)
+    tas_noise_mps: float = 0.3  # one-sigma of the air-data computer's TAS (its datasheet)
+    tas_lag_s: float = 0.0  # the air-data computer's TAS lag (its interface document), s
+    airspeed_jerk_base_mps3: float = 1.0  # thrust / drag transients (see the module docstring)
+    airspeed_jerk_rel: float = 1.0  # times g |omega_nb|: the gravity along a turning flight path
+    gate_tas_chi2: float = 10.83  # 1 dof, 99.9 %
     align_duration_s: float = 3.0
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # IMU position from the CG, body FRD
     gyro_bias_tc_deg_hr_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)  # temperature compensation
@@ -215,14 +252,24 @@ class Model:
     q_sf_rw: float = 0.0  # random-walk PSD of ds_b, 1/s
     heading_consider: str = "tilt_sf"  # see HEADING_CONSIDER
     mag_lockout_n: int = 0  # consecutive rejected plausible heading samples that release a lock-out (0: never)
+    use_air_states: bool = False  # airspeed states V, Vd with TAS as a measurement (module docstring)
+    r_tas: float = 0.09  # TAS variance, (m/s)^2
+    tas_lag: float = 0.0  # s
+    jerk_base: float = 1.0  # m/s^3
+    jerk_rel: float = 1.0  # times g |omega_nb|
+    jerk_tau: float = 1.0  # s: the jerk one-sigma is the change of Vd over this time
+    gate_tas: float = 10.83
 
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
                sigma_man_base_mps2: float | None = None, sigma_man_rel: float | None = None,
-               use_sf: bool = True) -> Model:
+               use_sf: bool = True, use_air_states: bool | None = None) -> Model:
     """Convert settings to SI and apply variant switches (without scale-factor states, their initial
-    uncertainty joins the unmodelled coherent scale-factor noise)."""
+    uncertainty joins the unmodelled coherent scale-factor noise).  ``use_air_states`` None follows
+    ``settings.airspeed_states``; the states need the air-data mean and the maneuver states."""
     s = settings
+    use_air = (s.airspeed_states if use_air_states is None else use_air_states) and use_airdata_mean \
+        and use_maneuver
     ws = s.wing_loading_kg_m2
     use_sf = use_sf and s.gyro_sf_init_ppm > 0.0
     if s.mag_heading_consider not in HEADING_CONSIDER:
@@ -249,7 +296,7 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         use_maneuver=use_maneuver,
         use_airdata_mean=use_airdata_mean,
         mag_vector=s.mag_measurement == "vector",
-        sigma_man_vdot=s.maneuver_sigma_vdot_rel,
+        sigma_man_vdot=0.0 if use_air else s.maneuver_sigma_vdot_rel,  # that term is the tracker's lag
         sigma_man_udot=s.maneuver_sigma_udot_rel,
         k_alpha=ws / s.lift_curve_slope_per_rad if ws > 0 and s.lift_curve_slope_per_rad != 0 else 0.0,
         k_beta=ws / s.sideforce_slope_per_rad if ws > 0 and s.sideforce_slope_per_rad != 0 else 0.0,
@@ -263,6 +310,13 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         q_sf_rw=(s.gyro_sf_rw_ppm_rthr * 1e-6 / 60.0) ** 2 if use_sf else 0.0,
         heading_consider=s.mag_heading_consider,
         mag_lockout_n=int(round(s.mag_lockout_s * s.filter_rate_hz)),
+        use_air_states=use_air,
+        r_tas=s.tas_noise_mps**2,
+        tas_lag=s.tas_lag_s,
+        jerk_base=s.airspeed_jerk_base_mps3,
+        jerk_rel=s.airspeed_jerk_rel,
+        jerk_tau=1.0 / s.maneuver_alpha_per_s,
+        gate_tas=s.gate_tas_chi2,
     )
 
 
@@ -270,8 +324,9 @@ class EkfState(NamedTuple):
     """Nominal state and error covariance.
 
     q_nb: attitude body->NED (4,); bias_b: gyro bias, rad/s (3,); accel_b: estimate of da_b, m/s^2 (3,);
-    P: covariance of ``[eps_n, db_b, da_b, ds_b]`` (12, 12) in rad^2, (rad/s)^2, (m/s^2)^2, 1;
-    sf_b: gyro scale-factor estimate per body axis, dimensionless (3,).
+    P: covariance of ``[eps_n, db_b, da_b, ds_b, dV, dVd]`` (14, 14) in rad^2, (rad/s)^2, (m/s^2)^2, 1,
+    (m/s)^2, (m/s^2)^2; sf_b: gyro scale-factor estimate per body axis, dimensionless (3,);
+    air: airspeed and its rate ``(V, Vd)``, m/s and m/s^2 (2,) (the airspeed states; zero without them).
     """
 
     q_nb: np.ndarray
@@ -279,6 +334,7 @@ class EkfState(NamedTuple):
     accel_b: np.ndarray
     P: np.ndarray
     sf_b: np.ndarray = np.zeros(3)
+    air: np.ndarray = np.zeros(2)
 
 
 class Interval(NamedTuple):
@@ -289,7 +345,8 @@ class Interval(NamedTuple):
     this interval, m/s^2 (3,); saturated_s: time any gyro axis was clipped, s; rot_run_b: the leaky
     accumulated |rotation| per body axis before this interval, rad (3,) (None: zero), see :func:`process_noise`;
     C_phi: ``sum_k C_nb diag(phi_k)`` over the interval's increments, rad (3, 3) (None: zero), the
-    sensitivity of the attitude error to the scale-factor error ``ds_b``.
+    sensitivity of the attitude error to the scale-factor error ``ds_b``; sigma_jerk: one-sigma of the
+    airspeed jerk for this interval, m/s^3 (airspeed states).
     """
 
     T: float
@@ -300,6 +357,7 @@ class Interval(NamedTuple):
     saturated_s: float
     rot_run_b: np.ndarray | None = None
     C_phi: np.ndarray | None = None
+    sigma_jerk: float = 0.0
 
 
 class UpdateResult(NamedTuple):
@@ -309,14 +367,20 @@ class UpdateResult(NamedTuple):
     rejected: bool
 
 
-def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, model: Model) -> EkfState:
-    """State after alignment: zero bias, maneuver error and scale factor, the alignment's attitude covariance."""
+def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, model: Model,
+                  air0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> EkfState:
+    """State after alignment: zero bias, maneuver error and scale factor, the alignment's attitude covariance;
+    with airspeed states ``air0 = (V, Vd, var_V, var_Vd)`` from the alignment window's TAS fit."""
     P = np.zeros((N_STATES, N_STATES))
     P[I_EPS, I_EPS] = P_att_n
     P[I_BIAS, I_BIAS] = np.eye(3) * (settings.gyro_bias_init_deg_hr * DEG_HR) ** 2
     P[I_ACC, I_ACC] = np.eye(3) * (model.sigma_man_base**2 if model.use_maneuver else 0.0)
     P[I_SF, I_SF] = np.eye(3) * model.sf_init**2
-    return EkfState(quat_normalize(np.asarray(q_nb, float)), np.zeros(3), np.zeros(3), P, np.zeros(3))
+    air = np.zeros(2)
+    if model.use_air_states:
+        air = np.array([air0[0], air0[1]], float)
+        P[I_V, I_V], P[I_VD, I_VD] = air0[2], air0[3]
+    return EkfState(quat_normalize(np.asarray(q_nb, float)), np.zeros(3), np.zeros(3), P, np.zeros(3), air)
 
 
 def propagate_attitude(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, omega_in_n: np.ndarray,
@@ -334,23 +398,26 @@ def propagate_attitude(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.
 
 
 def transition(iv: Interval, model: Model) -> np.ndarray:
-    """State-transition matrix Phi (12, 12) over one interval (eq. 6 discretized to first order)."""
+    """State-transition matrix Phi (14, 14) over one interval (eq. 6 discretized to first order)."""
     Phi = np.eye(N_STATES)
     Phi[I_EPS, I_EPS] -= skew(iv.omega_in_n) * iv.T
     Phi[I_EPS, I_BIAS] = iv.C_int
     if model.use_sf and iv.C_phi is not None:
         Phi[I_EPS, I_SF] = iv.C_phi
     Phi[I_ACC, I_ACC] = np.eye(3) * np.exp(-model.alpha * iv.T) if model.use_maneuver else 0.0
+    if model.use_air_states:
+        Phi[I_V, I_VD] = iv.T
     return Phi
 
 
 def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
-    """Discrete process noise Q (12, 12) of one interval.
+    """Discrete process noise Q (14, 14) of one interval.
 
     ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(sf^2 ((R + rot_abs_b)^2 - R^2)) C_bn`` with
     ``R = rot_run_b`` (coherent growth over a maneuver, see :class:`EkfSettings`), clipped-rate
     uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T``, the Gauss-Markov
-    ``sigma_man^2 (1 - exp(-2 alpha T))`` and the scale-factor random walk ``q_sf_rw T``.
+    ``sigma_man^2 (1 - exp(-2 alpha T))``, the scale-factor random walk ``q_sf_rw T`` and the airspeed's
+    jerk, white with PSD ``q = sigma_jerk^2 jerk_tau``: ``q [[T^3/3, T^2/2], [T^2/2, T]]`` on ``(dV, dVd)``.
     """
     Q = np.zeros((N_STATES, N_STATES))
     run = np.zeros(3) if iv.rot_run_b is None else iv.rot_run_b
@@ -361,6 +428,9 @@ def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
     Q[I_SF, I_SF] = np.eye(3) * model.q_sf_rw * iv.T
     if model.use_maneuver:
         Q[I_ACC, I_ACC] = np.diag(iv.sigma_man_b**2) * (1.0 - np.exp(-2.0 * model.alpha * iv.T))
+    if model.use_air_states:
+        q, T = iv.sigma_jerk**2 * model.jerk_tau, iv.T
+        Q[I_AIR, I_AIR] = q * np.array([[T**3 / 3.0, T**2 / 2.0], [T**2 / 2.0, T]])
     return Q
 
 
@@ -407,23 +477,26 @@ def predict(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, dt
     return predict_covariance(new, iv, model)
 
 
-def accel_jacobian(q_nb: np.ndarray, g_n: np.ndarray) -> np.ndarray:
-    """H (3, 12) of eq. 7: ``[C_bn [g_n x], 0, I, 0]``."""
+def accel_jacobian(q_nb: np.ndarray, g_n: np.ndarray, dabar_dair_b: np.ndarray | None = None) -> np.ndarray:
+    """H (3, 14) of eq. 7: ``[C_bn [g_n x], 0, I, 0, d a_bar/dV, d a_bar/dVd]``; ``dabar_dair_b`` (3, 2) are
+    the last two columns (interval means, body axes), zero without airspeed states."""
     H = np.zeros((3, N_STATES))
     H[:, I_EPS] = dcm_from_quat(q_nb).T @ skew(g_n)
     H[:, I_ACC] = np.eye(3)
+    if dabar_dair_b is not None:
+        H[:, I_AIR] = dabar_dair_b
     return H
 
 
 def mag_jacobian(q_nb: np.ndarray, m_n: np.ndarray) -> np.ndarray:
-    """H (3, 12) of eq. 8 (vector form): ``[-C_bn [m_n x], 0, 0, 0]``."""
+    """H (3, 14) of eq. 8 (vector form): ``[-C_bn [m_n x], 0, 0, 0]``."""
     H = np.zeros((3, N_STATES))
     H[:, I_EPS] = -dcm_from_quat(q_nb).T @ skew(m_n)
     return H
 
 
 def heading_jacobian(m_n: np.ndarray) -> np.ndarray:
-    """H (1, 12) of the magnetic-heading measurement: ``[-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1, 0...]``."""
+    """H (1, 14) of the magnetic-heading measurement: ``[-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1, 0...]``."""
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
     H = np.zeros((1, N_STATES))
     H[0, 0] = -m_n[2] * m_n[0] / mh2
@@ -463,22 +536,35 @@ def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, 
 
 
 def apply_correction(state: EkfState, dx: np.ndarray, P: np.ndarray) -> EkfState:
-    """Inject an error-state correction: ``q_nb <- exp(-eps/2) * q_nb``, ``b += db``, ``da += dda``, ``s += ds``."""
+    """Inject an error-state correction: ``q_nb <- exp(-eps/2) * q_nb``, ``b += db``, ``da += dda``, ``s += ds``,
+    ``(V, Vd) += (dV, dVd)``."""
     q = quat_normalize(quat_mul(quat_from_rotvec(-dx[I_EPS]), state.q_nb))
-    return EkfState(q, state.bias_b + dx[I_BIAS], state.accel_b + dx[I_ACC], P, state.sf_b + dx[I_SF])
+    return EkfState(q, state.bias_b + dx[I_BIAS], state.accel_b + dx[I_ACC], P, state.sf_b + dx[I_SF],
+                    state.air + dx[I_AIR])
 
 
 def update_accel(state: EkfState, f_meas_b: np.ndarray, a_bar_b: np.ndarray, g_n: np.ndarray,
-                 model: Model) -> UpdateResult:
-    """Accelerometer update, eq. 7 (f in m/s^2, g_n normal gravity in NED)."""
+                 model: Model, dabar_dair_b: np.ndarray | None = None) -> UpdateResult:
+    """Accelerometer update, eq. 7 (f in m/s^2, g_n normal gravity in NED); ``dabar_dair_b`` (3, 2): the
+    sensitivity of the interval's mean ``a_bar_b`` to ``(V, Vd)`` (airspeed states)."""
     r = f_meas_b - predicted_specific_force(state, a_bar_b, g_n)
-    H = accel_jacobian(state.q_nb, g_n)
+    H = accel_jacobian(state.q_nb, g_n, dabar_dair_b if model.use_air_states else None)
     if not model.use_maneuver:
         H[:, I_ACC] = 0.0
     R = np.eye(3) * model.r_accel
     if not model.use_maneuver:  # the 6-state variant carries the maneuver error as measurement noise
         R = R + np.diag(np.diag(state.P[I_ACC, I_ACC]))
     return joseph_update(state, r, H, R, model.gate_accel)
+
+
+def update_tas(state: EkfState, tas_residual: float, to_end_s: float, model: Model) -> UpdateResult:
+    """True-airspeed update (airspeed states): ``r = TAS - (V(t_s) - Vd lag)`` formed at the sample time
+    ``t_s`` with the nominal airspeed then, ``H = [0, ..., 1, -(to_end_s + lag)]`` against the states at the
+    interval end (``to_end_s = t_end - t_s``), ``R = tas_noise^2``."""
+    H = np.zeros((1, N_STATES))
+    H[0, I_V] = 1.0
+    H[0, I_VD] = -(to_end_s + model.tas_lag)
+    return joseph_update(state, np.array([tas_residual]), H, np.array([[model.r_tas]]), model.gate_tas)
 
 
 def update_mag(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model,

@@ -30,7 +30,7 @@ from ahrs.scalar_ops import qnorm as _qnorm
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
 _HIST = HIST
-_N = 12  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b
+_N = 14  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b, dV, dVd
 
 
 @numba.njit(cache=True)
@@ -92,10 +92,10 @@ def _chol_solve(L, m, b):
 
 @numba.njit(cache=True)
 def _joseph(P, H, R, r, m, gate, dx, W, frozen):
-    """Gated Joseph update of ``P`` (12, 12) in place for ``r`` (m,) ~ ``H`` (m, 12) dx + N(0, R).
+    """Gated Joseph update of ``P`` (14, 14) in place for ``r`` (m,) ~ ``H`` (m, 14) dx + N(0, R).
 
-    Writes the correction into ``dx`` (12,); returns (nis, rejected).  ``W`` holds the work arrays
-    ``PHt (12, 3), S (3, 3), K (12, 3), IKH (12, 12), A (12, 12), v (3,)``.
+    Writes the correction into ``dx`` (14,); returns (nis, rejected).  ``W`` holds the work arrays
+    ``PHt (14, 3), S (3, 3), K (14, 3), IKH (14, 14), A (14, 14), v (3,)``.
     """
     PHt, S, K, IKH, A, v = W
     for i in range(_N):
@@ -192,6 +192,14 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     t_floor, h_floor, sf_tau = prm[33], prm[34], prm[35]
     use_sf, q_sf = prm[36] > 0.5, prm[37]
     mlock = int(prm[39])
+    use_airs = prm[40] > 0.5  # airspeed states (ahrs.ekf): V, Vdot are then the nominal states
+    r_tas, tas_lag, j_base, j_rel, j_tau, gate_t = prm[41], prm[42], prm[43], prm[44], prm[45], prm[46]
+    have_tas = False
+    tas_r = 0.0
+    tas_ts = 0.0
+    dav0 = dav1 = dav2 = 0.0  # integral of C_nb d a_bar / dV dt (airspeed states)
+    dad0 = dad1 = dad2 = 0.0  # integral of C_nb d a_bar / dVd dt
+    sj_max = 0.0
     n_rej_head = 0
 
     frz_none = np.zeros(_N, np.bool_)
@@ -199,7 +207,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     frz_head[0] = True
     frz_head[1] = True
     if prm[38] > 0.5:
-        for i in range(9, 12):
+        for i in range(9, 14):
             frz_head[i] = True
     if prm[38] > 1.5:
         for i in range(3, 6):
@@ -264,7 +272,13 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     for k in range(1, n):
         dt = dts[k]
         t_now += dt
-        if np.isfinite(tass[k]):
+        if use_airs:
+            V += Vdot * dt
+            if np.isfinite(tass[k]):
+                tas_r = tass[k] - (V - Vdot * tas_lag)
+                tas_ts = t_now
+                have_tas = True
+        elif np.isfinite(tass[k]):
             V, Vdot = _track(V, Vdot, tass[k], t_now - t_tas, bw)
             t_tas = t_now
         if np.isfinite(alts_in[k]):
@@ -277,6 +291,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
         lim = sat_rate * dt
         sat = bad_gyro[k] or abs(w0) > lim or abs(w1) > lim or abs(w2) > lim
         _dcm_into(C0, qw, qx, qy, qz)
+        V = max(V, 0.0)
         vh = np.sqrt(max(V * V - hdot * hdot, 0.0))
         vn0, vn1, vn2 = vh * hx, vh * hy, -hdot
         sl, cl = np.sin(lat), np.cos(lat)
@@ -327,6 +342,17 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             n0, n1, n2 = om0 - y0, om1 - y1, om2 - y2
             sig = s_base + s_rel * V * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + s_vdot * abs(Vdot) \
                 + s_udot * V * np.sqrt(ud0 * ud0 + ud1 * ud1 + ud2 * ud2)
+            if use_airs:
+                j0, j1, j2 = _cross(om0, om1, om2, u0, u1, u2)
+                j0, j1, j2 = _mv(C0, j0 + ud0, j1 + ud1, j2 + ud2)
+                dav0 += j0 * dt
+                dav1 += j1 * dt
+                dav2 += j2 * dt
+                j0, j1, j2 = _mv(C0, u0, u1, u2)
+                dad0 += j0 * dt
+                dad1 += j1 * dt
+                dad2 += j2 * dt
+                sj_max = max(sj_max, j_base + j_rel * _gravity(lat, h) * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2))
         else:
             ab0 = ab1 = ab2 = 0.0
             sig = s_base + s_rel * abs(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2) / dt - _gravity(lat, h))
@@ -406,6 +432,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     M[i, j] = s
                 for i in range(3, _N):
                     M[i, j] = em * P[i, j] if 6 <= i < 9 else P[i, j]
+                if use_airs:  # the dV row of Phi: dV + T dVd
+                    M[12, j] = P[12, j] + T * P[13, j]
             for i in range(_N):
                 for j in range(3):
                     s = 0.0
@@ -414,6 +442,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     P[i, j] = s
                 for j in range(3, _N):
                     P[i, j] = em * M[i, j] if 6 <= j < 9 else M[i, j]
+                if use_airs:
+                    P[i, 12] = M[i, 12] + T * M[i, 13]
             sd0 = sf * sf * (2.0 * rr0 + ra0) * ra0
             sd1 = sf * sf * (2.0 * rr1 + ra1) * ra1
             sd2 = sf * sf * (2.0 * rr2 + ra2) * ra2
@@ -432,6 +462,12 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 P[9 + i, 9 + i] += q_sf * T
                 if use_man:
                     P[6 + i, 6 + i] += qm
+            if use_airs:  # white jerk on Vdot (ekf.process_noise)
+                qj = sj_max * sj_max * j_tau
+                P[12, 12] += qj * T**3 / 3.0
+                P[12, 13] += qj * T**2 / 2.0
+                P[13, 12] += qj * T**2 / 2.0
+                P[13, 13] += qj * T
             for i in range(6, 9):
                 P[i, i] += max(sig_max * sig_max - P[i, i], 0.0)
             for i in range(_N):
@@ -443,6 +479,24 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 c0, c1, c2 = c0 * ea, c1 * ea, c2 * ea
             else:
                 c0 = c1 = c2 = 0.0
+            # true-airspeed update (ekf.update_tas)
+            if use_airs and have_tas:
+                for j in range(_N):
+                    H[0, j] = 0.0
+                H[0, 12] = 1.0
+                H[0, 13] = -((t_now - tas_ts) + tas_lag)
+                R[0, 0] = r_tas
+                rv[0] = tas_r
+                _nis, rej_t = _joseph(P, H, R, rv, 1, gate_t, dx, W, frz_none)
+                if not rej_t:
+                    a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
+                    t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
+                    qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
+                    b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
+                    c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
+                    s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
+                    V, Vdot = V + dx[12], Vdot + dx[13]
+            have_tas = False
             # accelerometer update (ekf.update_accel)
             if use_acc and sat_s == 0.0 and not bad_f:
                 _dcm_into(Cq, qw, qx, qy, qz)
@@ -461,6 +515,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         H[a, j] = 0.0
                     if use_man:
                         H[a, 6 + a] = 1.0
+                    if use_airs:  # row a of C_bn (d a_bar / dV, d a_bar / dVd), interval means
+                        H[a, 12] = (Cq[0, a] * dav0 + Cq[1, a] * dav1 + Cq[2, a] * dav2) / T
+                        H[a, 13] = (Cq[0, a] * dad0 + Cq[1, a] * dad1 + Cq[2, a] * dad2) / T
                     for b in range(3):
                         R[a, b] = r_acc if a == b else 0.0
                     if not use_man:
@@ -473,6 +530,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
                     c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
                     s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
+                    if use_airs:
+                        V, Vdot = V + dx[12], Vdot + dx[13]
                 o_rf[k, 0], o_rf[k, 1], o_rf[k, 2] = rv[0], rv[1], rv[2]
             # magnetometer update (ekf.update_mag / update_mag_heading)
             if use_mag and have_mag:
@@ -522,6 +581,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
                         c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
                         s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
+                        if use_airs:
+                            V, Vdot = V + dx[12], Vdot + dx[13]
                 else:
                     rej_m = True
             P[0, 0] += max(t_floor - P[0, 0], 0.0)
@@ -535,6 +596,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     C_int[i, j] = 0.0
                     C_phi[i, j] = 0.0
             ra0 = ra1 = ra2 = 0.0
+            dav0 = dav1 = dav2 = 0.0
+            dad0 = dad1 = dad2 = 0.0
+            sj_max = 0.0
             T = 0.0
             sig_max = 0.0
             sat_s = 0.0
@@ -559,12 +623,15 @@ def kernel_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: 
     """Run the compiled loop; same arguments (minus the Model, carried in ``params``) as ``numpy_loop``."""
     n = inp.dt.shape[0]
     out = _alloc_outputs(n)
+    aid = np.asarray(aid0, float)[:4].copy()
+    if params[40] > 0.5:  # airspeed states: their nominal start is the state's (ahrs.ekf.initial_state)
+        aid[0], aid[1] = st0.air[0], st0.air[1]
     _loop(np.ascontiguousarray(inp.dt), np.ascontiguousarray(inp.dtheta), np.ascontiguousarray(inp.dv),
           np.ascontiguousarray(inp.bad_gyro), np.ascontiguousarray(inp.bad_accel), np.ascontiguousarray(inp.mag),
           np.ascontiguousarray(inp.tas), np.ascontiguousarray(inp.alt), st0.q_nb.astype(float).copy(),
           st0.bias_b.astype(float).copy(), st0.accel_b.astype(float).copy(), np.asarray(st0.sf_b, float).copy(),
           st0.P.astype(float).copy(),
-          float(lat0), float(lon0), np.asarray(aid0, float), grid.lat0, grid.dlat, grid.lon0, grid.dlon,
+          float(lat0), float(lon0), aid, grid.lat0, grid.dlat, grid.lon0, grid.dlon,
           np.asarray(grid.alts, float), np.ascontiguousarray(grid.B), np.asarray(params, float),
           out.q_nb, out.P_att, out.bias, out.sigma_bias, out.accel, out.innov_accel, out.innov_mag,
           out.innov_heading, out.rejected_accel, out.rejected_mag, out.saturated, out.sf, out.sigma_sf)

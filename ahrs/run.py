@@ -149,7 +149,7 @@ def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
 P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P_GATEA, P_GATEM, P_MTOL, \
     P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
     P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
-    P_HCONS, P_MLOCK = range(40)
+    P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET = range(47)
 HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
 
 
@@ -167,6 +167,8 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         model.sigma_man_vdot, model.sigma_man_udot, float(round(lag)), 0.5 / imu_rate_hz, model.tilt_floor,
         model.heading_floor, model.sf_tau, float(model.use_sf), model.q_sf_rw,
         float(ekf.HEADING_CONSIDER.index(model.heading_consider)), float(model.mag_lockout_n),
+        float(model.use_air_states), model.r_tas, model.tas_lag, model.jerk_base, model.jerk_rel, model.jerk_tau,
+        model.gate_tas,
     ])
 
 
@@ -184,7 +186,11 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
     out = _alloc_outputs(n)
     st = st0
     lat, lon = lat0, lon0
-    V, Vdot, h, hdot = aid0
+    V, Vdot, h, hdot = aid0[:4]
+    air = model.use_air_states  # V, Vdot are then the nominal airspeed states (ekf module docstring)
+    if air:
+        V, Vdot = st.air
+    tas_pend = None  # (residual, sample time) of the interval's last TAS sample (airspeed states)
     t_tas = t_alt = 0.0
     prev_dth = np.zeros(3)
     prev_dv = np.zeros(3)
@@ -204,7 +210,11 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
         dt = inp.dt[k]
         t_now += dt
         # 1. air data
-        if np.isfinite(inp.tas[k]):
+        if air:
+            V += Vdot * dt
+            if np.isfinite(inp.tas[k]):
+                tas_pend = (inp.tas[k] - (V - Vdot * model.tas_lag), t_now)
+        elif np.isfinite(inp.tas[k]):
             V, Vdot = track_second_order(V, Vdot, inp.tas[k], t_now - t_tas, bw)
             t_tas = t_now
         if np.isfinite(inp.alt[k]):
@@ -215,6 +225,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
         sat = bool(inp.bad_gyro[k] or np.any(np.abs(raw) > model.sat_rate * dt))
         # 5/6 first: velocity and n-frame rate from the attitude at the start of the sample
         C0 = dcm_from_quat(st.q_nb)
+        V = max(V, 0.0)
         vh = np.sqrt(max(V * V - hdot * hdot, 0.0))
         v_n = np.array([vh * hdir[0], vh * hdir[1], -hdot])
         r_n, r_e = earth.radii(lat)
@@ -239,6 +250,10 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             w_nb = w - C0.T @ w_in
             sig = model.sigma_man_base + model.sigma_man_rel * V * np.linalg.norm(w_nb) \
                 + model.sigma_man_vdot * abs(Vdot) + model.sigma_man_udot * V * np.linalg.norm(u_dot)
+            if air:  # d a_bar / dV = omega x u + u_dot, d a_bar / dVd = u (ekf.accel_jacobian), and the jerk
+                acc["dadv_n"] += C0 @ (np.cross(w, u) + u_dot) * dt
+                acc["dadvd_n"] += C0 @ u * dt
+                acc["sj"] = max(acc["sj"], model.jerk_base + model.jerk_rel * gravity(lat, h) * np.linalg.norm(w_nb))
         else:
             a_bar = np.zeros(3)
             sig = model.sigma_man_base + model.sigma_man_rel * abs(np.linalg.norm(dv) / dt - gravity(lat, h))
@@ -271,12 +286,19 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             m_n = field_at(grid, lat, lon, h)
             g_n = np.array([0.0, 0.0, gravity(lat, h)])
             iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, np.full(3, acc["sig"]), acc["sat"], rot_run,
-                          acc["C_phi"])
+                          acc["C_phi"], acc["sj"])
             st = ekf.predict_covariance(st, iv, model)
             rot_run = ekf.next_rot_run(rot_run, acc["rot"], acc["T"], model)
+            if air:
+                st = st._replace(air=np.array([V, Vdot]))
+                if tas_pend is not None:
+                    st = ekf.update_tas(st, tas_pend[0], t_now - tas_pend[1], model).state
+                    tas_pend = None
             if model.use_accel and acc["sat"] == 0.0 and not acc["bad_f"]:
                 C_bn = dcm_from_quat(st.q_nb).T
-                res = ekf.update_accel(st, C_bn @ acc["dv_n"] / acc["T"], C_bn @ acc["da_n"] / acc["T"], g_n, model)
+                dair = C_bn @ np.stack([acc["dadv_n"], acc["dadvd_n"]], axis=1) / acc["T"] if air else None
+                res = ekf.update_accel(st, C_bn @ acc["dv_n"] / acc["T"], C_bn @ acc["da_n"] / acc["T"], g_n, model,
+                                       dair)
                 st, r_f, rej_f = res.state, res.innovation, res.rejected
             if model.use_mag and pend_mag is not None:
                 m_b = dcm_from_quat(st.q_nb).T @ pend_mag
@@ -297,6 +319,8 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
                 else:
                     rej_m = True
             st = st._replace(P=ekf.attitude_floor(st.P, model))
+            if air:
+                V, Vdot = st.air
             pend_mag = None
             acc = _new_acc()
         _store(out, k, st, r_f, r_m, r_h, rej_f, rej_m, sat)
@@ -305,7 +329,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
 
 def _new_acc() -> dict:
     return {"dv_n": np.zeros(3), "da_n": np.zeros(3), "C_int": np.zeros((3, 3)), "C_phi": np.zeros((3, 3)),
-            "rot": np.zeros(3), "T": 0.0,
+            "rot": np.zeros(3), "T": 0.0, "dadv_n": np.zeros(3), "dadvd_n": np.zeros(3), "sj": 0.0,
             "sig": 0.0, "sat": 0.0, "bad_f": False, "n": 0}
 
 
@@ -401,17 +425,22 @@ def prepare_inputs(log: SensorLog, meta: SensorMeta, settings: EkfSettings, mode
 
 def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, model: Model,
                       m_n: np.ndarray, g: float) -> tuple[Alignment, np.ndarray]:
-    """Align on the first ``align_duration_s``; returns the alignment and the tracker start (V, Vdot, h, hdot)."""
+    """Align on the first ``align_duration_s``; returns the alignment and the air-data start
+    ``(V, Vdot, h, hdot, var_V, var_Vdot)`` (the trackers' start, and the airspeed states' prior)."""
     n_al = int(np.clip(round(settings.align_duration_s * meta.imu_rate_hz), 2, inp.dt.shape[0]))
     t = np.cumsum(inp.dt[:n_al])
     tas = inp.tas[:n_al]
     ok = np.isfinite(tas)
     se_vdot = 0.0
+    var_v, var_vd = settings.tas_noise_mps**2, 1.0  # without a fit: one TAS sample, an unknown rate
     if ok.sum() >= 3:
         Vdot, V0 = np.polyfit(t[ok], tas[ok], 1)
         res = tas[ok] - (V0 + Vdot * t[ok])
         span = t[ok][-1] - t[ok][0]
-        se_vdot = np.sqrt(12.0 / ok.sum()) * max(float(np.std(res)), 0.01) / max(span, 1e-3)
+        sd = max(float(np.std(res)), 0.01)
+        se_vdot = np.sqrt(12.0 / ok.sum()) * sd / max(span, 1e-3)
+        # the fit's variance at the window start (the end of a line fit: 4 sigma^2 / n) and of its slope
+        var_v, var_vd = 4.0 * sd**2 / ok.sum(), se_vdot**2
     elif ok.sum() == 1:
         V0, Vdot = float(tas[ok][0]), 0.0
     else:
@@ -444,7 +473,7 @@ def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, 
             cor = C.T @ np.cross(w_ie, v_n)
         al = align(inp.dtheta[:n_al], inp.dv[:n_al], inp.dt[:n_al], inp.mag[:n_al], a_bar + cor, m_n, g,
                    settings, sigma_abar, meta.start_heading_deg)
-    return al, np.array([V0 + Vdot * t[0], Vdot, h0 + hdot * t[0], hdot])
+    return al, np.array([V0 + Vdot * t[0], Vdot, h0 + hdot * t[0], hdot, var_v, var_vd])
 
 
 @dataclasses.dataclass
@@ -476,7 +505,7 @@ def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = Non
     alt0 = float(inp.alt[np.isfinite(inp.alt)][0]) if np.any(np.isfinite(inp.alt)) else meta.alt_m
     m_n = field_at(grid, lat0, lon0, alt0)
     al, aid0 = initial_alignment(inp, meta, settings, model, m_n, gravity(lat0, alt0))
-    st0 = ekf.initial_state(al.q_nb, al.P_att_n, settings, model)
+    st0 = ekf.initial_state(al.q_nb, al.P_att_n, settings, model, (aid0[0], aid0[1], aid0[4], aid0[5]))
     params = loop_params(settings, model, meta.imu_rate_hz, increments_raw(settings, meta))
     return RunContext(inp, st0, al, float(lat0), float(lon0), aid0, grid, model, params)
 

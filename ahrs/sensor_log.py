@@ -25,6 +25,8 @@ class SensorMeta:
     start_heading_deg: float | None = None  # for a compass swing: the heading it started at
     alt_m: float = 0.0
     increments: str = "raw"  # "raw" pulse sums (the strapdown compensates coning/sculling) or "rotvec"
+    mag_latency_s: float = 0.0  # magnetometer: measurement to its row (serial latency), s
+    tas_lag_s: float = 0.0  # air-data computer: first-order lag of its TAS, s
 
 
 @dataclasses.dataclass

@@ -1,11 +1,13 @@
 """Named filter variants for ablation: what each part of the design buys.
 
 ``paper9_sf`` (default, :data:`DEFAULT_VARIANT`)
-    The paper's 9-state EKF plus three gyro scale-factor states (:mod:`ahrs.ekf`): what a FOG AHRS for
-    fighter maneuvers needs beyond the paper (at 200 ppm repeatability a 5 g loop leaves 0.07 deg behind).
+    The paper's 9-state EKF plus three gyro scale-factor states and the airspeed states (:mod:`ahrs.ekf`):
+    what a FOG AHRS for fighter maneuvers needs beyond the paper (at 200 ppm repeatability a 5 g loop leaves
+    0.07 deg behind; TAS as a measurement of V and Vd instead of a tracker's noisy, lagging rate).
 ``paper9``
     The 9-state EKF of eq. 5-8 with the air-data mean acceleration (eq. 3) and the maneuver states (eq. 4);
-    the scale-factor repeatability is carried as coherent process noise instead of states.
+    the scale-factor repeatability is carried as coherent process noise instead of states, and ``Vd`` comes
+    from the fixed-bandwidth TAS tracker.
 ``no_maneuver_states``
     Six states (attitude, gyro bias): the maneuver-acceleration error is not estimated; its one-sigma is
     carried as extra accelerometer noise instead.
@@ -15,8 +17,8 @@
 ``gyro_only``
     Strapdown from the alignment on, no accelerometer or magnetometer updates.
 
-Every variant but ``paper9_sf`` runs without the scale-factor states (the paper's state vector), so that the
-ablation table shows what each part buys against the paper's filter.
+Every variant but ``paper9_sf`` runs without the scale-factor and airspeed states (the paper's state vector),
+so that the ablation table shows what each part buys against the paper's filter.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ def model_for(variant: str, settings: EkfSettings | None = None) -> Model:
     if variant == "paper9_sf":
         return make_model(s)
     if variant == "paper9":
-        return make_model(s, use_sf=False)
+        return make_model(s, use_sf=False, use_air_states=False)
     if variant == "no_maneuver_states":
         return make_model(s, use_maneuver=False, use_sf=False)
     if variant == "no_airdata_mean":
@@ -51,4 +53,4 @@ def without_airdata(model: Model) -> Model:
     (``base + | |f| - g |``) instead of the air-data one (``base`` alone when ``V`` = 0)."""
     if not model.use_airdata_mean:
         return model
-    return dataclasses.replace(model, use_airdata_mean=False, sigma_man_rel=1.0)
+    return dataclasses.replace(model, use_airdata_mean=False, sigma_man_rel=1.0, use_air_states=False)

@@ -141,7 +141,9 @@ def main(args) -> int:
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
     # the metadata's increments convention decides coning/sculling (ahrs.run.increments_raw)
     meta = dataclasses.replace(meta, increments=increments)
-    settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm))
+    # the interface timing of the magnetometer and the air data travels in the metadata
+    settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm),
+                                   mag_latency_s=meta.mag_latency_s, tas_lag_s=meta.tas_lag_s)
     dt_rows = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
     fmed = float(np.nanmedian(np.linalg.norm(log.dv_b, axis=1) / dt_rows))
     if not 2.0 < fmed < 100.0:

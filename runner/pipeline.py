@@ -100,17 +100,17 @@ def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tupl
     log, realized = synthesize(truth, spec, swing.scenario.start.date, np.random.default_rng(seed))
     first = swing.scenario.segments[0]
     meta = sensor_meta(truth, spec, swing.scenario.start.date, start_heading_deg=first.start_heading_deg)
-    return run_swing(log, meta), realized
+    return run_swing(log, meta, mag_latency_s=float(spec.mag.latency_s)), realized
 
 
 def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:
     """The AHRS's settings for an installation: the IMU lever arm of the aircraft (what the installer
-    measured on the drawings) and the fluxgate's serial latency (its interface document) over the given or
-    default settings.  Sensor errors are not passed: the filter knows only its datasheet figures
-    (:class:`ahrs.ekf.EkfSettings`)."""
+    measured on the drawings), the fluxgate's serial latency and the air-data computer's TAS lag (their
+    interface documents) over the given or default settings.  Sensor errors are not passed: the filter
+    knows only its datasheet figures (:class:`ahrs.ekf.EkfSettings`)."""
     base = settings or EkfSettings()
     return dataclasses.replace(base, lever_arm_m=tuple(float(x) for x in spec.installation.imu_lever_arm_m),
-                               mag_latency_s=float(spec.mag.latency_s))
+                               mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s))
 
 
 def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = DEFAULT_VARIANT,

@@ -259,6 +259,8 @@ class MetaFile(BaseModel):
     start_heading_deg: float | None = Field(None, ge=0, lt=360)
     alt_m: float = Field(0.0, ge=-1000, le=30000)
     increments: Literal["rotvec", "raw"] = "rotvec"
+    mag_latency_s: float = Field(0.0, ge=0, le=1.0)
+    tas_lag_s: float = Field(0.0, ge=0, le=5.0)
     format_version: int = Field(FORMAT_VERSION, ge=1, le=FORMAT_VERSION)
 
 
@@ -271,6 +273,8 @@ def meta_dict(meta: SensorMeta, increments: str = "rotvec") -> dict:
         "imu_rate_hz": float(meta.imu_rate_hz),
         "alt_m": float(meta.alt_m),
         "increments": increments,
+        "mag_latency_s": float(meta.mag_latency_s),
+        "tas_lag_s": float(meta.tas_lag_s),
     }
     if meta.start_heading_deg is not None:
         d["start_heading_deg"] = float(meta.start_heading_deg)
@@ -305,6 +309,8 @@ def read_meta_full(path: str | Path) -> tuple[SensorMeta, str]:
         imu_rate_hz=m.imu_rate_hz,
         start_heading_deg=m.start_heading_deg,
         alt_m=m.alt_m,
+        mag_latency_s=m.mag_latency_s,
+        tas_lag_s=m.tas_lag_s,
     )
     return meta, m.increments
 

@@ -188,10 +188,12 @@ def check_inputs(truth: Truth, spec: SensorSpec) -> tuple[float, float]:
 
 
 def sensor_meta(truth: Truth, spec: SensorSpec, date: _dt.date, start_heading_deg: float | None = None) -> SensorMeta:
-    """The metadata that travels beside the log: start position, date and IMU rate."""
+    """The metadata that travels beside the log: start position, date, IMU rate, and the interface timing of
+    the magnetometer (serial latency) and the air-data computer (TAS lag)."""
     return SensorMeta(lat_deg=float(np.degrees(truth.lat[0])), lon_deg=float(np.degrees(truth.lon[0])), date=date,
                       imu_rate_hz=float(spec.imu_rate_hz), start_heading_deg=start_heading_deg,
-                      alt_m=float(truth.alt[0]), increments=spec.increments)
+                      alt_m=float(truth.alt[0]), increments=spec.increments,
+                      mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s))
 
 
 def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,

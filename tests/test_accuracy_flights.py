@@ -65,21 +65,13 @@ def _gate(name, axis, reason=None):
 
 
 # measured on seeds 1000-1019 with `.venv/bin/python -m pytest -s tests/test_accuracy_flights.py` (2026-12-13)
-ACCURACY_CASES = [
-    _gate("flight1", "roll"), _gate("flight1", "pitch"), _gate("flight1", "heading"),
-    _gate("flight2", "roll"),
-    _gate("flight2", "pitch", "p95 pitch RMS 0.153 deg vs target 0.15 (TAS noise through the TAS rate; "
-                              "roll-in/out transients of the flow angles)"),
-    _gate("flight2", "heading"),
-    _gate("flight3", "roll"),
-    _gate("flight3", "pitch", "p95 pitch RMS 0.180 deg vs target 0.15 (TAS noise through the TAS rate)"),
-    _gate("flight3", "heading"),
-]
+ACCURACY_CASES = [_gate(name, axis) for name in ("flight1", "flight2", "flight3")
+                  for axis in ("roll", "pitch", "heading")]
 _NEES = "NEES inside the 95 % band {:.3f} of the time vs target 0.90"
 NEES_CASES = [
-    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.376) + " (mean 3.37)")),
-    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.341) + " (mean 2.02)")),
-    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.268) + " (mean 1.79)")),
+    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.667) + " (mean 2.52)")),
+    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.319) + " (mean 1.88)")),
+    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.380) + " (mean 1.93)")),
 ]
 
 

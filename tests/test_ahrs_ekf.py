@@ -34,7 +34,9 @@ def test_accel_jacobian_matches_finite_difference():
     H = ekf.accel_jacobian(Q0, G_N)
     np.testing.assert_allclose(H[:, :3], _fd(f, Q0), atol=1e-6)
     np.testing.assert_array_equal(H[:, 6:9], np.eye(3))
-    np.testing.assert_array_equal(H[:, 9:], np.zeros((3, 3)))
+    np.testing.assert_array_equal(H[:, 9:], np.zeros((3, 5)))  # no scale-factor term; no airspeed columns given
+    dair = RNG.normal(size=(3, 2))
+    np.testing.assert_array_equal(ekf.accel_jacobian(Q0, G_N, dair)[:, 12:], dair)
 
 
 def test_mag_jacobian_matches_finite_difference():
@@ -57,8 +59,8 @@ def test_transition_bias_block_matches_strapdown():
     db = np.array([2e-4, -1e-4, 3e-4])
     w = np.array([0.5, -0.2, 0.3])
     dt, n = 0.005, 40
-    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(12))
-    st_est = EkfState(Q0, -db, np.zeros(3), np.eye(12))  # estimated bias off by db: omega_est = omega + db
+    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(ekf.N_STATES))
+    st_est = EkfState(Q0, -db, np.zeros(3), np.eye(ekf.N_STATES))  # estimated bias off by db: omega_est = omega + db
     C_int = np.zeros((3, 3))
     for _ in range(n):
         C_int += dcm_from_quat(st_est.q_nb) * dt
@@ -81,8 +83,8 @@ def test_transition_scale_factor_block_matches_strapdown():
     # the loops take C_nb at the start of each sample: exact to first order in |phi|/2 per sample (0.04 % here)
     dt, n = 0.0005, 400
     meas = (1.0 + s_true) * w * dt
-    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(12), s_true)
-    st_est = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(12), s_true - ds)
+    st_true = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(ekf.N_STATES), s_true)
+    st_est = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(ekf.N_STATES), s_true - ds)
     C_phi = np.zeros((3, 3))
     for _ in range(n):
         C0 = dcm_from_quat(st_est.q_nb)
@@ -100,24 +102,27 @@ def test_transition_scale_factor_block_matches_strapdown():
 
 
 def _random_state():
-    A = RNG.normal(size=(12, 12))
-    P = A @ A.T * 1e-4 + np.eye(12) * 1e-5
-    return EkfState(Q0, RNG.normal(size=3) * 1e-5, RNG.normal(size=3) * 0.1, P, RNG.normal(size=3) * 1e-4)
+    n = ekf.N_STATES
+    A = RNG.normal(size=(n, n))
+    P = A @ A.T * 1e-4 + np.eye(n) * 1e-5
+    return EkfState(Q0, RNG.normal(size=3) * 1e-5, RNG.normal(size=3) * 0.1, P, RNG.normal(size=3) * 1e-4,
+                    np.array([250.0, 1.5]))
 
 
 def test_joseph_update_equals_filterpy():
     st = _random_state()
-    H = ekf.accel_jacobian(st.q_nb, G_N)
+    H = ekf.accel_jacobian(st.q_nb, G_N, RNG.normal(size=(3, 2)))
     R = np.eye(3) * 0.02
     r = RNG.normal(size=3) * 0.05
     res = ekf.joseph_update(st, r, H, R, gate=1e9)
-    kf = KalmanFilter(dim_x=12, dim_z=3)
-    kf.x, kf.P, kf.R, kf.H = np.zeros(12), st.P.copy(), R, H
+    kf = KalmanFilter(dim_x=ekf.N_STATES, dim_z=3)
+    kf.x, kf.P, kf.R, kf.H = np.zeros(ekf.N_STATES), st.P.copy(), R, H
     kf.update(r)
     np.testing.assert_allclose(res.state.P, kf.P, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(res.state.bias_b - st.bias_b, kf.x[3:6], rtol=1e-9, atol=1e-18)
     np.testing.assert_allclose(res.state.accel_b - st.accel_b, kf.x[6:9], rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(res.state.sf_b - st.sf_b, kf.x[9:12], rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(res.state.air - st.air, kf.x[12:14], rtol=1e-9, atol=1e-15)
     eps = kf.x[:3]
     np.testing.assert_allclose(res.state.q_nb, quat_mul(quat_from_rotvec(-eps), st.q_nb), atol=1e-14)
     assert abs(res.nis - kf.y @ np.linalg.solve(kf.S, kf.y)) < 1e-9
@@ -136,7 +141,7 @@ def test_gate_rejects_outlier_and_keeps_state():
 
 def test_predict_lifts_maneuver_variance_and_keeps_symmetry():
     model = model_for("paper9")
-    st = EkfState(Q0, np.zeros(3), np.ones(3), np.eye(12) * 1e-6)
+    st = EkfState(Q0, np.zeros(3), np.ones(3), np.eye(ekf.N_STATES) * 1e-6)
     iv = Interval(0.04, dcm_from_quat(Q0) * 0.04, np.array([0.1, 0, 0]), np.zeros(3), np.full(3, 5.0), 0.0)
     new = ekf.predict_covariance(st, iv, model)
     assert np.all(np.diag(new.P)[6:9] >= 25.0 - 1e-12)
@@ -175,9 +180,9 @@ def test_heading_update_is_a_consider_update_for_tilt():
     R = np.array([[model.r_mag / (M_N[0] ** 2 + M_N[1] ** 2) + model.r_heading_floor]])
     K = st.P @ H.T / (H @ st.P @ H.T + R)
     frozen = list(ekf.HEADING_FROZEN[model.heading_consider])
-    assert frozen == [0, 1, 9, 10, 11]  # tilt and the scale factors (EkfSettings.mag_heading_consider)
+    assert frozen == [0, 1, 9, 10, 11, 12, 13]  # tilt, scale factors, airspeed (EkfSettings.mag_heading_consider)
     K[frozen] = 0.0
-    IKH = np.eye(12) - K @ H
+    IKH = np.eye(ekf.N_STATES) - K @ H
     np.testing.assert_allclose(res.state.P, IKH @ st.P @ IKH.T + K @ R @ K.T, atol=1e-18)
 
 
@@ -187,7 +192,7 @@ def test_scale_factor_noise_grows_coherently_over_a_maneuver():
     model = model_for("paper9")
     C = dcm_from_quat(Q0)
     run = np.zeros(3)
-    total = np.zeros((12, 12))
+    total = np.zeros((ekf.N_STATES, ekf.N_STATES))
     for _ in range(10):
         iv = Interval(0.04, C * 0.04, np.array([0.1, 0.0, 0.0]), np.zeros(3), np.zeros(3), 0.0, run)
         total += ekf.process_noise(iv, C, model)
@@ -199,9 +204,58 @@ def test_scale_factor_noise_grows_coherently_over_a_maneuver():
 
 def test_attitude_floor_raises_only_small_variances():
     model = model_for("paper9")
-    P = np.eye(12) * 1e-12
+    P = np.eye(ekf.N_STATES) * 1e-12
     P[2, 2] = 1.0
     out = ekf.attitude_floor(P, model)
     assert out[0, 0] == model.tilt_floor and out[1, 1] == model.tilt_floor and out[2, 2] == 1.0
     np.testing.assert_array_equal(out[3:, 3:], P[3:, 3:])
     assert model.tilt_floor > 0 and model.heading_floor > 0
+
+
+def test_airspeed_columns_of_the_accel_jacobian_match_finite_difference():
+    """``d a_bar / dV = omega x u + u_dot`` and ``d a_bar / dVd = u`` (ahrs.strapdown.mean_accel_b, eq. 3)."""
+    from ahrs.strapdown import flow_direction, mean_accel_b
+
+    C0 = dcm_from_quat(Q0)
+    w, w_ie = np.array([0.3, -0.5, 0.2]), np.array([5e-5, 0.0, -5e-5])
+    u, u_dot = flow_direction(0.08, -0.02), np.array([0.0, 0.01, -0.03])
+    v_n = np.array([200.0, 50.0, -10.0])
+    V, Vd, h = 240.0, 3.0, 1e-3
+    def a_bar(V, Vd):
+        return mean_accel_b(C0, w, w_ie, V, Vd, u, u_dot, v_n)
+
+    dV = (a_bar(V + h, Vd) - a_bar(V - h, Vd)) / (2 * h)
+    dVd = (a_bar(V, Vd + h) - a_bar(V, Vd - h)) / (2 * h)
+    np.testing.assert_allclose(dV, np.cross(w, u) + u_dot, atol=1e-9)
+    np.testing.assert_allclose(dVd, u, atol=1e-9)
+
+
+def test_airspeed_transition_and_jerk_noise_match_their_integrals():
+    """``Phi[V, Vd] = T``; Q of white jerk (PSD q) is ``int_0^T Phi(s) G G^T Phi(s)^T ds`` with ``G = (0, 1)``."""
+    model = model_for("paper9_sf")
+    assert model.use_air_states
+    T, sj = 0.04, 2.0
+    iv = Interval(T, np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3), 0.0, None, None, sj)
+    Phi = ekf.transition(iv, model)
+    assert Phi[12, 13] == T and Phi[12, 12] == 1.0 and Phi[13, 13] == 1.0
+    s = np.linspace(0.0, T, 2001)
+    g = np.stack([s, np.ones_like(s)])  # Phi(s) G
+    Q_num = np.trapezoid(g[:, None, :] * g[None, :, :], s, axis=-1) * sj**2 * model.jerk_tau
+    np.testing.assert_allclose(ekf.process_noise(iv, np.eye(3), model)[12:, 12:], Q_num, rtol=1e-6)
+    assert not np.any(ekf.transition(iv, model_for("paper9"))[12:, 12:] - np.eye(2))  # the paper: a tracker
+
+
+def test_tas_update_corrects_the_airspeed_at_the_sample_time():
+    """TAS measured ``to_end`` before the interval end through a ``lag``: ``H = [.., 1, -(to_end + lag)]``.
+    With exact (V, Vd) truth and a huge prior the update recovers V at the interval end from that sample."""
+    model = model_for("paper9_sf", EkfSettings(tas_lag_s=0.1, tas_noise_mps=0.003))
+    n = ekf.N_STATES
+    P = np.eye(n) * 1e-8
+    P[12, 12], P[13, 13] = 100.0, 1e-12  # V unknown, Vd known
+    st = EkfState(Q0, np.zeros(3), np.zeros(3), P, np.zeros(3), np.array([240.0, 4.0]))
+    V_true_end, to_end = 250.0, 0.02
+    tas = V_true_end - 4.0 * (to_end + 0.1)  # what the lagged sensor read at the sample time
+    resid = tas - (st.air[0] - 4.0 * to_end - st.air[1] * model.tas_lag)  # nominal V at t_s, lag removed
+    res = ekf.update_tas(st, resid, to_end, model)
+    assert not res.rejected
+    assert abs(res.state.air[0] - V_true_end) < 1e-3

@@ -23,11 +23,16 @@ def test_noiseless_fighter_sortie_near_zero_error():
     """Error-free sensors: what remains is the angle of attack the air-data mean acceleration does not
     model (the synthetic airframe flies with 0.03 rad/g), pulled in by the accelerometer updates; the
     filter's coherent scale-factor noise (which a real gyro needs) lets them pull harder right after the
-    180 deg/s rolls, so the bound is 0.08 deg, a tenth of the paper's flight figures."""
+    180 deg/s rolls (0.078 deg without the airspeed states).  With them the peak is the onset of the
+    profile's speed change, a step of 8 m/s^2 in one sample against the airspeed states' jerk prior of
+    1 m/s^3 over a second: 0.133 deg in pitch, decaying over the next 10 s.  Bound 0.15 deg, a fifth of
+    the paper's flight figures, and 0.08 in the final cruise."""
     r = synth()
     est = run_ahrs(r.log, r.meta, grid=r.grid)
     err = attitude_errors_deg(est.q_nb, r.q_nb)
-    assert np.max(np.abs(np.degrees(err["eps_n"]))) < 0.08
+    e = np.max(np.abs(np.degrees(err["eps_n"])), axis=1)
+    assert np.max(e) < 0.15
+    assert np.max(e[est.t_s > 170.0]) < 0.08  # the final cruise (fighter_profile)
     assert np.all(np.isfinite(est.q_nb)) and np.all(np.isfinite(est.P_att_n))
 
 

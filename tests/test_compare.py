@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from flights import flown
 
 from runner.compare import ABLATIONS, compare
