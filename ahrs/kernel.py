@@ -355,7 +355,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 sj_max = max(sj_max, j_base + j_rel * _gravity(lat, h) * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2))
         else:
             ab0 = ab1 = ab2 = 0.0
-            sig = s_base + s_rel * abs(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2) / dt - _gravity(lat, h))
+            fn, g0 = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2) / dt, _gravity(lat, h)
+            a_mag = np.sqrt(max(fn * fn - g0 * g0, 0.0)) if not use_man else abs(fn - g0)  # see numpy_loop
+            sig = s_base + s_rel * a_mag
         x0, x1, x2 = _cross(e0, e1, e2, v0, v1, v2)
         y0, y1, y2 = _cross(pd0, pd1, pd2, v0, v1, v2)
         z0, z1, z2 = _cross(pv0, pv1, pv2, e0, e1, e2)

@@ -256,7 +256,11 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
                 acc["sj"] = max(acc["sj"], model.jerk_base + model.jerk_rel * gravity(lat, h) * np.linalg.norm(w_nb))
         else:
             a_bar = np.zeros(3)
-            sig = model.sigma_man_base + model.sigma_man_rel * abs(np.linalg.norm(dv) / dt - gravity(lat, h))
+            fn, g0 = np.linalg.norm(dv) / dt, gravity(lat, h)
+            # |a| given |f|: at least | |f| - g |; without maneuver states (the six-state variant) the level-flight
+            # value sqrt(|f|^2 - g^2) (thrust along body z, a horizontal: g tan(tilt)), see ahrs.variants
+            a_mag = np.sqrt(max(fn * fn - g0 * g0, 0.0)) if not model.use_maneuver else abs(fn - g0)
+            sig = model.sigma_man_base + model.sigma_man_rel * a_mag
         dv_c = dv + rot * np.cross(dth, dv) + scul * (np.cross(prev_dth, dv) + np.cross(prev_dv, dth))
         acc["dv_n"] += C0 @ dv_c
         acc["da_n"] += C0 @ (a_bar + 0.5 * np.cross(phi, a_bar)) * dt

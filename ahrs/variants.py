@@ -10,7 +10,10 @@
     from the fixed-bandwidth TAS tracker.
 ``no_maneuver_states``
     Six states (attitude, gyro bias): the maneuver-acceleration error is not estimated; its one-sigma is
-    carried as extra accelerometer noise instead.
+    carried as extra accelerometer noise instead.  Without air data that one-sigma follows the acceleration of
+    level flight, ``base + rel sqrt(|f|^2 - g^2)``: a multirotor's thrust is along body z, so a lean of
+    ``tilt`` accelerates it horizontally by ``g tan(tilt)`` while ``| |f| - g |`` (the least ``|a|`` can be)
+    is second order in the tilt (ArduCopter log: pitch RMS 4.25 -> 3.64 deg, PX4 log unchanged).
 ``no_airdata_mean``
     Nine states but ``a_bar = 0``: the maneuver states must carry the whole maneuver acceleration
     (the plain current-statistical model; its one-sigma follows ``| |f| - g |``).

@@ -13,13 +13,21 @@ from ahrs.run import numpy_loop, prepare
 PROFILE = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
 
 
-@pytest.mark.parametrize("variant,mag", [("paper9_sf", "heading"), ("paper9_sf", "vector"),
-                                         ("paper9", "heading"), ("paper9", "vector"), ("no_maneuver_states", "heading"),
-                                         ("no_airdata_mean", "heading"), ("gyro_only", "heading")])
-def test_kernel_equals_numpy_reference(variant, mag):
+@pytest.mark.parametrize("variant,mag,tas", [
+    ("paper9_sf", "heading", "full"), ("paper9_sf", "vector", "full"), ("paper9_sf", "heading", "gap"),
+    ("paper9", "heading", "full"), ("paper9", "vector", "full"), ("no_maneuver_states", "heading", "full"),
+    ("no_maneuver_states", "heading", "none"), ("no_airdata_mean", "heading", "full"),
+    ("gyro_only", "heading", "full")])
+def test_kernel_equals_numpy_reference(variant, mag, tas):
+    """``tas``: "gap" drops the airspeed for 2 s (the airspeed states coast), "none" has no airspeed at all
+    (the no-air-data model, ahrs.variants.without_airdata)."""
     r = synth(profile=PROFILE, errors=TABLE12, seed=3)
     log = r.log
     log.mag_b[3000:3500] = np.nan  # a magnetometer outage
+    if tas == "gap":
+        log.tas[2000:2400] = np.nan
+    elif tas == "none":
+        log.tas[:] = np.nan
     settings = dataclasses.replace(EkfSettings(), mag_measurement=mag, lever_arm_m=(4.0, 0.1, 0.3))
     ctx = prepare(log, r.meta, settings, variant, grid=r.grid)
     a = numpy_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.model, ctx.params)

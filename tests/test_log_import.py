@@ -7,10 +7,10 @@ filter is not tuned to these logs), estimate - autopilot after the 3 s alignment
 log                    variant           roll   pitch  heading
 =====================  ================  =====  =====  =======
 ArduCopter .bin (ATT)  paper9(_sf)       2.5    3.1    6.5
-ArduCopter .bin (ATT)  no_maneuver_st.   2.7    4.3    5.8
+ArduCopter .bin (ATT)  no_maneuver_st.   2.6    3.6    5.4
 ArduCopter .bin (ATT)  no_airdata_mean   2.5    3.1    6.5
 PX4 .ulg               paper9(_sf)       1.5    2.2    3.3
-PX4 .ulg               no_maneuver_st.   0.3    0.3    1.6
+PX4 .ulg               no_maneuver_st.   0.2    0.3    1.7
 
 Without airspeed every variant runs the no-air-data maneuver sigma (:func:`ahrs.variants.without_airdata`),
 so paper9 equals no_airdata_mean here; the ``mems`` class has no scale-factor states, so paper9_sf equals
@@ -19,7 +19,8 @@ paper9.
 
 The gates below sit about 1.5x above these figures: they catch a broken import (axis, unit, sign or time
 error gives tens of degrees), not a tenth of a degree.  The six-state pitch gates were set when the
-six-state variant gave 2.5 deg (1.2 before the crash); they stay, as a strict xfail (issue #6).
+six-state variant gave 2.5 deg (1.2 before the crash); the whole-log one is met again (3.6, with the
+level-flight acceleration noise of :mod:`ahrs.variants`), the one before the crash stays a strict xfail.
 """
 
 from __future__ import annotations
@@ -142,15 +143,19 @@ def test_dataflash_magnetometer_not_locked_out(ap_runs):
         assert est.rejected_mag[has_mag].mean() < 0.1, v
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue #6, open: the six-state variant without air data lets a multirotor's sustained horizontal "
-    "accelerations (g tan(tilt), several m/s^2) into the tilt: pitch RMS 4.3 deg (2.8 before the crash); "
-    "these gates were set at 2.5 (1.2) with white scale-factor noise.  Measured driver: the coherent 2 % "
-    "scale-factor noise (MEMS gyro_sf_coherence_s 1 s) books tilt variance in every lean, so the accelerometer, "
-    "whose maneuver noise | |f| - g | is second order in the tilt, pulls the tilt toward the acceleration; "
-    "meeting the gates needs kernel changes (scale factors as consider states, sqrt(|f|^2 - g^2))"))
 def test_dataflash_six_state_pitch(ap_runs):
+    """The six-state variant's level-flight acceleration noise (ahrs.variants): pitch RMS 3.6 deg over the
+    whole log (4.25 with ``| |f| - g |``)."""
     assert ap_runs["no_maneuver_states"].errors["pitch"].rms_deg < 4.0
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the six-state ablation variant on a multirotor: pitch RMS 2.7 deg before the crash vs the 2.0 it met with "
+    "white scale-factor noise.  Measured driver: the coherent 2 % MEMS scale-factor noise (gyro_sf_coherence_s "
+    "1 s) books tilt variance in every lean, which the accelerometer (no maneuver states) then pulls toward the "
+    "lean's acceleration; tracking the scale factors as consider states in this variant met it (1.8) but cost "
+    "the PX4 log 0.05 deg on every axis"))
+def test_dataflash_six_state_pitch_before_the_crash(ap_runs):
     assert ap_runs["no_maneuver_states"].errors_clean["pitch"].rms_deg < 2.0
 
 
