@@ -1,5 +1,5 @@
 """The 9-state maneuvering-acceleration EKF of the paper (section 4, eq. 3-8), error-state form, with three
-gyro scale-factor states beyond the paper.
+gyro scale-factor states and two airspeed states beyond the paper.
 
 State (eq. 5, plus ``ds_b``), each block resolved as named:
 
