@@ -90,15 +90,22 @@ class EkfSettings:
     * ``gyro_sf_init_ppm`` 200: one-sigma of the scale-factor repeatability (table 1), the initial
       uncertainty of the scale-factor states ``ds_b``; ``gyro_sf_rw_ppm_rthr`` 20: their random walk (the
       repeatability is a constant of a turn-on; the walk covers its slow change with temperature).
-    * ``gyro_scale_factor_ppm`` 224: what no state models, nonlinearity (200 ppm at full scale, less at
-      the rates of most maneuvers) and the axis misalignment (0.1 mrad) in quadrature; a variant without the
-      scale-factor states adds the repeatability to it (300 ppm): the attitude error a
-      rotation of angle ``theta`` leaves behind is ``sf * theta`` per axis.  The error is a
+    * ``gyro_scale_factor_ppm`` 100 and ``gyro_sf_nonlinearity_ppm`` 200: what no state models, the axis
+      misalignment (0.1 mrad) and the scale-factor nonlinearity (table 1: 200 ppm at full scale; an odd
+      nonlinearity ``k omega |omega| / range`` is a scale error of ``k |omega| / range``, 100 ppm in a
+      150 deg/s roll, 8 ppm in a 12 deg/s loop), in quadrature per sample: ``sf(omega) = hypot(sf,
+      sf_nl |omega| / range)``; a variant without the scale-factor states adds the repeatability to ``sf``
+      (hypot(100, 200) = 224 ppm).  The attitude error a rotation of angle ``theta`` leaves behind is
+      ``sf(omega) * theta`` per axis.  The error is a
       constant of the unit, not white noise: over a maneuver its one-sigma grows like ``sf * Theta`` with the
       accumulated rotation ``Theta``, not like ``sf * sqrt(sum theta_k^2)``.  The prediction carries a leaky
       per-axis accumulation ``Theta`` (time constant ``gyro_sf_coherence_s`` 20 s, the length of a roll
       sequence or of a sustained turn, after which the accelerometer and magnetometer updates have seen
-      what it did) and adds ``sf^2 ((Theta + theta)^2 - Theta^2)`` per interval (:func:`process_noise`).
+      what it did) and adds ``(Theta + theta)^2 - Theta^2`` per interval (:func:`process_noise`), with the
+      angles weighted by ``sf(omega)`` (:func:`sf_weighted_angle`).  Measured on flights 2 and 3 (seeds
+      1000-1019) against a constant 224 ppm: p95 RMS roll / pitch / heading 0.111 / 0.103 / 0.142 and 0.101 /
+      0.098 / 0.118 deg (from 0.124 / 0.109 / 0.146 and 0.097 / 0.102 / 0.129), NEES inside its band 0.54 /
+      0.44 of the time (from 0.32 / 0.38).
     * ``accel_noise_mps2`` 0.03: one-sigma of an interval-mean specific force error beyond the model:
       white noise and pulse quantization (1e-4 m/s per pulse over a 40 ms interval = 2.5e-3 m/s^2), the
       residual of the lever-arm compensation with rates from the gyro increments, and vibration.
@@ -169,7 +176,8 @@ class EkfSettings:
     gyro_arw_deg_rthr: float = 0.02
     gyro_bias_init_deg_hr: float = 1.2
     gyro_bias_rw_deg_hr_rthr: float = 0.3
-    gyro_scale_factor_ppm: float = 224.0
+    gyro_scale_factor_ppm: float = 100.0
+    gyro_sf_nonlinearity_ppm: float = 200.0  # at full scale (gyro_range_deg_s), see above
     gyro_sf_init_ppm: float = 200.0
     gyro_sf_rw_ppm_rthr: float = 20.0
     gyro_sf_coherence_s: float = 20.0  # memory of the coherent scale-factor accumulation (see above)
@@ -259,6 +267,8 @@ class Model:
     jerk_rel: float = 1.0  # times g |omega_nb|
     jerk_tau: float = 1.0  # s: the jerk one-sigma is the change of Vd over this time
     gate_tas: float = 10.83
+    sf_nl: float = 0.0  # unmodelled scale-factor nonlinearity at full scale, dimensionless
+    rate_range: float = 1.0  # gyro range, rad/s
 
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
@@ -279,6 +289,8 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         q_arw=(s.gyro_arw_deg_rthr * DEG_RTHR) ** 2,
         q_bias_rw=(s.gyro_bias_rw_deg_hr_rthr * DEG_HR / 60.0) ** 2,
         sf=sf_coherent * 1e-6,
+        sf_nl=s.gyro_sf_nonlinearity_ppm * 1e-6,
+        rate_range=s.gyro_range_deg_s * DEG,
         alpha=s.maneuver_alpha_per_s,
         sigma_man_base=s.maneuver_sigma_base_mps2 if sigma_man_base_mps2 is None else sigma_man_base_mps2,
         sigma_man_rel=s.maneuver_sigma_rel if sigma_man_rel is None else sigma_man_rel,
@@ -340,7 +352,8 @@ class EkfState(NamedTuple):
 class Interval(NamedTuple):
     """What the strapdown accumulated over one filter interval (the inputs of the covariance prediction).
 
-    T: length, s; C_int: integral of C_nb dt over it, s (3, 3); rot_abs_b: sum of |phi| per body axis, rad (3,);
+    T: length, s; C_int: integral of C_nb dt over it, s (3, 3); rot_abs_b: the unmodelled scale-factor
+    error's angle per body axis, ``sum sf(omega) |phi|`` (:func:`sf_weighted_angle`), rad (3,);
     omega_in_n: n-frame rate, rad/s (3,); sigma_man_b: one-sigma of the maneuver-acceleration error for
     this interval, m/s^2 (3,); saturated_s: time any gyro axis was clipped, s; rot_run_b: the leaky
     accumulated |rotation| per body axis before this interval, rad (3,) (None: zero), see :func:`process_noise`;
@@ -413,7 +426,7 @@ def transition(iv: Interval, model: Model) -> np.ndarray:
 def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
     """Discrete process noise Q (14, 14) of one interval.
 
-    ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(sf^2 ((R + rot_abs_b)^2 - R^2)) C_bn`` with
+    ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag((R + rot_abs_b)^2 - R^2) C_bn`` with
     ``R = rot_run_b`` (coherent growth over a maneuver, see :class:`EkfSettings`), clipped-rate
     uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T``, the Gauss-Markov
     ``sigma_man^2 (1 - exp(-2 alpha T))``, the scale-factor random walk ``q_sf_rw T`` and the airspeed's
@@ -421,7 +434,7 @@ def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
     """
     Q = np.zeros((N_STATES, N_STATES))
     run = np.zeros(3) if iv.rot_run_b is None else iv.rot_run_b
-    sf = model.sf**2 * (2.0 * run + iv.rot_abs_b) * iv.rot_abs_b
+    sf = (2.0 * run + iv.rot_abs_b) * iv.rot_abs_b
     Q[I_EPS, I_EPS] = np.eye(3) * (model.q_arw * iv.T + (model.sat_sigma * iv.saturated_s) ** 2) \
         + C_nb @ np.diag(sf) @ C_nb.T
     Q[I_BIAS, I_BIAS] = np.eye(3) * model.q_bias_rw * iv.T
@@ -447,8 +460,14 @@ def predict_covariance(state: EkfState, iv: Interval, model: Model) -> EkfState:
     return state._replace(P=P, accel_b=accel)
 
 
+def sf_weighted_angle(phi_b: np.ndarray, omega_b: np.ndarray, model: Model) -> np.ndarray:
+    """Per body axis, the attitude error one increment ``phi_b`` (rad) leaves through the unmodelled scale
+    factor, ``hypot(sf, sf_nl |omega| / range) |phi|`` (rad; ``omega_b`` the rate, rad/s; :class:`EkfSettings`)."""
+    return np.abs(phi_b) * np.sqrt(model.sf**2 + (model.sf_nl * np.abs(omega_b) / model.rate_range) ** 2)
+
+
 def next_rot_run(rot_run_b: np.ndarray, rot_abs_b: np.ndarray, T: float, model: Model) -> np.ndarray:
-    """Leaky accumulation of |rotation| per body axis: ``(R + rot_abs_b) exp(-T / sf_tau)`` (rad)."""
+    """Leaky accumulation of the weighted rotation per body axis: ``(R + rot_abs_b) exp(-T / sf_tau)`` (rad)."""
     return (rot_run_b + rot_abs_b) * np.exp(-T / model.sf_tau)
 
 
@@ -472,7 +491,7 @@ def predict(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, dt
     """One-sample prediction (attitude and covariance), for use outside the decimated loop."""
     new, phi = propagate_attitude(state, dtheta_b, dtheta_prev_b, omega_in_n, dt)
     C = dcm_from_quat(new.q_nb)
-    iv = Interval(dt, C * dt, np.abs(phi), omega_in_n, sigma_man_b,
+    iv = Interval(dt, C * dt, sf_weighted_angle(phi, phi / dt, model), omega_in_n, sigma_man_b,
                   dt if np.any(np.abs(dtheta_b) > model.sat_rate * dt) else 0.0, None, C * phi[None, :])
     return predict_covariance(new, iv, model)
 

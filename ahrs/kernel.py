@@ -194,6 +194,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     mlock = int(prm[39])
     use_airs = prm[40] > 0.5  # airspeed states (ahrs.ekf): V, Vdot are then the nominal states
     r_tas, tas_lag, j_base, j_rel, j_tau, gate_t = prm[41], prm[42], prm[43], prm[44], prm[45], prm[46]
+    sf_nl, w_rng = prm[47], prm[48]
     have_tas = False
     tas_r = 0.0
     tas_ts = 0.0
@@ -377,9 +378,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             C_phi[i, 0] += C0[i, 0] * f0
             C_phi[i, 1] += C0[i, 1] * f1
             C_phi[i, 2] += C0[i, 2] * f2
-        ra0 += abs(f0)
-        ra1 += abs(f1)
-        ra2 += abs(f2)
+        # the unmodelled scale factor's angle (ekf.sf_weighted_angle)
+        ra0 += abs(f0) * np.sqrt(sf * sf + (sf_nl * abs(om0) / w_rng) ** 2)
+        ra1 += abs(f1) * np.sqrt(sf * sf + (sf_nl * abs(om1) / w_rng) ** 2)
+        ra2 += abs(f2) * np.sqrt(sf * sf + (sf_nl * abs(om2) / w_rng) ** 2)
         T += dt
         sig_max = max(sig_max, sig)
         if sat:
@@ -446,9 +448,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     P[i, j] = em * M[i, j] if 6 <= j < 9 else M[i, j]
                 if use_airs:
                     P[i, 12] = M[i, 12] + T * M[i, 13]
-            sd0 = sf * sf * (2.0 * rr0 + ra0) * ra0
-            sd1 = sf * sf * (2.0 * rr1 + ra1) * ra1
-            sd2 = sf * sf * (2.0 * rr2 + ra2) * ra2
+            sd0 = (2.0 * rr0 + ra0) * ra0
+            sd1 = (2.0 * rr1 + ra1) * ra1
+            sd2 = (2.0 * rr2 + ra2) * ra2
             el = np.exp(-T / sf_tau)
             rr0, rr1, rr2 = (rr0 + ra0) * el, (rr1 + ra1) * el, (rr2 + ra2) * el
             qd = q_arw * T + (sat_sig * sat_s) ** 2

@@ -149,7 +149,7 @@ def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
 P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P_GATEA, P_GATEM, P_MTOL, \
     P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
     P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
-    P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET = range(47)
+    P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET, P_SFNL, P_RANGE = range(49)
 HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
 
 
@@ -168,7 +168,7 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         model.heading_floor, model.sf_tau, float(model.use_sf), model.q_sf_rw,
         float(ekf.HEADING_CONSIDER.index(model.heading_consider)), float(model.mag_lockout_n),
         float(model.use_air_states), model.r_tas, model.tas_lag, model.jerk_base, model.jerk_rel, model.jerk_tau,
-        model.gate_tas,
+        model.gate_tas, model.sf_nl, model.rate_range,
     ])
 
 
@@ -267,7 +267,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
         acc["C_int"] += C0 * dt
         acc["C_phi"] += C0 * phi[None, :]
 
-        acc["rot"] += np.abs(phi)
+        acc["rot"] += ekf.sf_weighted_angle(phi, w, model)
         acc["T"] += dt
         acc["sig"] = max(acc["sig"], sig)
         acc["sat"] += dt if sat else 0.0

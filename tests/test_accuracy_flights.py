@@ -69,9 +69,9 @@ ACCURACY_CASES = [_gate(name, axis) for name in ("flight1", "flight2", "flight3"
                   for axis in ("roll", "pitch", "heading")]
 _NEES = "NEES inside the 95 % band {:.3f} of the time vs target 0.90"
 NEES_CASES = [
-    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.667) + " (mean 2.52)")),
-    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.319) + " (mean 1.88)")),
-    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.380) + " (mean 1.93)")),
+    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.674) + " (mean 2.69)")),
+    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.536) + " (mean 2.42)")),
+    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.442) + " (mean 2.75)")),
 ]
 
 

@@ -193,12 +193,17 @@ def test_scale_factor_noise_grows_coherently_over_a_maneuver():
     C = dcm_from_quat(Q0)
     run = np.zeros(3)
     total = np.zeros((ekf.N_STATES, ekf.N_STATES))
+    phi, omega = np.array([0.1, 0.0, 0.0]), np.array([2.5, 0.0, 0.0])  # a 143 deg/s roll
+    w = ekf.sf_weighted_angle(phi, omega, model)
+    sf_roll = np.hypot(model.sf, model.sf_nl * 2.5 / model.rate_range)  # the unmodelled scale factor at that rate
+    np.testing.assert_allclose(w, [0.1 * sf_roll, 0.0, 0.0])
+    assert model.sf < sf_roll < np.hypot(model.sf, model.sf_nl)  # between the rate-free part and full scale
     for _ in range(10):
-        iv = Interval(0.04, C * 0.04, np.array([0.1, 0.0, 0.0]), np.zeros(3), np.zeros(3), 0.0, run)
+        iv = Interval(0.04, C * 0.04, w, np.zeros(3), np.zeros(3), 0.0, run)
         total += ekf.process_noise(iv, C, model)
         run = ekf.next_rot_run(run, iv.rot_abs_b, iv.T, model)
     sf_var = total[:3, :3] - np.eye(3) * model.q_arw * 0.4
-    coherent = (model.sf * 1.0) ** 2
+    coherent = (sf_roll * 1.0) ** 2
     np.testing.assert_allclose(np.trace(sf_var), coherent, rtol=0.02)
 
 
