@@ -112,3 +112,25 @@ def test_magnetometer_outage_keeps_running(run):
     est = run_ahrs(bad, run.meta, grid=run.grid)
     assert np.all(np.isfinite(est.q_nb))
     assert est.sigma_att_n[-1, 2] > run_ahrs(run.log, run.meta, grid=run.grid).sigma_att_n[-1, 2]
+
+
+def test_replay_takes_the_interface_timing_from_the_metadata(tmp_path, run, monkeypatch):
+    """The fluxgate latency and the TAS lag of the metadata reach the filter's settings (a log replayed
+    without them would compare every compass sample with the wrong attitude)."""
+    import dataclasses
+
+    import ahrs.run
+
+    write_sensor_log(run.log, tmp_path / "log.csv")
+    write_meta(dataclasses.replace(run.meta, mag_latency_s=0.02, tas_lag_s=0.1), tmp_path / "m.yaml",
+               increments="raw")
+    seen = {}
+    real = ahrs.run.run_ahrs
+
+    def spy(log, meta, settings=None, *a, **kw):
+        seen["settings"] = settings
+        return real(log, meta, settings, *a, **kw)
+
+    monkeypatch.setattr(ahrs.run, "run_ahrs", spy)
+    assert cmd_replay.main(_args(tmp_path, tmp_path / "log.csv")) == 0
+    assert (seen["settings"].mag_latency_s, seen["settings"].tas_lag_s) == (0.02, 0.1)

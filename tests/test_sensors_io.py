@@ -89,7 +89,13 @@ def test_meta_round_trip_and_errors(tmp_path, synth):
     sensor_io.write_meta(meta, p, "raw")
     back, inc = sensor_io.read_meta_full(p)
     assert back == meta and inc == "raw"
+    # the interface timing the AHRS compensates travels with the log (replay, calibrate)
+    assert (back.mag_latency_s, back.tas_lag_s) == (SensorSpec().mag.latency_s, SensorSpec().airdata.tas_lag_s) \
+        and back.mag_latency_s > 0 and back.tas_lag_s > 0
     bad = tmp_path / "bad.yaml"
+    bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\ntas_lag_s: -0.1\n")
+    with pytest.raises(sensor_io.SensorLogError, match=r"bad.yaml:5: tas_lag_s"):
+        sensor_io.read_meta(bad)
     bad.write_text("lat_deg: 95\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\n")
     with pytest.raises(sensor_io.SensorLogError, match=r"bad.yaml:1: lat_deg"):
         sensor_io.read_meta(bad)
