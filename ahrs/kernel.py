@@ -173,6 +173,19 @@ def _joseph(P, H, R, r, m, gate, dx, W, frozen):
     return nis, False
 
 
+@numba.njit(cache=True, inline="always")
+def _inject(dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs):
+    """:func:`ahrs.ekf.apply_correction` on the kernel's scalars: ``q <- exp(-eps/2) q``, the other states
+    plus their corrections (the airspeed states only when they are states: else V, Vdot are the tracker's)."""
+    a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
+    t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
+    qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
+    if use_airs:
+        V, Vdot = V + dx[12], Vdot + dx[13]
+    return (qw, qx, qy, qz, b0 + dx[3], b1 + dx[4], b2 + dx[5], c0 + dx[6], c1 + dx[7], c2 + dx[8],
+            s0 + dx[9], s1 + dx[10], s2 + dx[11], V, Vdot)
+
+
 @numba.njit(cache=True)
 def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias_in, acc_in, sf_in, P, lat, lon,
           aid0, g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm,
@@ -493,13 +506,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 rv[0] = tas_r
                 _nis, rej_t = _joseph(P, H, R, rv, 1, gate_t, dx, W, frz_none)
                 if not rej_t:
-                    a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
-                    t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
-                    qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
-                    b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
-                    c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
-                    s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
-                    V, Vdot = V + dx[12], Vdot + dx[13]
+                    (qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot) = _inject(
+                        dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs)
             have_tas = False
             # accelerometer update (ekf.update_accel)
             if use_acc and sat_s == 0.0 and not bad_f:
@@ -528,14 +536,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         R[a, a] += P[6 + a, 6 + a]
                 _nis, rej_f = _joseph(P, H, R, rv, 3, gate_a, dx, W, frz_none)
                 if not rej_f:
-                    a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
-                    t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
-                    qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
-                    b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
-                    c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
-                    s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
-                    if use_airs:
-                        V, Vdot = V + dx[12], Vdot + dx[13]
+                    (qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot) = _inject(
+                        dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs)
                 o_rf[k, 0], o_rf[k, 1], o_rf[k, 2] = rv[0], rv[1], rv[2]
             # magnetometer update (ekf.update_mag / update_mag_heading)
             if use_mag and have_mag:
@@ -579,14 +581,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         else:
                             n_rej_head = 0
                     if not rej_m:
-                        a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
-                        t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
-                        qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
-                        b0, b1, b2 = b0 + dx[3], b1 + dx[4], b2 + dx[5]
-                        c0, c1, c2 = c0 + dx[6], c1 + dx[7], c2 + dx[8]
-                        s0, s1, s2 = s0 + dx[9], s1 + dx[10], s2 + dx[11]
-                        if use_airs:
-                            V, Vdot = V + dx[12], Vdot + dx[13]
+                        (qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot) = _inject(
+                            dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs)
                 else:
                     rej_m = True
             P[0, 0] += max(t_floor - P[0, 0], 0.0)
