@@ -7,6 +7,8 @@ import dataclasses
 import numba
 import numpy as np
 
+from ahrs.rotations import skew
+
 
 @dataclasses.dataclass(frozen=True)
 class MagCal:
@@ -66,33 +68,48 @@ def calibrate_swing(m_raw_b: np.ndarray, C_nb_gyro: np.ndarray, m_n: np.ndarray,
     ``I = sum H^T R^-1 H = L L^T`` (Cholesky) the 6-dimensional measurement ``z' = L^-1 sum H^T R^-1 z``,
     ``H' = L^T``, ``R' = I`` gives the identical posterior.  filterpy's ``update`` applies it.
     """
-    from filterpy.kalman import KalmanFilter
-
     ok = np.all(np.isfinite(m_raw_b), axis=1)
     mr = m_raw_b[ok, :2] / UT
     mn = np.broadcast_to(np.asarray(m_n, float), m_raw_b.shape)[ok]
     mb = np.einsum("nji,nj->ni", C_nb_gyro[ok], mn)[:, :2] / UT
-    X = np.hstack([np.ones((mr.shape[0], 1)), mr])  # rows of H for either output component
-    r_inv = 1.0 / (sigma_nT * 1e-3) ** 2
-    info = np.zeros((6, 6))
-    b = np.zeros(6)
-    xtx = X.T @ X * r_inv
-    info[:3, :3] = xtx
-    info[3:, 3:] = xtx
-    b[:3] = X.T @ mb[:, 0] * r_inv
-    b[3:] = X.T @ mb[:, 1] * r_inv
-    kf = KalmanFilter(dim_x=6, dim_z=6)
-    kf.x = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
-    kf.P = np.diag([(prior_sigma_offset_nT * 1e-3) ** 2, prior_sigma_soft**2, prior_sigma_soft**2] * 2)
-    kf.F = np.eye(6)
-    kf.Q = np.zeros((6, 6))
-    if mr.shape[0]:
-        L = np.linalg.cholesky(info + 1e-12 * np.eye(6))
-        kf.R = np.eye(6)
-        kf.update(np.linalg.solve(L, b), H=L.T)
-    s = kf.x.reshape(2, 3).copy()
+    x, P = _kf_all_rows(_card_rows(mr, 6), mb, np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+                        [(prior_sigma_offset_nT * 1e-3) ** 2, prior_sigma_soft**2, prior_sigma_soft**2] * 2, sigma_nT)
+    s = x.reshape(2, 3).copy()
     s[:, 0] *= UT
-    return s, kf.P.copy()
+    return s, P
+
+
+def _card_rows(mr: np.ndarray, n_states: int) -> np.ndarray:
+    """The rows of ``H`` (N, 2, n_states) of the eq. 2 states for the x and y components: ``[1, m_x, m_y]``
+    (raw field in microtesla) in columns 0-2 for x and 3-5 for y; further columns zero."""
+    X = np.hstack([np.ones((mr.shape[0], 1)), mr])
+    H = np.zeros((mr.shape[0], 2, n_states))
+    H[:, 0, :3] = X
+    H[:, 1, 3:6] = X
+    return H
+
+
+def _kf_all_rows(H: np.ndarray, z: np.ndarray, x0: np.ndarray, p0_diag, sigma_nT: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """One :class:`filterpy.kalman.KalmanFilter` update with the sufficient statistic of all rows ``z ~ H x``
+    (N, 2) with ``R = sigma^2 I`` (microtesla), from the prior ``x0``, ``diag(p0_diag)``: the posterior of the
+    sequence of updates with ``X' = 0`` (see :func:`calibrate_swing`).  Returns ``(x, P)``."""
+    from filterpy.kalman import KalmanFilter
+
+    k = x0.size
+    r_inv = 1.0 / (sigma_nT * 1e-3) ** 2
+    info = np.einsum("nki,nkj->ij", H, H) * r_inv
+    b = np.einsum("nki,nk->i", H, z) * r_inv
+    kf = KalmanFilter(dim_x=k, dim_z=k)
+    kf.x = np.asarray(x0, float).copy()
+    kf.P = np.diag(p0_diag)
+    kf.F = np.eye(k)
+    kf.Q = np.zeros((k, k))
+    if H.shape[0]:
+        L = np.linalg.cholesky(info + 1e-12 * np.eye(k))
+        kf.R = np.eye(k)
+        kf.update(np.linalg.solve(L, b), H=L.T)
+    return kf.x.copy(), kf.P.copy()
 
 
 def calibrate_swing_scale(m_raw_b: np.ndarray, C_nb_gyro: np.ndarray, m_n: np.ndarray, turn_rad: np.ndarray,
@@ -114,37 +131,20 @@ def calibrate_swing_scale(m_raw_b: np.ndarray, C_nb_gyro: np.ndarray, m_n: np.nd
     (one :class:`filterpy.kalman.KalmanFilter` update).  ``kappa`` is observable from a swing that closes its
     circle (a full turn: the start heading is seen with ``turn = 0`` and ``turn = 2 pi``).
     """
-    from filterpy.kalman import KalmanFilter
-
     ok = np.all(np.isfinite(m_raw_b), axis=1)
     mr = m_raw_b[ok, :2] / UT
     mn = np.broadcast_to(np.asarray(m_n, float), m_raw_b.shape)[ok]
     Cb = C_nb_gyro[ok]
     mb = np.einsum("nji,nj->ni", Cb, mn)[:, :2] / UT
     dmb = np.einsum("nji,nj->ni", Cb, np.cross(mn, [0.0, 0.0, 1.0]))[:, :2] / UT
-    tr = np.asarray(turn_rad, float)[ok]
-    n = mr.shape[0]
-    Hs = np.zeros((n, 2, 7))  # the rows of H for the x and y components of every sample
-    X = np.hstack([np.ones((n, 1)), mr])
-    Hs[:, 0, :3] = X
-    Hs[:, 1, 3:6] = X
-    Hs[:, :, 6] = tr[:, None] * dmb
-    r_inv = 1.0 / (sigma_nT * 1e-3) ** 2
-    info = np.einsum("nki,nkj->ij", Hs, Hs) * r_inv
-    b = np.einsum("nki,nk->i", Hs, mb) * r_inv
-    kf = KalmanFilter(dim_x=7, dim_z=7)
-    kf.x = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-    kf.P = np.diag([(prior_sigma_offset_nT * 1e-3) ** 2, prior_sigma_soft**2, prior_sigma_soft**2] * 2
-                   + [prior_sigma_scale**2])
-    kf.F = np.eye(7)
-    kf.Q = np.zeros((7, 7))
-    if n:
-        L = np.linalg.cholesky(info + 1e-12 * np.eye(7))
-        kf.R = np.eye(7)
-        kf.update(np.linalg.solve(L, b), H=L.T)
-    s = kf.x[:6].reshape(2, 3).copy()
+    H = _card_rows(mr, 7)
+    H[:, :, 6] = np.asarray(turn_rad, float)[ok][:, None] * dmb
+    x, P = _kf_all_rows(H, mb, np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+                        [(prior_sigma_offset_nT * 1e-3) ** 2, prior_sigma_soft**2, prior_sigma_soft**2] * 2
+                        + [prior_sigma_scale**2], sigma_nT)
+    s = x[:6].reshape(2, 3).copy()
     s[:, 0] *= UT
-    return s, float(kf.x[6]), kf.P.copy()
+    return s, float(x[6]), P
 
 
 def card_from_s(s: np.ndarray) -> MagCal:
@@ -386,14 +386,6 @@ def swing_segments(log, meta, min_gap_s: float = 5.0) -> list[np.ndarray]:
     return [np.arange(cuts[i], cuts[i + 1]) for i in range(len(cuts) - 1)]
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    """``[w x]`` (..., 3, 3)."""
-    S = np.zeros(w.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
-    return S
-
-
 def _centred_mean(x: np.ndarray, half: int) -> np.ndarray:
     """Centred running mean over rows ``i - half .. i + half`` (truncated at the ends), any trailing shape."""
     n = x.shape[0]
@@ -433,8 +425,8 @@ def swing_tilt_lever_arm(log, meta, m_window_s: float = 1.0, highpass_s: float =
     hi = np.clip(np.arange(n) + half, 0, n - 1)
     span = np.maximum(t[hi] - t[lo], dt)
     wdot_bar = (w[hi] - w[lo]) / span[:, None]
-    Sw = _skew(w_bar)
-    A = (_skew(wdot_bar) + Sw @ Sw)[:, :, :2]  # f_imu = f_axis + A r (r_z: no lever effect of a yaw turn)
+    Sw = skew(w_bar)
+    A = (skew(wdot_bar) + Sw @ Sw)[:, :, :2]  # f_imu = f_axis + A r (r_z: no lever effect of a yaw turn)
     hp = max(int(round(0.5 * highpass_s * meta.imu_rate_hz)), 1)
     X = (A - _centred_mean(A, hp)).reshape(-1, 2)
     y = (f_bar - _centred_mean(f_bar, hp)).reshape(-1)
@@ -471,7 +463,7 @@ def estimate_vertical_terms(m_raw_b: np.ndarray, C_nb: np.ndarray, m_n: np.ndarr
 
 
 def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float = 100.0,
-              kinematic: bool = True, mag_latency_s: float = 0.0) -> SwingResult:
+              kinematic: bool = True, mag_latency_s: float | None = None) -> SwingResult:
     """Calibrate from a ground swing log (:class:`ahrs.sensor_log.SensorLog`, metadata with the true start
     heading), vectorized throughout.
 
@@ -493,7 +485,8 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     4. The heading table (the paper's table 3) compares the tilt-compensated compass heading (raw and
        calibrated) with the AHRS heading at ``n_table`` evenly spaced magnetometer samples of the swings.
 
-    ``mag_latency_s``: the fluxgate's serial latency (its interface document): every sample is compared with
+    ``mag_latency_s`` (None: the metadata's ``mag_latency_s``): the fluxgate's serial latency (its interface
+    document): every sample is compared with
     the attitude at its measurement time, ``latency`` before its row (interpolated).  Uncompensated, a 20 ms
     latency at the swing's 2 deg/s is 0.04 deg of heading lag that the card takes in, with opposite signs
     in the two turn directions; measured on flight 3 (seeds 1000-1002, airspeed states) that card gave 0.30
@@ -514,6 +507,8 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
         raise ValueError("columns 'mag_*_nT' are empty on every row; a swing needs the magnetometer")
     roll, pitch, heading = swing_angles(log, meta)
     t = np.asarray(log.t_s, float)
+    if mag_latency_s is None:
+        mag_latency_s = float(getattr(meta, "mag_latency_s", 0.0))
 
     def at_sample(x: np.ndarray) -> np.ndarray:
         """``x`` at the measurement times of the magnetometer rows (the rows' times minus the latency)."""
@@ -522,19 +517,18 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
             out[rows] = np.interp(t[rows] - mag_latency_s, t, x)
         return out
 
-    heading = at_sample(heading)
-    roll, pitch = at_sample(roll), at_sample(pitch)
-    segs = swing_segments(log, meta)
-    # the attitude matrices are needed at the magnetometer samples only
-    C = dcm_from_euler_arrays(roll[rows], pitch[rows], heading[rows])
-    in_first = np.zeros(mag.shape[0], bool)
-    in_first[segs[0]] = True
-    m1 = np.where(in_first[rows, None], mag[rows], np.nan)
     kappa, r_turn = 0.0, np.zeros(2)
     if kinematic:
         roll, pitch, r_turn = swing_tilt_lever_arm(log, meta)
-        roll, pitch = at_sample(roll), at_sample(pitch)
-        C = dcm_from_euler_arrays(roll[rows], pitch[rows], heading[rows])
+    heading = at_sample(heading)
+    roll, pitch = at_sample(roll), at_sample(pitch)
+    segs = swing_segments(log, meta)
+    in_first = np.zeros(mag.shape[0], bool)
+    in_first[segs[0]] = True
+    m1 = np.where(in_first[rows, None], mag[rows], np.nan)
+    # the attitude matrices are needed at the magnetometer samples only
+    C = dcm_from_euler_arrays(roll[rows], pitch[rows], heading[rows])
+    if kinematic:
         psi0 = float(np.radians(meta.start_heading_deg or 0.0))
         s, kappa, P7 = calibrate_swing_scale(m1, C, m_n, heading[rows] - psi0, sigma_nT)
         P = P7[:6, :6].copy()

@@ -35,7 +35,7 @@ def main(args) -> int:
     if meta.start_heading_deg is None:
         raise ReplayError(f"{args.meta}: key 'start_heading_deg' is missing; a swing needs its start heading (deg)")
     try:
-        res = run_swing(log, meta, n_table=max(args.headings, 6), mag_latency_s=meta.mag_latency_s)
+        res = run_swing(log, meta, n_table=max(args.headings, 6))  # latency: the metadata's
     except ValueError as exc:
         raise ReplayError(f"{args.log}: {exc}") from None
     card = {"A": res.cal.A.tolist(), "c_nT": (res.cal.c * 1e9).tolist(),

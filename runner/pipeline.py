@@ -100,7 +100,7 @@ def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tupl
     log, realized = synthesize(truth, spec, swing.scenario.start.date, np.random.default_rng(seed))
     first = swing.scenario.segments[0]
     meta = sensor_meta(truth, spec, swing.scenario.start.date, start_heading_deg=first.start_heading_deg)
-    return run_swing(log, meta, mag_latency_s=float(spec.mag.latency_s)), realized
+    return run_swing(log, meta), realized  # the metadata carries the fluxgate latency
 
 
 def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:
