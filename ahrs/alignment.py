@@ -152,7 +152,8 @@ def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.nd
     f_mean = f_sum / max(t_sum, 1e-12)
     roll, pitch = level(f_mean)
     sigma_f2 = settings.accel_noise_mps2**2 / max(t_sum * settings.filter_rate_hz, 1.0)
-    sigma_tilt = np.sqrt((settings.accel_bias_mg * 1e-3 * 9.80665) ** 2 + sigma_abar**2 + sigma_f2) / g
+    bias_mg = np.hypot(settings.accel_bias_mg, settings.accel_bias_temp_mg)
+    sigma_tilt = np.sqrt((bias_mg * 1e-3 * 9.80665) ** 2 + sigma_abar**2 + sigma_f2) / g
     if m_count > 0:
         heading = mag_heading(m_sum / m_count, roll, pitch, m_n)
         mh2 = m_n[0] ** 2 + m_n[1] ** 2

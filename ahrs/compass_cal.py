@@ -1,4 +1,10 @@
-"""Compass deviation: the magnetometer calibration applied before the EKF (section 3 of the paper)."""
+"""Compass deviation: the magnetometer calibration applied before the EKF (section 3 of the paper).
+
+Every entry that reads a log's IMU increments with its metadata (:func:`run_swing`, :func:`swing_angles`,
+:func:`swing_angles_reference`, :func:`swing_attitude`, :func:`swing_segments`, :func:`swing_tilt_lever_arm`)
+first rotates them into body axes with the metadata's IMU boresight (:func:`ahrs.sensor_log.in_body_axes`),
+as :func:`ahrs.run.prepare` does for flight: the swing and the flight use the same body frame.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,7 @@ import numba
 import numpy as np
 
 from ahrs.rotations import skew
+from ahrs.sensor_log import in_body_axes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,6 +224,7 @@ def swing_angles(log, meta, m_window_s: float = 1.0,
     :func:`swing_angles_reference` is the readable form they are tested against."""
     from ahrs.earth import earth_rate_n
 
+    log, meta = in_body_axes(log, meta)
     t = np.ascontiguousarray(log.t_s, dtype=float)
     n = t.size
     k = max(int(meta.imu_rate_hz), 1)
@@ -317,6 +325,7 @@ def swing_angles_reference(log, meta, m_window_s: float = 1.0,
     """Readable numpy form of :func:`swing_angles` (its specification)."""
     from ahrs.earth import earth_rate_n
 
+    log, meta = in_body_axes(log, meta)
     t = np.asarray(log.t_s, float)
     n = t.size
     dt = np.empty(n)
@@ -369,6 +378,7 @@ def dcm_from_euler_arrays(roll: np.ndarray, pitch: np.ndarray, heading: np.ndarr
 def swing_segments(log, meta, min_gap_s: float = 5.0) -> list[np.ndarray]:
     """Row indices of each swing in a log: a swing is a run of turning (|yaw rate| > 0.3 deg/s, smoothed
     over 1 s) with the standstill around it; a log of two swings (level, then nose-up) gives two."""
+    log, meta = in_body_axes(log, meta)
     t = np.asarray(log.t_s, float)
     dt = np.diff(t, prepend=t[0] - 1.0 / meta.imu_rate_hz)
     wz = np.nan_to_num(np.asarray(log.dtheta_b, float))[:, 2] / dt
@@ -410,6 +420,7 @@ def swing_tilt_lever_arm(log, meta, m_window_s: float = 1.0, highpass_s: float =
     mean lever-arm matrix: the turn's steps in ``w^2`` and spikes in ``w'`` are fast, the ground's slope under
     the turning aircraft is slow.  Ridge toward 0 with ``prior_sigma_m`` (a swing without steps gives ``r = 0``).
     """
+    log, meta = in_body_axes(log, meta)
     t = np.asarray(log.t_s, float)
     n = t.size
     dt = np.empty(n)
@@ -498,6 +509,7 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     from ahrs.run import check_time
 
     check_time(log.t_s)
+    log, meta = in_body_axes(log, meta)  # once: the calls below get the body-axes pair (no second rotation)
     lat, lon = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
     year = geomag.decimal_year(meta.date)
     m_n = geomag.field_n(lat, lon, meta.alt_m, year)

@@ -101,29 +101,46 @@ class EkfSettings:
       accumulated rotation ``Theta``, not like ``sf * sqrt(sum theta_k^2)``.  The prediction carries a leaky
       per-axis accumulation ``Theta`` (time constant ``gyro_sf_coherence_s`` 20 s, the length of a roll
       sequence or of a sustained turn, after which the accelerometer and magnetometer updates have seen
-      what it did) and adds ``(Theta + theta)^2 - Theta^2`` per interval (:func:`process_noise`), with the
-      angles weighted by ``sf(omega)`` (:func:`sf_weighted_angle`).  Measured on flights 2 and 3 (seeds
+      what it did) and adds ``max((Theta + theta)^2 - Theta^2, 0)`` per interval (:func:`process_noise`), with
+      the angles weighted by ``sf(omega)`` (:func:`sf_weighted_angle`).  ``Theta`` and ``theta`` are signed:
+      the error of a scale factor, of an odd nonlinearity and of a misalignment all change sign with the
+      rotation, so a roll back undoes what the roll did (a roll to inverted and back leaves no scale-factor
+      error); the variance is never lowered (the clip keeps ``Q`` positive semi-definite, conservatively: a
+      consider state would lower it).  Measured (seeds 1000-1019, flight 2): NEES inside its band 0.72 with
+      ``|theta|`` against 0.87 signed, accuracy unchanged.  Measured on flights 2 and 3 (seeds
       1000-1019) against a constant 224 ppm: p95 RMS roll / pitch / heading 0.111 / 0.103 / 0.142 and 0.101 /
       0.098 / 0.118 deg (from 0.124 / 0.109 / 0.146 and 0.097 / 0.102 / 0.129), NEES inside its band 0.54 /
       0.44 of the time (from 0.32 / 0.38).
     * ``accel_noise_mps2`` 0.03: one-sigma of an interval-mean specific force error beyond the model:
       white noise and pulse quantization (1e-4 m/s per pulse over a 40 ms interval = 2.5e-3 m/s^2), the
       residual of the lever-arm compensation with rates from the gyro increments, and vibration.
-    * ``accel_bias_mg`` 0.8: room bias 0.3, repeatability 0.5 and temperature residual 0.5 mg (table 2) in
-      quadrature; it is not a state (not separable from tilt without maneuvers), it bounds the tilt: the
-      filter never claims a tilt variance below ``(accel_bias / g)^2`` per horizontal axis (a "consider"
-      floor, :func:`attitude_floor`), because a constant bias and a constant tilt give the same reading.
-    * ``heading_floor_deg`` 0.1: the same argument for heading: the compass deviation the swing leaves
-      behind (issue target < 0.1 deg at the swing's headings) is constant over a sortie, so repeated
-      magnetometer updates cannot average it away; the eps_D variance is floored at its square.
-    * ``mag_noise_nT`` 2000: not the fluxgate's noise (5 nT) but the deviation left after a ground swing:
-      the vertical soft-iron row is fitted from a few degrees of nose-up tilt only, so about 1 % of the
-      45 microtesla vertical field (450 nT) remains per axis, and it moves with the bank angle; with the
-      tail's own disturbances this is about 1 microtesla per axis in manoeuvres.  That error is not white:
-      it follows the attitude, with a correlation time of a fraction of a second to seconds, so 25 Hz
-      samples are not independent.  A white-noise variance that gives the same information over a
-      correlation time ``tau`` is ``sigma^2 (1 + 2 tau f)``; with ``tau`` ~ 0.06 s this doubles the
-      one-sigma to 2 microtesla per sample.
+    * ``accel_bias_mg`` 0.58: room bias 0.3 and repeatability 0.5 mg (table 2) in quadrature, and
+      ``accel_bias_temp_mg`` 0.5, the bias stability over temperature (table 2), reached at ``temp_span_c``
+      65 degC from ``temp_ref_c`` (the ends of a -40..70 degC range about 25): the filter takes the residual
+      as growing linearly with the largest departure of the log's temperature from the reference (the
+      whole 0.5 mg when the log carries no temperature; :func:`accel_bias_sigma_mg`), 0.15 mg for a sortie
+      that warms the unit from 20 to 45 degC.  The bias is not a state (not separable from tilt without
+      maneuvers); it bounds the tilt: the filter never claims a tilt variance below ``(sigma / g)^2`` per
+      horizontal axis (a "consider" floor, :func:`attitude_floor`), because a constant bias and a constant
+      tilt give the same reading.  With 0.8 mg taken whole, the cruise tilt error was half its claimed
+      variance (flight 3, seeds 1000-1019).
+    * ``heading_floor_deg`` 0.03: the same argument for heading: the compass deviation the swing leaves
+      behind is constant over a sortie, so repeated magnetometer updates cannot average it away; the eps_D
+      variance is floored at its square.  0.03 deg is the RMS residual of the swing at its headings (table 3;
+      its maximum stays below 0.07).  A floor of 0.1 deg (the issue's bound on that maximum) held the
+      heading sigma at 0.1 deg through whole sorties whose heading error was 0.04 deg RMS.
+    * ``mag_noise_nT`` 500 and ``mag_tilt_noise_rel`` 0.03: not the fluxgate's noise (5 nT) but the deviation
+      left after a ground swing, per axis, as a white-noise equivalent (:func:`mag_variance`).  Measured on
+      the simulated unit (flights 2 and 3, seeds 1000-1003, calibrated field against truth) it is 30-50 nT
+      in level flight, 50-90 nT at 60-90 deg of bank and up to 250 nT inverted: it grows with the chord
+      ``|m| 2 sin(tilt / 2)`` between the body field and the field the swing saw at that heading, on which
+      the iron the 2-D swing cannot see acts.  It is a function of the attitude, constant while the attitude
+      holds, so 25 Hz samples are far from independent: a white variance that gives the same information
+      over a correlation time ``tau`` is ``sigma^2 (1 + 2 tau f)``, with ``tau`` of seconds in maneuvers
+      (the constant part of straight flight is the heading floor's).  500 nT and 3 % of the chord (1.5
+      microtesla in a 90 deg bank of a 50 microtesla field) are these residuals at ``tau`` of 2-5 s.
+      Measured on flight 3 (seeds 1000-1019, p95 of heading RMS): 0.090 deg with the former constant
+      2000 nT, 0.068 with this model.
 
     * ``mag_heading_consider`` "tilt_sf": the states the magnetic-heading update leaves uncorrected (a
       consider update, :func:`update_mag_heading`).  The deviation the swing leaves behind changes with the
@@ -169,7 +186,12 @@ class EkfSettings:
     of eq. 4: one-sigma ``base + rel * V |omega_nb| + vdot_rel * |Vdot| + udot_rel * V |u_dot|``
     (``rel`` 0.035 rad = 2 deg of angle-of-attack error turned by the rotation; ``vdot_rel`` the tracker's
     lag error; ``udot_rel`` the error of the modelled rate of change of the flow angles) with a correlation
-    time of about a second (``maneuver_alpha_per_s``, the short-period mode).
+    time of about a second (``maneuver_alpha_per_s``, the short-period mode).  ``base`` 0.03 m/s^2 also covers
+    what the flow-angle model misses at low rates; 0.015 (calm air alone) gave flight 3 a better p95 of RMS
+    pitch / heading (0.085 / 0.106 against 0.098 / 0.122 deg, seeds 1000-1019) and NEES inside its band
+    0.97 / 0.77 of the time on flights 2 / 1 (0.89 / 0.73), but it let the deterministic error of the
+    zero-angle-of-attack model through a loop into the pitch scale factor: a -73 ppm error common to every
+    seed, 2.8 of its sigma (1.98 at 0.03).
     """
 
     filter_rate_hz: float = 25.0  # covariance propagation / accelerometer update rate
@@ -182,9 +204,12 @@ class EkfSettings:
     gyro_sf_rw_ppm_rthr: float = 20.0
     gyro_sf_coherence_s: float = 20.0  # memory of the coherent scale-factor accumulation (see above)
     gyro_range_deg_s: float = 300.0  # table 1
+    gyro_bandwidth_hz: float = 0.0  # first-order bandwidth of the gyros (datasheet), Hz; 0: no lag removed
+    accel_bandwidth_hz: float = 0.0  # likewise the accelerometers'
     gyro_saturated_rate_sigma_deg_s: float = 30.0  # assumed rate uncertainty while an axis is clipped
     accel_noise_mps2: float = 0.03
-    accel_bias_mg: float = 0.8
+    accel_bias_mg: float = 0.58  # room and repeatability (see the docstring)
+    accel_bias_temp_mg: float = 0.5  # over temperature, at temp_span_c from temp_ref_c
     accel_range_g: float = 35.0  # table 2; beyond this |f| is a unit error, not a measurement
     maneuver_alpha_per_s: float = 1.0  # maneuver frequency alpha of eq. 4
     maneuver_sigma_base_mps2: float = 0.03
@@ -198,9 +223,10 @@ class EkfSettings:
     aero_filter_s: float = 0.05
     mag_measurement: str = "heading"  # "heading" (default) or "vector" (eq. 8)
     mag_heading_consider: str = "tilt_sf"  # what the heading update leaves alone: one of HEADING_CONSIDER
-    mag_noise_nT: float = 2000.0  # one-sigma per axis after calibration (see the docstring)
+    mag_noise_nT: float = 500.0  # one-sigma per axis after calibration, level flight (see the docstring)
+    mag_tilt_noise_rel: float = 0.03  # growth with the tilt from level, relative to |m| (see the docstring)
     mag_heading_floor_deg: float = 0.3
-    heading_floor_deg: float = 0.1  # consider floor of the eps_D one-sigma (residual deviation card)
+    heading_floor_deg: float = 0.03  # consider floor of the eps_D one-sigma (residual deviation card)
     mag_norm_tolerance: float = 0.15  # relative |m| mismatch beyond which a sample is a disturbance
     mag_lockout_s: float = 5.0  # heading form: re-acquire heading after this long of gate rejections (0: never)
     mag_latency_s: float = 0.0  # serial latency of the fluxgate (sample time = arrival - latency), s
@@ -218,6 +244,7 @@ class EkfSettings:
     gyro_bias_tc_deg_hr_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)  # temperature compensation
     accel_bias_tc_mg_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
     temp_ref_c: float = 25.0
+    temp_span_c: float = 65.0  # largest departure from temp_ref_c in the unit's temperature range, degC
     # coning/sculling compensation: None follows the log's metadata (``increments`` "raw" -> on, "rotvec" -> off)
     coning_compensation: bool | None = None
 
@@ -233,7 +260,7 @@ class Model:
     sigma_man_base: float  # m/s^2
     sigma_man_rel: float
     r_accel: float  # accelerometer measurement variance, (m/s^2)^2
-    r_mag: float  # magnetometer variance per axis, T^2
+    r_mag: float  # magnetometer variance per axis in level flight, T^2
     r_heading_floor: float  # rad^2
     gate_accel: float
     gate_mag: float
@@ -269,6 +296,21 @@ class Model:
     gate_tas: float = 10.83
     sf_nl: float = 0.0  # unmodelled scale-factor nonlinearity at full scale, dimensionless
     rate_range: float = 1.0  # gyro range, rad/s
+    r_mag_tilt: float = 0.0  # (mag_tilt_noise_rel)^2: per-axis variance per |m|^2 per 2 (1 - cos tilt)
+
+
+def accel_bias_sigma_mg(settings: EkfSettings, temp_c: np.ndarray | None = None) -> float:
+    """One-sigma accelerometer bias (mg) a log of sensor temperatures ``temp_c`` (degC, NaN where absent) can
+    have: ``hypot(accel_bias_mg, accel_bias_temp_mg min(max |T - temp_ref_c| / temp_span_c, 1))``, the whole
+    temperature term without a finite temperature (:class:`EkfSettings`)."""
+    s = settings
+    frac = 1.0
+    if temp_c is not None:
+        t = np.asarray(temp_c, float)
+        t = t[np.isfinite(t)]
+        if t.size and s.temp_span_c > 0.0:
+            frac = min(float(np.max(np.abs(t - s.temp_ref_c))) / s.temp_span_c, 1.0)
+    return float(np.hypot(s.accel_bias_mg, s.accel_bias_temp_mg * frac))
 
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
@@ -296,6 +338,7 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         sigma_man_rel=s.maneuver_sigma_rel if sigma_man_rel is None else sigma_man_rel,
         r_accel=s.accel_noise_mps2**2,
         r_mag=(s.mag_noise_nT * 1e-9) ** 2,
+        r_mag_tilt=s.mag_tilt_noise_rel**2,
         r_heading_floor=(s.mag_heading_floor_deg * DEG) ** 2,
         gate_accel=s.gate_accel_chi2,
         gate_mag=s.gate_mag_chi2 if s.mag_measurement == "heading" else 16.27,
@@ -315,7 +358,7 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         alpha0=s.alpha_zero_lift_deg * DEG if ws > 0 else 0.0,
         tau_aero=s.aero_filter_s,
         sf_tau=s.gyro_sf_coherence_s,
-        tilt_floor=(s.accel_bias_mg * 1e-3) ** 2 if use_accel else 0.0,
+        tilt_floor=(np.hypot(s.accel_bias_mg, s.accel_bias_temp_mg) * 1e-3) ** 2 if use_accel else 0.0,
         heading_floor=(s.heading_floor_deg * DEG) ** 2 if use_mag else 0.0,
         use_sf=use_sf,
         sf_init=s.gyro_sf_init_ppm * 1e-6 if use_sf else 0.0,
@@ -352,8 +395,8 @@ class EkfState(NamedTuple):
 class Interval(NamedTuple):
     """What the strapdown accumulated over one filter interval (the inputs of the covariance prediction).
 
-    T: length, s; C_int: integral of C_nb dt over it, s (3, 3); rot_abs_b: the unmodelled scale-factor
-    error's angle per body axis, ``sum sf(omega) |phi|`` (:func:`sf_weighted_angle`), rad (3,);
+    T: length, s; C_int: integral of C_nb dt over it, s (3, 3); rot_sf_b: the unmodelled scale-factor
+    error's signed angle per body axis, ``sum sf(omega) phi`` (:func:`sf_weighted_angle`), rad (3,);
     omega_in_n: n-frame rate, rad/s (3,); sigma_man_b: one-sigma of the maneuver-acceleration error for
     this interval, m/s^2 (3,); saturated_s: time any gyro axis was clipped, s; rot_run_b: the leaky
     accumulated |rotation| per body axis before this interval, rad (3,) (None: zero), see :func:`process_noise`;
@@ -364,7 +407,7 @@ class Interval(NamedTuple):
 
     T: float
     C_int: np.ndarray
-    rot_abs_b: np.ndarray
+    rot_sf_b: np.ndarray
     omega_in_n: np.ndarray
     sigma_man_b: np.ndarray
     saturated_s: float
@@ -426,15 +469,15 @@ def transition(iv: Interval, model: Model) -> np.ndarray:
 def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
     """Discrete process noise Q (14, 14) of one interval.
 
-    ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag((R + rot_abs_b)^2 - R^2) C_bn`` with
-    ``R = rot_run_b`` (coherent growth over a maneuver, see :class:`EkfSettings`), clipped-rate
+    ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(max((R + rot_sf_b)^2 - R^2, 0)) C_bn`` with
+    ``R = rot_run_b`` (signed coherent growth over a maneuver, see :class:`EkfSettings`), clipped-rate
     uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T``, the Gauss-Markov
     ``sigma_man^2 (1 - exp(-2 alpha T))``, the scale-factor random walk ``q_sf_rw T`` and the airspeed's
     jerk, white with PSD ``q = sigma_jerk^2 jerk_tau``: ``q [[T^3/3, T^2/2], [T^2/2, T]]`` on ``(dV, dVd)``.
     """
     Q = np.zeros((N_STATES, N_STATES))
     run = np.zeros(3) if iv.rot_run_b is None else iv.rot_run_b
-    sf = (2.0 * run + iv.rot_abs_b) * iv.rot_abs_b
+    sf = np.maximum((2.0 * run + iv.rot_sf_b) * iv.rot_sf_b, 0.0)
     Q[I_EPS, I_EPS] = np.eye(3) * (model.q_arw * iv.T + (model.sat_sigma * iv.saturated_s) ** 2) \
         + C_nb @ np.diag(sf) @ C_nb.T
     Q[I_BIAS, I_BIAS] = np.eye(3) * model.q_bias_rw * iv.T
@@ -461,14 +504,14 @@ def predict_covariance(state: EkfState, iv: Interval, model: Model) -> EkfState:
 
 
 def sf_weighted_angle(phi_b: np.ndarray, omega_b: np.ndarray, model: Model) -> np.ndarray:
-    """Per body axis, the attitude error one increment ``phi_b`` (rad) leaves through the unmodelled scale
-    factor, ``hypot(sf, sf_nl |omega| / range) |phi|`` (rad; ``omega_b`` the rate, rad/s; :class:`EkfSettings`)."""
-    return np.abs(phi_b) * np.sqrt(model.sf**2 + (model.sf_nl * np.abs(omega_b) / model.rate_range) ** 2)
+    """Per body axis, the signed attitude error one increment ``phi_b`` (rad) leaves through the unmodelled scale
+    factor, ``hypot(sf, sf_nl |omega| / range) phi`` (rad; ``omega_b`` the rate, rad/s; :class:`EkfSettings`)."""
+    return np.asarray(phi_b, float) * np.sqrt(model.sf**2 + (model.sf_nl * np.abs(omega_b) / model.rate_range) ** 2)
 
 
-def next_rot_run(rot_run_b: np.ndarray, rot_abs_b: np.ndarray, T: float, model: Model) -> np.ndarray:
-    """Leaky accumulation of the weighted rotation per body axis: ``(R + rot_abs_b) exp(-T / sf_tau)`` (rad)."""
-    return (rot_run_b + rot_abs_b) * np.exp(-T / model.sf_tau)
+def next_rot_run(rot_run_b: np.ndarray, rot_sf_b: np.ndarray, T: float, model: Model) -> np.ndarray:
+    """Leaky accumulation of the signed weighted rotation per body axis: ``(R + rot_sf_b) exp(-T / sf_tau)`` (rad)."""
+    return (rot_run_b + rot_sf_b) * np.exp(-T / model.sf_tau)
 
 
 def attitude_floor(P: np.ndarray, model: Model) -> np.ndarray:
@@ -586,6 +629,15 @@ def update_tas(state: EkfState, tas_residual: float, to_end_s: float, model: Mod
     return joseph_update(state, np.array([tas_residual]), H, np.array([[model.r_tas]]), model.gate_tas)
 
 
+def mag_variance(q_nb: np.ndarray, m_n: np.ndarray, model: Model) -> float:
+    """Per-axis variance of the calibrated magnetometer (T^2): ``r_mag + r_mag_tilt |m|^2 2 (1 - cos tilt)``,
+    ``cos tilt = C_nb[2, 2]`` (body z against the local vertical).  ``2 (1 - cos tilt)`` is the squared chord
+    ``|m_b - m_b,level|^2 / |m|^2`` between the body field and its level-flight value at the same heading: the
+    residual iron error acts on that change (:class:`EkfSettings`, ``mag_noise_nT``)."""
+    c22 = dcm_from_quat(q_nb)[2, 2]
+    return float(model.r_mag + model.r_mag_tilt * float(m_n @ m_n) * 2.0 * (1.0 - c22))
+
+
 def update_mag(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model,
                timing_var: float = 0.0) -> UpdateResult:
     """Magnetometer vector update, eq. 8 (T): ``r = m_meas - C_bn m_n``.
@@ -594,7 +646,7 @@ def update_mag(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Mo
     added as ``|m|^2 timing_var`` per axis.
     """
     r = m_meas_b - dcm_from_quat(state.q_nb).T @ m_n
-    R = np.eye(3) * (model.r_mag + float(m_n @ m_n) * timing_var)
+    R = np.eye(3) * (mag_variance(state.q_nb, m_n, model) + float(m_n @ m_n) * timing_var)
     return joseph_update(state, r, mag_jacobian(state.q_nb, m_n), R, model.gate_mag)
 
 
@@ -607,7 +659,8 @@ def heading_residual(q_nb: np.ndarray, m_meas_b: np.ndarray, m_n: np.ndarray) ->
 
 def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, model: Model,
                        timing_var: float = 0.0) -> UpdateResult:
-    """Magnetic-heading update (scalar): variance ``r_mag / m_H^2 + r_heading_floor + timing_var``
+    """Magnetic-heading update (scalar): variance ``r / m_H^2 + r_heading_floor + timing_var`` with the per-axis
+    variance ``r`` of :func:`mag_variance`
     (``timing_var``, rad^2: the rotation over the uncertain sample instant, see :func:`update_mag`).
 
     The measurement depends on the tilt (through the dip, ``H`` below), but it corrects neither the tilt nor
@@ -619,7 +672,7 @@ def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, m
     measure far better."""
     r = np.array([heading_residual(state.q_nb, m_meas_b, m_n)])
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
-    R = np.array([[model.r_mag / mh2 + model.r_heading_floor + timing_var]])
+    R = np.array([[mag_variance(state.q_nb, m_n, model) / mh2 + model.r_heading_floor + timing_var]])
     frozen = HEADING_FROZEN[model.heading_consider]
     return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag, frozen=frozen)
 

@@ -208,6 +208,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     use_airs = prm[40] > 0.5  # airspeed states (ahrs.ekf): V, Vdot are then the nominal states
     r_tas, tas_lag, j_base, j_rel, j_tau, gate_t = prm[41], prm[42], prm[43], prm[44], prm[45], prm[46]
     sf_nl, w_rng = prm[47], prm[48]
+    r_mag_t = prm[49]  # ekf.mag_variance
     have_tas = False
     tas_r = 0.0
     tas_ts = 0.0
@@ -266,7 +267,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     ra0 = ra1 = ra2 = 0.0
     rr0 = rr1 = rr2 = 0.0
     T = 0.0
-    sig_max = 0.0
+    sig_max = sm1 = sm2 = 0.0  # maneuver one-sigma per body axis, max over the interval
     sat_s = 0.0
     bad_f = False
     cnt = 0
@@ -354,8 +355,11 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             ab2 = Vdot * u2 + V * ud2 + x2 + y2
             y0, y1, y2 = _mtv(C0, wi0, wi1, wi2)
             n0, n1, n2 = om0 - y0, om1 - y1, om2 - y2
-            sig = s_base + s_rel * V * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + s_vdot * abs(Vdot) \
-                + s_udot * V * np.sqrt(ud0 * ud0 + ud1 * ud1 + ud2 * ud2)
+            # per body axis: the rate across that axis (ahrs.run.maneuver_sigma_b)
+            sig_c = s_base + s_vdot * abs(Vdot) + s_udot * V * np.sqrt(ud0 * ud0 + ud1 * ud1 + ud2 * ud2)
+            sig = sig_c + s_rel * V * np.sqrt(n1 * n1 + n2 * n2)
+            sig1 = sig_c + s_rel * V * np.sqrt(n0 * n0 + n2 * n2)
+            sig2 = sig_c + s_rel * V * np.sqrt(n0 * n0 + n1 * n1)
             if use_airs:
                 j0, j1, j2 = _cross(om0, om1, om2, u0, u1, u2)
                 j0, j1, j2 = _mv(C0, j0 + ud0, j1 + ud1, j2 + ud2)
@@ -372,6 +376,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             fn, g0 = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2) / dt, _gravity(lat, h)
             a_mag = np.sqrt(max(fn * fn - g0 * g0, 0.0)) if not use_man else abs(fn - g0)  # see numpy_loop
             sig = s_base + s_rel * a_mag
+            sig1 = sig2 = sig
         x0, x1, x2 = _cross(e0, e1, e2, v0, v1, v2)
         y0, y1, y2 = _cross(pd0, pd1, pd2, v0, v1, v2)
         z0, z1, z2 = _cross(pv0, pv1, pv2, e0, e1, e2)
@@ -391,12 +396,14 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             C_phi[i, 0] += C0[i, 0] * f0
             C_phi[i, 1] += C0[i, 1] * f1
             C_phi[i, 2] += C0[i, 2] * f2
-        # the unmodelled scale factor's angle (ekf.sf_weighted_angle)
-        ra0 += abs(f0) * np.sqrt(sf * sf + (sf_nl * abs(om0) / w_rng) ** 2)
-        ra1 += abs(f1) * np.sqrt(sf * sf + (sf_nl * abs(om1) / w_rng) ** 2)
-        ra2 += abs(f2) * np.sqrt(sf * sf + (sf_nl * abs(om2) / w_rng) ** 2)
+        # the unmodelled scale factor's signed angle (ekf.sf_weighted_angle)
+        ra0 += f0 * np.sqrt(sf * sf + (sf_nl * abs(om0) / w_rng) ** 2)
+        ra1 += f1 * np.sqrt(sf * sf + (sf_nl * abs(om1) / w_rng) ** 2)
+        ra2 += f2 * np.sqrt(sf * sf + (sf_nl * abs(om2) / w_rng) ** 2)
         T += dt
         sig_max = max(sig_max, sig)
+        sm1 = max(sm1, sig1)
+        sm2 = max(sm2, sig2)
         if sat:
             sat_s += dt
         bad_f = bad_f or bad_accel[k]
@@ -461,9 +468,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     P[i, j] = em * M[i, j] if 6 <= j < 9 else M[i, j]
                 if use_airs:
                     P[i, 12] = M[i, 12] + T * M[i, 13]
-            sd0 = (2.0 * rr0 + ra0) * ra0
-            sd1 = (2.0 * rr1 + ra1) * ra1
-            sd2 = (2.0 * rr2 + ra2) * ra2
+            sd0 = max((2.0 * rr0 + ra0) * ra0, 0.0)
+            sd1 = max((2.0 * rr1 + ra1) * ra1, 0.0)
+            sd2 = max((2.0 * rr2 + ra2) * ra2, 0.0)
             el = np.exp(-T / sf_tau)
             rr0, rr1, rr2 = (rr0 + ra0) * el, (rr1 + ra1) * el, (rr2 + ra2) * el
             qd = q_arw * T + (sat_sig * sat_s) ** 2
@@ -473,12 +480,13 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     if i == j:
                         s += qd
                     P[i, j] += s
-            qm = sig_max * sig_max * (1.0 - np.exp(-2.0 * alpha * T))
+            em2 = 1.0 - np.exp(-2.0 * alpha * T)
             for i in range(3):
                 P[3 + i, 3 + i] += q_brw * T
                 P[9 + i, 9 + i] += q_sf * T
                 if use_man:
-                    P[6 + i, 6 + i] += qm
+                    si = sig_max if i == 0 else (sm1 if i == 1 else sm2)
+                    P[6 + i, 6 + i] += si * si * em2
             if use_airs:  # white jerk on Vdot (ekf.process_noise)
                 qj = sj_max * sj_max * j_tau
                 P[12, 12] += qj * T**3 / 3.0
@@ -486,7 +494,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 P[13, 12] += qj * T**2 / 2.0
                 P[13, 13] += qj * T
             for i in range(6, 9):
-                P[i, i] += max(sig_max * sig_max - P[i, i], 0.0)
+                si = sig_max if i == 6 else (sm1 if i == 7 else sm2)
+                P[i, i] += max(si * si - P[i, i], 0.0)
             for i in range(_N):
                 for j in range(i):
                     s = 0.5 * (P[i, j] + P[j, i])
@@ -546,6 +555,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 nm = np.sqrt(mb0 * mb0 + mb1 * mb1 + mb2 * mb2)
                 nn = np.sqrt(mn0 * mn0 + mn1 * mn1 + mn2 * mn2)
                 tv = (pend_w * mag_ts) ** 2
+                r_m = r_mag + r_mag_t * nn * nn * 2.0 * (1.0 - Cq[2, 2])  # ekf.mag_variance
                 if np.isfinite(nm) and abs(nm - nn) <= mtol * nn:
                     p0, p1, p2 = _mtv(Cq, mn0, mn1, mn2)
                     o_rm[k, 0], o_rm[k, 1], o_rm[k, 2] = mb0 - p0, mb1 - p1, mb2 - p2
@@ -560,7 +570,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                             H[a, 1] = -(Cq[2, a] * mn0 - Cq[0, a] * mn2)
                             H[a, 2] = -(Cq[0, a] * mn1 - Cq[1, a] * mn0)
                             for b in range(3):
-                                R[a, b] = (r_mag + nn * nn * tv) if a == b else 0.0
+                                R[a, b] = (r_m + nn * nn * tv) if a == b else 0.0
                         _nis, rej_m = _joseph(P, H, R, rv, 3, gate_m, dx, W, frz_none)
                     else:
                         mm0, mm1, _mm2 = _mv(Cq, mb0, mb1, mb2)
@@ -570,7 +580,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         H[0, 0] = -mn2 * mn0 / mh2
                         H[0, 1] = -mn2 * mn1 / mh2
                         H[0, 2] = 1.0
-                        R[0, 0] = r_mag / mh2 + r_hfl + tv
+                        R[0, 0] = r_m / mh2 + r_hfl + tv
                         o_rh[k] = rv[0]
                         _nis, rej_m = _joseph(P, H, R, rv, 1, gate_m, dx, W, frz_head)
                         if rej_m:  # ekf.release_heading_lockout
@@ -600,7 +610,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             dad0 = dad1 = dad2 = 0.0
             sj_max = 0.0
             T = 0.0
-            sig_max = 0.0
+            sig_max = sm1 = sm2 = 0.0
             sat_s = 0.0
             bad_f = False
             cnt = 0

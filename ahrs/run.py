@@ -28,6 +28,10 @@ their consider floors (:func:`ahrs.ekf.attitude_floor`).
 The WMM field comes from a grid around the start point, interpolated along the
 dead-reckoned track, so that both loops need no callbacks.
 
+Before all of it the increments are rotated into body axes with the IMU's harmonization boresight and freed
+of the lag of the sensors' bandwidth (:func:`without_sensor_lag`); the harmonization residual joins the output
+covariance (:func:`to_estimate`).
+
 Bad rows (documented handling, never NaN output): a row whose increments are not finite keeps the
 previous rate for the attitude and counts as a clipped-gyro interval (covariance inflated), its
 accelerometer interval gets no update; a row with ``|f| > accel_range`` (a unit error or a spike) gets
@@ -48,7 +52,7 @@ from ahrs.compass_cal import MagCal
 from ahrs.ekf import EkfSettings, EkfState, Interval, Model
 from ahrs.estimate import Estimate
 from ahrs.rotations import dcm_from_quat
-from ahrs.sensor_log import SensorLog, SensorMeta
+from ahrs.sensor_log import SensorLog, SensorMeta, to_body_axes
 from ahrs.strapdown import (
     body_x_heading_dir,
     flow_angles,
@@ -56,6 +60,7 @@ from ahrs.strapdown import (
     lever_arm_dv_series,
     mean_accel_b,
     track_second_order,
+    undo_first_order_lag,
 )
 from ahrs.variants import DEFAULT_VARIANT, model_for, without_airdata
 
@@ -149,7 +154,8 @@ def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
 P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P_GATEA, P_GATEM, P_MTOL, \
     P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
     P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
-    P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET, P_SFNL, P_RANGE = range(49)
+    P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET, P_SFNL, P_RANGE, \
+    P_RMAGT = range(50)
 HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
 
 
@@ -168,8 +174,26 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         model.heading_floor, model.sf_tau, float(model.use_sf), model.q_sf_rw,
         float(ekf.HEADING_CONSIDER.index(model.heading_consider)), float(model.mag_lockout_n),
         float(model.use_air_states), model.r_tas, model.tas_lag, model.jerk_base, model.jerk_rel, model.jerk_tau,
-        model.gate_tas, model.sf_nl, model.rate_range,
+        model.gate_tas, model.sf_nl, model.rate_range, model.r_mag_tilt,
     ])
+
+
+def maneuver_sigma_b(w_nb: np.ndarray, V: float, Vdot: float, u_dot: np.ndarray, model: Model) -> np.ndarray:
+    """One-sigma of the maneuvering-acceleration error per body axis (m/s^2, (3,)):
+    ``base + vdot_rel |Vdot| + udot_rel V |u_dot| + rel V |omega_nb across the axis|``.
+
+    The air-data mean takes the flow along ``u`` (body x without airframe data); a flow-angle error
+    ``(0, db, da)`` turns with the rotation into ``V omega_nb x (0, db, da) = V (w_y da - w_z db, -w_x da,
+    w_x db)``: each axis sees only the rate across it, ``|omega| sqrt(1 - (omega_i / |omega|)^2)``, with
+    ``rel`` the one-sigma of the flow angles (and ``w_y``, ``w_z`` standing in for their rates on z and y).
+    A roll blinds the lateral and normal accelerometers, a loop the axial and normal ones, and the lateral
+    one keeps the roll through a loop.  Measured (seeds 1000-1019, p95 of RMS roll / pitch / heading, deg,
+    against the isotropic ``rel V |omega_nb|``): flight 2 0.127 / 0.088 / 0.100 from 0.182 / 0.106 / 0.140,
+    flight 3 0.119 / 0.098 / 0.122 from 0.117 / 0.096 / 0.121."""
+    c = model.sigma_man_base + model.sigma_man_vdot * abs(Vdot) \
+        + model.sigma_man_udot * V * float(np.linalg.norm(u_dot))
+    w2 = w_nb * w_nb
+    return c + model.sigma_man_rel * V * np.sqrt(np.array([w2[1] + w2[2], w2[0] + w2[2], w2[0] + w2[1]]))
 
 
 def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: np.ndarray, grid: FieldGrid,
@@ -248,8 +272,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             u_prev = u
             a_bar = mean_accel_b(C0, w, w_ie, V, Vdot, u, u_dot, v_n)
             w_nb = w - C0.T @ w_in
-            sig = model.sigma_man_base + model.sigma_man_rel * V * np.linalg.norm(w_nb) \
-                + model.sigma_man_vdot * abs(Vdot) + model.sigma_man_udot * V * np.linalg.norm(u_dot)
+            sig = maneuver_sigma_b(w_nb, V, Vdot, u_dot, model)
             if air:  # d a_bar / dV = omega x u + u_dot, d a_bar / dVd = u (ekf.accel_jacobian), and the jerk
                 acc["dadv_n"] += C0 @ (np.cross(w, u) + u_dot) * dt
                 acc["dadvd_n"] += C0 @ u * dt
@@ -260,7 +283,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             # |a| given |f|: at least | |f| - g |; without maneuver states (the six-state variant) the level-flight
             # value sqrt(|f|^2 - g^2) (thrust along body z, a horizontal: g tan(tilt)), see ahrs.variants
             a_mag = np.sqrt(max(fn * fn - g0 * g0, 0.0)) if not model.use_maneuver else abs(fn - g0)
-            sig = model.sigma_man_base + model.sigma_man_rel * a_mag
+            sig = np.full(3, model.sigma_man_base + model.sigma_man_rel * a_mag)
         dv_c = dv + rot * np.cross(dth, dv) + scul * (np.cross(prev_dth, dv) + np.cross(prev_dv, dth))
         acc["dv_n"] += C0 @ dv_c
         acc["da_n"] += C0 @ (a_bar + 0.5 * np.cross(phi, a_bar)) * dt
@@ -269,7 +292,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
 
         acc["rot"] += ekf.sf_weighted_angle(phi, w, model)
         acc["T"] += dt
-        acc["sig"] = max(acc["sig"], sig)
+        acc["sig"] = np.maximum(acc["sig"], sig)
         acc["sat"] += dt if sat else 0.0
         acc["bad_f"] = acc["bad_f"] or bool(inp.bad_accel[k])
         C1 = dcm_from_quat(st.q_nb)
@@ -289,7 +312,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             # interval end: predict, accelerometer update, magnetometer update
             m_n = field_at(grid, lat, lon, h)
             g_n = np.array([0.0, 0.0, gravity(lat, h)])
-            iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, np.full(3, acc["sig"]), acc["sat"], rot_run,
+            iv = Interval(acc["T"], acc["C_int"], acc["rot"], w_in, acc["sig"], acc["sat"], rot_run,
                           acc["C_phi"], acc["sj"])
             st = ekf.predict_covariance(st, iv, model)
             rot_run = ekf.next_rot_run(rot_run, acc["rot"], acc["T"], model)
@@ -334,7 +357,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
 def _new_acc() -> dict:
     return {"dv_n": np.zeros(3), "da_n": np.zeros(3), "C_int": np.zeros((3, 3)), "C_phi": np.zeros((3, 3)),
             "rot": np.zeros(3), "T": 0.0, "dadv_n": np.zeros(3), "dadvd_n": np.zeros(3), "sj": 0.0,
-            "sig": 0.0, "sat": 0.0, "bad_f": False, "n": 0}
+            "sig": np.zeros(3), "sat": 0.0, "bad_f": False, "n": 0}
 
 
 def _alloc_outputs(n: int) -> LoopOutputs:
@@ -495,11 +518,36 @@ class RunContext:
     params: np.ndarray
 
 
+def without_sensor_lag(log: SensorLog, meta: SensorMeta, settings: EkfSettings, model: Model) -> SensorLog:
+    """The log with the first-order lag of the gyros' and accelerometers' bandwidths (``gyro_bandwidth_hz``,
+    ``accel_bandwidth_hz``; 0: none known) taken out of the increments
+    (:func:`ahrs.strapdown.undo_first_order_lag`; clipped rows are left alone).  The same object without any."""
+    bw_g, bw_a = settings.gyro_bandwidth_hz, settings.accel_bandwidth_hz
+    if bw_g <= 0.0 and bw_a <= 0.0:
+        return log
+    check_time(log.t_s)
+    dt = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
+    dth, dv = log.dtheta_b, log.dv_b
+    if bw_g > 0.0:
+        dth = undo_first_order_lag(dth, dt, 1.0 / (2.0 * np.pi * bw_g), model.sat_rate)
+    if bw_a > 0.0:
+        dv = undo_first_order_lag(dv, dt, 1.0 / (2.0 * np.pi * bw_a), model.f_max)
+    return dataclasses.replace(log, dtheta_b=dth, dv_b=dv)
+
+
 def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = DEFAULT_VARIANT,
             mag_cal: MagCal | None = None, grid: FieldGrid | None = None) -> RunContext:
-    """Pre-processing, WMM grid and alignment: the loop's inputs."""
+    """Pre-processing, WMM grid and alignment: the loop's inputs.
+
+    First of all the IMU increments are rotated from the IMU's axes into body axes with the metadata's
+    harmonization boresight (:func:`ahrs.sensor_log.to_body_axes`) and freed of the lag of the sensors'
+    bandwidth (:func:`without_sensor_lag`)."""
     settings = EkfSettings() if settings is None else settings
+    # the accelerometer bias this log's temperatures allow (ekf.accel_bias_sigma_mg), for the model and alignment
+    settings = dataclasses.replace(settings, accel_bias_mg=ekf.accel_bias_sigma_mg(settings, log.temp_c),
+                                   accel_bias_temp_mg=0.0)
     model = model_for(variant, settings)
+    log = without_sensor_lag(to_body_axes(log, meta), meta, settings, model)
     inp = prepare_inputs(log, meta, settings, model, mag_cal)
     if not np.any(np.isfinite(inp.tas)):
         model = without_airdata(model)
@@ -530,14 +578,24 @@ def run_ahrs(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = No
         out = kernel_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
     else:
         raise ValueError(f"backend: {backend!r}; allowed: numba, numpy")
-    return to_estimate(log.t_s, out, variant)
+    return to_estimate(log.t_s, out, variant, np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0))))
 
 
-def to_estimate(t_s: np.ndarray, out: LoopOutputs, variant: str) -> Estimate:
-    """Pack loop outputs into an :class:`Estimate`."""
-    sig = np.sqrt(np.clip(np.einsum("nii->ni", out.P_att), 0.0, None))
+
+def to_estimate(t_s: np.ndarray, out: LoopOutputs, variant: str, boresight_sigma_rad: float = 0.0) -> Estimate:
+    """Pack loop outputs into an :class:`Estimate`.
+
+    ``boresight_sigma_rad``: one-sigma per axis of the IMU's harmonization residual (the metadata's
+    ``imu_boresight_sigma_deg``).  It is a fixed rotation between the IMU's axes and body that no measurement
+    of the filter observes (it is not in the filter's covariance), an error of the output attitude only:
+    ``sigma^2 I`` in body axes, which resolved in n stays ``C_nb sigma^2 I C_bn = sigma^2 I``, added to the
+    output ``P_att_n`` and ``sigma_att_n``."""
+    P = out.P_att
+    if boresight_sigma_rad > 0.0:
+        P = P + boresight_sigma_rad**2 * np.eye(3)
+    sig = np.sqrt(np.clip(np.einsum("nii->ni", P), 0.0, None))
     return Estimate(
-        t_s=np.asarray(t_s, float), q_nb=out.q_nb, sigma_att_n=sig, P_att_n=out.P_att, gyro_bias_b=out.bias,
+        t_s=np.asarray(t_s, float), q_nb=out.q_nb, sigma_att_n=sig, P_att_n=P, gyro_bias_b=out.bias,
         sigma_gyro_bias_b=out.sigma_bias, accel_maneuver_b=out.accel, innov_accel_b=out.innov_accel,
         innov_mag_b=out.innov_mag, rejected_accel=out.rejected_accel, rejected_mag=out.rejected_mag,
         variant=variant, gyro_sf_b=out.sf, sigma_gyro_sf_b=out.sigma_sf,

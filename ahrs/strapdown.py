@@ -28,6 +28,13 @@ Lever arm: the accelerometers sit at ``r_b`` (m, body FRD) from the CG, so
 ``dv_cg = dv_imu - (w_{k+1} - w_{k-1}) / 2 x r - w_k x (w_k x r) dt`` (the central difference is the change of
 the instantaneous rate over the sample; :func:`lever_arm_dv_series`).
 
+Sensor bandwidth: each channel reaches the log through a first-order response of bandwidth ``B`` (table 1
+and 2: > 100 Hz), ``tau x_m' + x_m = x`` with ``tau = 1 / (2 pi B)`` (1.06 ms at 150 Hz), so ``x = x_m + tau x_m'``:
+over sample ``k`` the true increment is ``dx_k = dx_m,k + tau (w_k - w_{k-1})`` with the interval-mean rates
+``w_k = dx_m,k / dt`` (:func:`undo_first_order_lag`).  Uncompensated, the delay shows as 0.16 deg of attitude
+error in a 150 deg/s roll, and the low-passed rates of a roll in a turn integrate to a heading drift (0.06 deg
+after one roll of the synthetic test flight); the correction telescopes, so it adds no long-term noise.
+
 Mean (air-data) acceleration of the CG in body axes, the ``a_bar`` of eq. 3: the air velocity is
 ``V_b = V u_b``, ``u_b = (cos a cos b, sin b, sin a cos b)`` with the flow angles from the airframe's lift and
 side-force equations (:func:`flow_angles`; ``a = b = 0`` without airframe data), and
@@ -88,6 +95,21 @@ def lever_arm_dv_series(dtheta_b: np.ndarray, dv_b: np.ndarray, dt: np.ndarray, 
         near[:-1] |= bad[1:]
         dw[near] = 0.0
     return dv_b - np.cross(dw, r) - np.cross(w, np.cross(w, r)) * dt[:, None]
+
+
+def undo_first_order_lag(inc: np.ndarray, dt: np.ndarray, tau: float, limit_rate: float = np.inf) -> np.ndarray:
+    """Increments ``(N, 3)`` of a first-order channel (time constant ``tau``, s) with the lag removed:
+    ``inc_k + tau (inc_k / dt_k - inc_{k-1} / dt_{k-1})`` (module docstring).  A row next to a non-finite row or
+    to a rate beyond ``limit_rate`` (a clipped axis: its derivative means nothing) is left as it is."""
+    inc = np.asarray(inc, dtype=float)
+    if tau <= 0.0 or inc.shape[0] < 2:
+        return inc
+    w = inc / np.asarray(dt, dtype=float)[:, None]
+    d = w[1:] - w[:-1]
+    ok = np.isfinite(d) & (np.abs(w[1:]) < limit_rate) & (np.abs(w[:-1]) < limit_rate)
+    out = inc.copy()
+    out[1:] += np.where(ok, tau * d, 0.0)
+    return out
 
 
 def isa_density(h: float) -> float:

@@ -8,6 +8,11 @@
 #   about the CG that JSBSim reports at the start of the flight, by runner/jsbsim_units.py.
 #   Mounting misalignments are ZYX Euler angles (yaw, then pitch, then roll) of the sensor axes s
 #   relative to body: v_s = C_sb @ v_b with C_bs = Rz(yaw) Ry(pitch) Rx(roll).
+#   IMU: misalignment_deg is the boresight measured at harmonization; it goes into the sensor metadata
+#   and the AHRS rotates the IMU increments into body axes with it. The true mounting of each run is
+#   that boresight plus a harmonization residual drawn with harmonization_sigma_deg per axis.
+#   Magnetometer: misalignment_deg is a fixed error the AHRS does not know (the compass swing takes it
+#   into the deviation card).
 name: f16
 jsbsim_model: f16
 fuel:
@@ -20,7 +25,11 @@ installation:
   imu:
     # forward avionics bay, ahead of the cockpit (radome tip at x = -486.6 in)
     location_structural_in: {x: -420.0, y: 0.0, z: -8.0}
+    # boresight measured at harmonization (given to the AHRS in the sensor metadata)
     misalignment_deg: {roll: 0.02, pitch: -0.03, yaw: 0.04}
+    # one-sigma per axis of what harmonization leaves (0.5 mrad optical boresighting): the true
+    # mounting is drawn per run about the boresight; the AHRS knows only this sigma
+    harmonization_sigma_deg: 0.03
   magnetometer:
     # fluxgate near the tip of the vertical tail (tail tip contact point at x = -27.2, z = 123.2 in)
     location_structural_in: {x: -40.0, y: 0.0, z: 110.0}

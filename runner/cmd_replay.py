@@ -143,7 +143,8 @@ def main(args) -> int:
     meta = dataclasses.replace(meta, increments=increments)
     # the interface timing of the magnetometer and the air data travels in the metadata
     settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm),
-                                   mag_latency_s=meta.mag_latency_s, tas_lag_s=meta.tas_lag_s)
+                                   mag_latency_s=meta.mag_latency_s, tas_lag_s=meta.tas_lag_s,
+                                   gyro_bandwidth_hz=meta.gyro_bandwidth_hz, accel_bandwidth_hz=meta.accel_bandwidth_hz)
     dt_rows = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
     fmed = float(np.nanmedian(np.linalg.norm(log.dv_b, axis=1) / dt_rows))
     if not 2.0 < fmed < 100.0:

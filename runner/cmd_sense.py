@@ -58,7 +58,8 @@ def installation_from_aircraft(aircraft, cg_in=NOMINAL_CG_IN) -> InstallationSpe
     r_imu, a_imu = mount(aircraft.installation.imu)
     r_mag, a_mag = mount(aircraft.installation.magnetometer)
     return InstallationSpec(
-        imu_lever_arm_m=r_imu, imu_misalignment_deg=a_imu, mag_lever_arm_m=r_mag, mag_misalignment_deg=a_mag
+        imu_lever_arm_m=r_imu, imu_misalignment_deg=a_imu, mag_lever_arm_m=r_mag, mag_misalignment_deg=a_mag,
+        imu_harmonization_sigma_deg=float(aircraft.installation.imu.harmonization_sigma_deg),
     )
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from ahrs import geomag
 from ahrs.estimate import Estimate
 from ahrs.rotations import quat_mul
-from ahrs.sensor_log import SensorLog, SensorMeta
+from ahrs.sensor_log import SensorLog, SensorMeta, to_body_axes
 
 G0 = 9.80665
 DEFAULT_GAINS = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
@@ -60,6 +60,7 @@ def run_imufusion(log: SensorLog, meta: SensorMeta, settings: FusionSettings | N
 
     s = settings or FusionSettings()
     rate = float(meta.imu_rate_hz)
+    log = to_body_axes(log, meta)  # the same harmonization boresight as ours (ahrs.sensor_log)
     ahrs = imufusion.Ahrs()
     ahrs.set_settings(
         imufusion.AhrsSettings(

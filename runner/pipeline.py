@@ -55,7 +55,8 @@ def _site_grid(lat_deg: float, lon_deg: float, date) -> FieldGrid:
 
 
 def installation_spec(aircraft: Aircraft) -> InstallationSpec:
-    """Lever arms (body FRD about the CG, m) and misalignments of the aircraft YAML."""
+    """Lever arms (body FRD about the CG, m), misalignments (the IMU's: its harmonized boresight) and the IMU's
+    harmonization sigma of the aircraft YAML."""
     cg = cg_structural_in(aircraft)
     inst = aircraft.installation
 
@@ -68,6 +69,7 @@ def installation_spec(aircraft: Aircraft) -> InstallationSpec:
         return (m.roll, m.pitch, m.yaw)
 
     return InstallationSpec(imu_lever_arm_m=lever(inst.imu), imu_misalignment_deg=mis(inst.imu),
+                            imu_harmonization_sigma_deg=float(inst.imu.harmonization_sigma_deg),
                             mag_lever_arm_m=lever(inst.magnetometer), mag_misalignment_deg=mis(inst.magnetometer))
 
 
@@ -106,11 +108,14 @@ def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tupl
 def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:
     """The AHRS's settings for an installation: the IMU lever arm of the aircraft (what the installer
     measured on the drawings), the fluxgate's serial latency and the air-data computer's TAS lag (their
-    interface documents) over the given or default settings.  Sensor errors are not passed: the filter
+    interface documents) and the IMU's gyro and accelerometer bandwidths (its datasheet) over the given or
+    default settings.  Sensor errors are not passed: the filter
     knows only its datasheet figures (:class:`ahrs.ekf.EkfSettings`)."""
     base = settings or EkfSettings()
     return dataclasses.replace(base, lever_arm_m=tuple(float(x) for x in spec.installation.imu_lever_arm_m),
-                               mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s))
+                               mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s),
+                               gyro_bandwidth_hz=float(spec.gyro.bandwidth_hz or 0.0),
+                               accel_bandwidth_hz=float(spec.accel.bandwidth_hz or 0.0))
 
 
 def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = DEFAULT_VARIANT,

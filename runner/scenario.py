@@ -41,12 +41,23 @@ class Misalignment(_Strict):
 
 
 class Mount(_Strict):
+    """A sensor's place (structural frame, in) and mounting (ZYX Euler angles of its axes relative to body, deg).
+    For the magnetometer the misalignment is an error unknown to the AHRS (the compass swing calibrates it)."""
+
     location_structural_in: XYZ
     misalignment_deg: Misalignment = Misalignment()
 
 
+class ImuMount(Mount):
+    """The IMU's mount: ``misalignment_deg`` is the boresight measured at harmonization, which the AHRS is given
+    (sensor metadata) and applies; ``harmonization_sigma_deg`` is the one-sigma per axis of what harmonization
+    leaves, drawn per run for the true mounting (:class:`sensors.spec.InstallationSpec`)."""
+
+    harmonization_sigma_deg: float = Field(0.0, ge=0, le=1)
+
+
 class Installation(_Strict):
-    imu: Mount
+    imu: ImuMount
     magnetometer: Mount
 
 

@@ -20,10 +20,10 @@ import pyarrow as pa
 import pyarrow.csv as pcsv
 import pyarrow.parquet as pq
 import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from ahrs.geomag import NT
-from ahrs.sensor_log import SensorLog, SensorMeta
+from ahrs.sensor_log import BORESIGHT_LIMIT_DEG, SensorLog, SensorMeta
 from runner.config import ConfigError, load_yaml, validate
 from runner.truth_io import atomic_write
 
@@ -261,7 +261,23 @@ class MetaFile(BaseModel):
     increments: Literal["rotvec", "raw"] = "rotvec"
     mag_latency_s: float = Field(0.0, ge=0, le=1.0)
     tas_lag_s: float = Field(0.0, ge=0, le=5.0)
+    gyro_bandwidth_hz: float = Field(0.0, ge=0, le=100000)
+    accel_bandwidth_hz: float = Field(0.0, ge=0, le=100000)
+    imu_boresight_roll_deg: float = 0.0
+    imu_boresight_pitch_deg: float = 0.0
+    imu_boresight_yaw_deg: float = 0.0
+    imu_boresight_sigma_deg: float = Field(0.0, ge=0, le=1.0)
     format_version: int = Field(FORMAT_VERSION, ge=1, le=FORMAT_VERSION)
+
+    @field_validator("imu_boresight_roll_deg", "imu_boresight_pitch_deg", "imu_boresight_yaw_deg")
+    @classmethod
+    def _boresight_small(cls, v: float) -> float:
+        if not (math.isfinite(v) and abs(v) <= BORESIGHT_LIMIT_DEG):
+            lim = f"{BORESIGHT_LIMIT_DEG:g}"
+            raise ValueError(
+                f"{v!r} deg is out of range; allowed -{lim}..{lim} deg (the filter's per-axis saturation check and "
+                "gyro scale-factor states assume IMU axes close to body axes)")
+        return v
 
 
 def meta_dict(meta: SensorMeta, increments: str = "rotvec") -> dict:
@@ -275,6 +291,12 @@ def meta_dict(meta: SensorMeta, increments: str = "rotvec") -> dict:
         "increments": increments,
         "mag_latency_s": float(meta.mag_latency_s),
         "tas_lag_s": float(meta.tas_lag_s),
+        "gyro_bandwidth_hz": float(meta.gyro_bandwidth_hz),
+        "accel_bandwidth_hz": float(meta.accel_bandwidth_hz),
+        "imu_boresight_roll_deg": float(meta.imu_boresight_roll_deg),
+        "imu_boresight_pitch_deg": float(meta.imu_boresight_pitch_deg),
+        "imu_boresight_yaw_deg": float(meta.imu_boresight_yaw_deg),
+        "imu_boresight_sigma_deg": float(meta.imu_boresight_sigma_deg),
     }
     if meta.start_heading_deg is not None:
         d["start_heading_deg"] = float(meta.start_heading_deg)
@@ -311,6 +333,12 @@ def read_meta_full(path: str | Path) -> tuple[SensorMeta, str]:
         alt_m=m.alt_m,
         mag_latency_s=m.mag_latency_s,
         tas_lag_s=m.tas_lag_s,
+        gyro_bandwidth_hz=m.gyro_bandwidth_hz,
+        accel_bandwidth_hz=m.accel_bandwidth_hz,
+        imu_boresight_roll_deg=m.imu_boresight_roll_deg,
+        imu_boresight_pitch_deg=m.imu_boresight_pitch_deg,
+        imu_boresight_yaw_deg=m.imu_boresight_yaw_deg,
+        imu_boresight_sigma_deg=m.imu_boresight_sigma_deg,
     )
     return meta, m.increments
 

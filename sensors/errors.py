@@ -29,6 +29,16 @@ def _plain(x):
     return x
 
 
+@dataclasses.dataclass(frozen=True)
+class MountAngles:
+    """A mounting as ZYX Euler angles (deg) of the sensor axes s relative to body:
+    ``C_bs = Rz(yaw) Ry(pitch) Rx(roll)`` (:class:`sensors.spec.InstallationSpec`)."""
+
+    roll: float
+    pitch: float
+    yaw: float
+
+
 @dataclasses.dataclass
 class TriadErrors:
     """Drawn errors of one inertial triad (gyro: rad/s; accelerometer: m/s^2).
@@ -124,7 +134,9 @@ class RealizedErrors:
 
     ``spec`` is the :class:`sensors.spec.SensorSpec` as a dict; ``faults`` the records of the faults
     applied; ``overrange`` the per-log-row status bitmask the unit reported (bits 0-2 gyro x, y, z, bits
-    3-5 accelerometer x, y, z; aligned with the log after faults), uint8.
+    3-5 accelerometer x, y, z; aligned with the log after faults), uint8.  ``imu_mount_deg`` is the IMU's
+    true mounting of this run: the harmonized boresight plus the drawn harmonization residual (the
+    ``C_sb`` of ``gyro`` and ``accel`` is built from it).
     """
 
     spec: dict
@@ -135,11 +147,13 @@ class RealizedErrors:
     faults: list
     series: ErrorSeries
     overrange: np.ndarray
+    imu_mount_deg: MountAngles
 
     def to_dict(self) -> dict:
         """The static draws and the spec as plain, YAML/JSON-ready data (no time series)."""
         return {
             "increments": self.increments,
+            "imu_mount_deg": _plain(dataclasses.asdict(self.imu_mount_deg)),
             "gyro": _plain(dataclasses.asdict(self.gyro)),
             "accel": _plain(dataclasses.asdict(self.accel)),
             "mag": _plain(dataclasses.asdict(self.mag)),

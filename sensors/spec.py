@@ -120,15 +120,28 @@ class InstallationSpec(_Spec):
     """Where the sensors sit: lever arms from the CG in body FRD (m) and mounting misalignments.
 
     A misalignment is the ZYX Euler triple (roll, pitch, yaw; deg) of the sensor axes s relative to body:
-    ``C_bs = Rz(yaw) Ry(pitch) Rx(roll)``, ``v_s = C_sb @ v_b``.  The log is nominally in body axes, so the
-    misalignment is an error the AHRS sees.  The defaults are the F-16's ``aircraft/f16.yaml`` (forward
-    avionics bay and vertical-tail tip) about the F-16 model's CG (structural x = -193, z = -5.1 in);
-    the flight layer passes
-    the exact values converted about JSBSim's CG.
+    ``C_bs = Rz(yaw) Ry(pitch) Rx(roll)``, ``v_s = C_sb @ v_b``.
+
+    * IMU: ``imu_misalignment_deg`` is the boresight measured at harmonization (optical boresighting of the
+      mounting tray against the airframe's reference).  It travels in the metadata
+      (:attr:`ahrs.sensor_log.SensorMeta.imu_boresight_roll_deg` etc.) and the AHRS rotates the increments
+      into body axes with it; the log is in the IMU's axes.  The IMU's *true* mounting differs from it by the
+      harmonization residual, drawn per run (per unit and installation) as ``N(0, sigma^2)`` per Euler axis with
+      ``sigma = imu_harmonization_sigma_deg`` (recorded in :attr:`sensors.errors.RealizedErrors.imu_mount_deg`);
+      the AHRS knows only ``sigma`` (the metadata's ``imu_boresight_sigma_deg``, added to its output
+      covariance).  The default 0.03 deg (0.5 mrad) is the accuracy of optical boresighting.
+    * Magnetometer: ``mag_misalignment_deg`` is a fixed error unknown to the AHRS (the log's magnetometer
+      columns are nominally in body axes); the compass swing calibrates it with the iron.
+
+    The defaults are the F-16's ``aircraft/f16.yaml`` (forward avionics bay and vertical-tail tip) about the
+    F-16 model's CG (structural x = -193, z = -5.1 in); the flight layer passes the exact values converted
+    about JSBSim's CG.
     """
 
     imu_lever_arm_m: Vec3 = (5.766, 0.0, 0.074)
     imu_misalignment_deg: Vec3 = (0.02, -0.03, 0.04)
+    imu_harmonization_sigma_deg: float = Field(
+        0.03, ge=0, le=1.0, description="one-sigma per Euler axis of the true IMU mounting about its boresight")
     mag_lever_arm_m: Vec3 = (-3.886, 0.0, -2.924)
     mag_misalignment_deg: Vec3 = (0.3, -0.2, 0.5)
 
@@ -260,10 +273,12 @@ def ideal_spec(imu_rate_hz: float = 200.0, increments: Literal["rotvec", "raw"] 
     """Error-free sensors: no bias, noise, scale factor, misalignment, lag, quantization, jitter or iron.
 
     The range limits stay (a perfect sensor still saturates); lever arms stay, mounting misalignments are
-    zeroed (unless ``installation`` is given), the magnetometer has no latency.
+    zeroed (unless ``installation`` is given), the IMU's harmonization residual is zero in any case (the true
+    mounting is the boresight), the magnetometer has no latency.
     """
     inst = installation or InstallationSpec(imu_misalignment_deg=(0.0, 0.0, 0.0),
                                             mag_misalignment_deg=(0.0, 0.0, 0.0))
+    inst = inst.model_copy(update={"imu_harmonization_sigma_deg": 0.0})
     zero_g = dict(bias_room_deg_hr=0.0, bias_full_temp_deg_hr=0.0, bias_repeatability_deg_hr=0.0,
                   sf_nonlinearity_ppm=0.0, sf_repeatability_ppm=0.0, bandwidth_hz=None, arw_deg_rthr=0.0,
                   bias_instability_deg_hr=0.0, rrw_deg_hr_rthr=0.0, misalignment_mrad=0.0,

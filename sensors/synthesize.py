@@ -16,10 +16,15 @@ nonlinearity, misalignment, g-sensitivity, saturation included) and ``Q`` the pu
 remainder carried.  The magnetometer (:mod:`sensors.magnetometer`) and air data (:mod:`sensors.airdata`)
 are placed on the rows where their samples arrive, NaN elsewhere; ``temp_c`` is on every row.
 
+The IMU's true mounting is the harmonized boresight (``installation.imu_misalignment_deg``, which the
+metadata gives the AHRS) plus the harmonization residual drawn per run, ``N(0, sigma^2)`` per Euler axis
+(:func:`imu_mounting`); the log is in the IMU's axes.
+
 Random numbers: the run's ``rng`` is split with ``rng.spawn`` into one independent stream per
-component (static draws, jitter, gyro noise, accelerometer noise, magnetometer, air data, temperature),
-and every draw is made whether or not its sigma is zero, so one seed gives identical outputs and changing
-one parameter does not reshuffle the others.
+component (static draws, jitter, gyro noise, accelerometer noise, magnetometer, air data, temperature,
+and, eighth, the IMU's harmonization residual: spawned last, so that the first seven streams are those
+the seed gave before it existed), and every draw is made whether or not its sigma is zero, so one seed
+gives identical outputs and changing one parameter does not reshuffle the others.
 """
 
 from __future__ import annotations
@@ -33,8 +38,8 @@ from ahrs import earth, geomag
 from ahrs.rotations import Euler, dcm_from_euler
 from ahrs.sensor_log import SensorLog, SensorMeta
 from sensors import airdata, faults, imu, magnetometer, noise
-from sensors.errors import ErrorSeries, MagErrors, RealizedErrors, TriadErrors
-from sensors.spec import SensorSpec, TemperatureSpec
+from sensors.errors import ErrorSeries, MagErrors, MountAngles, RealizedErrors, TriadErrors
+from sensors.spec import InstallationSpec, SensorSpec, TemperatureSpec
 from sensors.truth import Truth
 
 DEG = np.pi / 180.0
@@ -51,6 +56,15 @@ def _mount(rpy_deg) -> np.ndarray:
     """``C_sb`` from the ZYX misalignment (roll, pitch, yaw) of the sensor axes relative to body, deg."""
     r, p, y = (float(a) * DEG for a in rpy_deg)
     return dcm_from_euler(Euler(roll=np.float64(r), pitch=np.float64(p), heading=np.float64(y))).T
+
+
+def imu_mounting(inst: InstallationSpec, g: np.random.Generator) -> MountAngles:
+    """The IMU's true mounting of one run: the boresight ``inst.imu_misalignment_deg`` plus
+    ``N(0, imu_harmonization_sigma_deg^2)`` per Euler axis (roll, pitch, yaw), three draws from ``g`` made
+    whether or not the sigma is zero (a zero sigma gives the boresight exactly)."""
+    z = g.standard_normal(3) * float(inst.imu_harmonization_sigma_deg)
+    r, p, y = (float(a) for a in inst.imu_misalignment_deg)
+    return MountAngles(roll=r + float(z[0]), pitch=p + float(z[1]), yaw=y + float(z[2]))
 
 
 def _nonorth(g: np.random.Generator, sigma: float) -> np.ndarray:
@@ -188,12 +202,18 @@ def check_inputs(truth: Truth, spec: SensorSpec) -> tuple[float, float]:
 
 
 def sensor_meta(truth: Truth, spec: SensorSpec, date: _dt.date, start_heading_deg: float | None = None) -> SensorMeta:
-    """The metadata that travels beside the log: start position, date, IMU rate, and the interface timing of
-    the magnetometer (serial latency) and the air-data computer (TAS lag)."""
+    """The metadata that travels beside the log: start position, date, IMU rate, the interface timing of
+    the magnetometer (serial latency) and the air-data computer (TAS lag), and the IMU's harmonization: its
+    nominal boresight (not the run's true mounting) and the one-sigma of the residual."""
+    r, p, y = (float(a) for a in spec.installation.imu_misalignment_deg)
     return SensorMeta(lat_deg=float(np.degrees(truth.lat[0])), lon_deg=float(np.degrees(truth.lon[0])), date=date,
                       imu_rate_hz=float(spec.imu_rate_hz), start_heading_deg=start_heading_deg,
                       alt_m=float(truth.alt[0]), increments=spec.increments,
-                      mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s))
+                      mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s),
+                      gyro_bandwidth_hz=float(spec.gyro.bandwidth_hz or 0.0),
+                      accel_bandwidth_hz=float(spec.accel.bandwidth_hz or 0.0),
+                      imu_boresight_roll_deg=r, imu_boresight_pitch_deg=p, imu_boresight_yaw_deg=y,
+                      imu_boresight_sigma_deg=float(spec.installation.imu_harmonization_sigma_deg))
 
 
 def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
@@ -211,22 +231,24 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
         overrange bitmask the unit reported (``realized.overrange``).
     """
     truth_dt, imu_dt = check_inputs(truth, spec)
-    g_draw, g_jit, g_gn, g_an, g_mag, g_air, g_temp = rng.spawn(7)
+    g_draw, g_jit, g_gn, g_an, g_mag, g_air, g_temp, g_mount = rng.spawn(8)
     gs, acs, inst = spec.gyro, spec.accel, spec.installation
+    mount = imu_mounting(inst, g_mount)
+    C_sb_imu = _mount((mount.roll, mount.pitch, mount.yaw))
 
     # ---- static draws (fixed order)
     gyro = _triad(g_draw, sf_ppm=gs.sf_repeatability_ppm, nl_ppm=gs.sf_nonlinearity_ppm, mis_mrad=gs.misalignment_mrad,
                   bias_room=gs.bias_room_deg_hr * DEG_HR, bias_rep=gs.bias_repeatability_deg_hr * DEG_HR,
                   sigma_temp=np.sqrt(gs.bias_full_temp_deg_hr**2 - gs.bias_room_deg_hr**2) * DEG_HR,
                   sigma_temp_raw=gs.temp_raw_deg_hr * DEG_HR, temp=spec.temperature,
-                  C_sb=_mount(inst.imu_misalignment_deg), lever=inst.imu_lever_arm_m,
+                  C_sb=C_sb_imu, lever=inst.imu_lever_arm_m,
                   quantum=gs.quantum_arcsec * DEG / 3600.0, rng_limit=gs.range_deg_s * DEG, bw_hz=gs.bandwidth_hz,
                   g_sens_sigma=gs.g_sensitivity_deg_hr_g * DEG_HR / earth.G0)
     accel = _triad(g_draw, sf_ppm=acs.sf_repeatability_ppm, nl_ppm=acs.sf_nonlinearity_ppm,
                    mis_mrad=acs.misalignment_mrad, bias_room=acs.bias_room_mg * MG,
                    bias_rep=acs.bias_repeatability_mg * MG, sigma_temp=acs.bias_stability_mg * MG,
                    sigma_temp_raw=acs.temp_raw_mg * MG, temp=spec.temperature,
-                   C_sb=_mount(inst.imu_misalignment_deg), lever=inst.imu_lever_arm_m, quantum=acs.quantum_mps,
+                   C_sb=C_sb_imu, lever=inst.imu_lever_arm_m, quantum=acs.quantum_mps,
                    rng_limit=acs.range_g * earth.G0, bw_hz=acs.bandwidth_hz, g_sens_sigma=0.0)
     accel.g_sensitivity = np.zeros((3, 3))
     ms = spec.mag
@@ -312,8 +334,8 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
     series = ErrorSeries(t_s=t_s, sample_time_s=tau, temp_true_c=temp_true, gyro_bias_s=b_g, accel_bias_s=b_a,
                          gyro_overrange=over_g, accel_overrange=over_a, mag_sample_time_s=t_m, mag_row=mag_rows)
     realized = RealizedErrors(spec=spec.model_dump(mode="json"), increments=spec.increments, gyro=gyro, accel=accel,
-                              mag=mag, faults=records, series=series, overrange=overrange)
+                              mag=mag, faults=records, series=series, overrange=overrange, imu_mount_deg=mount)
     return log, realized
 
 
-__all__ = ["SynthesisError", "check_inputs", "sensor_meta", "synthesize", "temperature_profile"]
+__all__ = ["SynthesisError", "check_inputs", "imu_mounting", "sensor_meta", "synthesize", "temperature_profile"]

@@ -69,9 +69,12 @@ ACCURACY_CASES = [_gate(name, axis) for name in ("flight1", "flight2", "flight3"
                   for axis in ("roll", "pitch", "heading")]
 _NEES = "NEES inside the 95 % band {:.3f} of the time vs target 0.90"
 NEES_CASES = [
-    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.674) + " (mean 2.69)")),
-    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.536) + " (mean 2.42)")),
-    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.442) + " (mean 2.75)")),
+    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.726) + " (mean 3.52; "
+                 "above the band 0.25 of the time: the tilt in level turns is 1.3-1.6 times its variance)")),
+    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.893) + " (mean 2.67; "
+                 "below the band 0.09 of the time: the heading variance in long banked turns)")),
+    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.681) + " (mean 3.34; "
+                 "above the band 0.22 of the time: the pitch error of loops, common to every seed)")),
 ]
 
 

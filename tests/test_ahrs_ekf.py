@@ -1,6 +1,7 @@
 """EKF step functions: Jacobians against finite differences, the Joseph update against filterpy, gating."""
 
 import numpy as np
+import pytest
 from filterpy.kalman import KalmanFilter
 
 from ahrs import ekf
@@ -177,13 +178,27 @@ def test_heading_update_is_a_consider_update_for_tilt():
     rot_n = 2.0 * d[1:] * np.sign(d[0])
     assert abs(rot_n[0]) < 1e-12 and abs(rot_n[1]) < 1e-12 and abs(rot_n[2]) > 1e-6
     H = ekf.heading_jacobian(M_N)
-    R = np.array([[model.r_mag / (M_N[0] ** 2 + M_N[1] ** 2) + model.r_heading_floor]])
+    R = np.array([[ekf.mag_variance(st.q_nb, M_N, model) / (M_N[0] ** 2 + M_N[1] ** 2) + model.r_heading_floor]])
     K = st.P @ H.T / (H @ st.P @ H.T + R)
     frozen = list(ekf.HEADING_FROZEN[model.heading_consider])
     assert frozen == [0, 1, 9, 10, 11, 12, 13]  # tilt, scale factors, airspeed (EkfSettings.mag_heading_consider)
     K[frozen] = 0.0
     IKH = np.eye(ekf.N_STATES) - K @ H
     np.testing.assert_allclose(res.state.P, IKH @ st.P @ IKH.T + K @ R @ K.T, atol=1e-18)
+
+
+def test_magnetometer_variance_grows_with_the_tilt_from_level():
+    """Level (any heading): the level-flight variance; banked 90 deg: plus (rel |m|)^2 times the squared chord
+    2 (1 - cos 90 deg) = 2; inverted: times 4."""
+    model = model_for("paper9")
+    m2 = float(M_N @ M_N)
+    for heading in (0.0, 1.0, 2.5):
+        q = quat_from_euler(Euler(np.float64(0.0), np.float64(0.0), np.float64(heading)))
+        assert ekf.mag_variance(q, M_N, model) == pytest.approx(model.r_mag, rel=1e-12)
+    for roll, chord2 in ((np.pi / 2, 2.0), (np.pi, 4.0)):
+        q = quat_from_euler(Euler(np.float64(roll), np.float64(0.0), np.float64(0.3)))
+        assert ekf.mag_variance(q, M_N, model) == pytest.approx(model.r_mag + model.r_mag_tilt * m2 * chord2, rel=1e-9)
+    assert model.r_mag_tilt > 0.0 and model.r_mag_tilt * m2 * 2.0 > model.r_mag  # it matters in a bank
 
 
 def test_scale_factor_noise_grows_coherently_over_a_maneuver():
@@ -201,10 +216,36 @@ def test_scale_factor_noise_grows_coherently_over_a_maneuver():
     for _ in range(10):
         iv = Interval(0.04, C * 0.04, w, np.zeros(3), np.zeros(3), 0.0, run)
         total += ekf.process_noise(iv, C, model)
-        run = ekf.next_rot_run(run, iv.rot_abs_b, iv.T, model)
+        run = ekf.next_rot_run(run, iv.rot_sf_b, iv.T, model)
     sf_var = total[:3, :3] - np.eye(3) * model.q_arw * 0.4
     coherent = (sf_roll * 1.0) ** 2
     np.testing.assert_allclose(np.trace(sf_var), coherent, rtol=0.02)
+
+
+def test_scale_factor_noise_of_a_roll_and_back_does_not_add_up():
+    """The unmodelled scale-factor error changes sign with the rotation: five intervals of a roll to the left
+    and five back add the variance of the first roll alone (the clip keeps the second half at zero, it never
+    lowers the variance), where two rolls the same way add four times as much."""
+    model = model_for("paper9")
+    C = dcm_from_quat(Q0)
+    phi, omega = np.array([0.1, 0.0, 0.0]), np.array([2.5, 0.0, 0.0])
+
+    def total(signs):
+        run, tot = np.zeros(3), np.zeros((ekf.N_STATES, ekf.N_STATES))
+        for s in signs:
+            w = ekf.sf_weighted_angle(s * phi, s * omega, model)
+            iv = Interval(0.04, C * 0.04, w, np.zeros(3), np.zeros(3), 0.0, run)
+            q = ekf.process_noise(iv, C, model)
+            assert np.all(np.linalg.eigvalsh(q[:3, :3]) >= -1e-30)  # positive semi-definite
+            tot += q
+            run = ekf.next_rot_run(run, iv.rot_sf_b, iv.T, model)
+        return np.trace(tot[:3, :3]) - 3 * model.q_arw * 0.04 * len(signs)
+
+    one_way = total([1] * 5)
+    back = total([1] * 5 + [-1] * 5)
+    same = total([1] * 10)
+    np.testing.assert_allclose(back, one_way, rtol=1e-9)
+    np.testing.assert_allclose(same, 4.0 * one_way, rtol=0.02)
 
 
 def test_attitude_floor_raises_only_small_variances():

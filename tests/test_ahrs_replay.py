@@ -115,14 +115,16 @@ def test_magnetometer_outage_keeps_running(run):
 
 
 def test_replay_takes_the_interface_timing_from_the_metadata(tmp_path, run, monkeypatch):
-    """The fluxgate latency and the TAS lag of the metadata reach the filter's settings (a log replayed
-    without them would compare every compass sample with the wrong attitude)."""
+    """The fluxgate latency, the TAS lag and the IMU's bandwidths of the metadata reach the filter's settings
+    (a log replayed without them would compare every compass sample with the wrong attitude, and leave the
+    sensors' lag in every rotation)."""
     import dataclasses
 
     import ahrs.run
 
     write_sensor_log(run.log, tmp_path / "log.csv")
-    write_meta(dataclasses.replace(run.meta, mag_latency_s=0.02, tas_lag_s=0.1), tmp_path / "m.yaml",
+    write_meta(dataclasses.replace(run.meta, mag_latency_s=0.02, tas_lag_s=0.1, gyro_bandwidth_hz=150.0,
+                                   accel_bandwidth_hz=120.0), tmp_path / "m.yaml",
                increments="raw")
     seen = {}
     real = ahrs.run.run_ahrs
@@ -134,3 +136,32 @@ def test_replay_takes_the_interface_timing_from_the_metadata(tmp_path, run, monk
     monkeypatch.setattr(ahrs.run, "run_ahrs", spy)
     assert cmd_replay.main(_args(tmp_path, tmp_path / "log.csv")) == 0
     assert (seen["settings"].mag_latency_s, seen["settings"].tas_lag_s) == (0.02, 0.1)
+    assert (seen["settings"].gyro_bandwidth_hz, seen["settings"].accel_bandwidth_hz) == (150.0, 120.0)
+
+
+def test_replay_takes_the_imu_boresight_from_the_metadata(tmp_path, run, monkeypatch):
+    """The harmonization boresight and its sigma written beside a log reach the AHRS (which rotates the
+    increments with the boresight and adds the sigma to its output covariance)."""
+    import csv
+    import dataclasses
+
+    import ahrs.run
+
+    write_sensor_log(run.log, tmp_path / "log.csv")
+    write_meta(dataclasses.replace(run.meta, imu_boresight_roll_deg=0.02, imu_boresight_pitch_deg=-0.03,
+                                   imu_boresight_yaw_deg=0.04, imu_boresight_sigma_deg=0.5), tmp_path / "m.yaml",
+               increments="raw")
+    seen = {}
+    real = ahrs.run.run_ahrs
+
+    def spy(log, meta, *a, **kw):
+        seen["meta"] = meta
+        return real(log, meta, *a, **kw)
+
+    monkeypatch.setattr(ahrs.run, "run_ahrs", spy)
+    assert cmd_replay.main(_args(tmp_path, tmp_path / "log.csv")) == 0
+    m = seen["meta"]
+    assert (m.imu_boresight_roll_deg, m.imu_boresight_pitch_deg, m.imu_boresight_yaw_deg,
+            m.imu_boresight_sigma_deg) == (0.02, -0.03, 0.04, 0.5)
+    rows = list(csv.DictReader((tmp_path / "est.csv").open()))
+    assert min(float(r["sigma_d_deg"]) for r in rows) >= 0.5  # sigma^2 I added to every row's covariance

@@ -128,3 +128,25 @@ def test_heading_reacquired_after_a_gate_lockout(lockout_s, recovers):
         assert not np.any(est.rejected_mag[end])
     else:
         assert np.min(np.abs(err["heading"][end])) > 20.0
+
+
+def test_maneuver_sigma_follows_the_rate_across_each_axis():
+    """A flow-angle error turns with the rotation into the axes across it (ahrs.run.maneuver_sigma_b): a roll
+    leaves the axial accelerometer's sigma at its base and raises the lateral and normal ones; a loop leaves
+    the lateral one at its base."""
+    from ahrs.run import maneuver_sigma_b
+    from ahrs.variants import model_for
+
+    model = model_for("paper9_sf")
+    base, V = model.sigma_man_base, 250.0
+    roll = maneuver_sigma_b(np.array([2.0, 0.0, 0.0]), V, 0.0, np.zeros(3), model)
+    np.testing.assert_allclose(roll, [base, base + model.sigma_man_rel * V * 2.0, base + model.sigma_man_rel * V * 2.0])
+    loop = maneuver_sigma_b(np.array([0.0, 0.3, 0.0]), V, 0.0, np.zeros(3), model)
+    np.testing.assert_allclose(loop, [base + model.sigma_man_rel * V * 0.3, base, base + model.sigma_man_rel * V * 0.3])
+    w = np.array([0.1, -0.2, 0.3])
+    got = maneuver_sigma_b(w, V, 2.0, np.array([0.01, 0.0, 0.0]), model)
+    c = base + model.sigma_man_vdot * 2.0 + model.sigma_man_udot * V * 0.01
+    want = [c + model.sigma_man_rel * V * np.hypot(w[1], w[2]), c + model.sigma_man_rel * V * np.hypot(w[0], w[2]),
+            c + model.sigma_man_rel * V * np.hypot(w[0], w[1])]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert np.all(got < base + model.sigma_man_rel * V * np.linalg.norm(w) + c - base + 1e-12)  # never above isotropic

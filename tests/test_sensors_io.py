@@ -7,6 +7,7 @@ import datetime as dt
 
 import numpy as np
 import pytest
+import yaml
 from test_sensors_truthgen import consistent_truth
 
 from runner import cmd_sense, sensor_io
@@ -92,6 +93,8 @@ def test_meta_round_trip_and_errors(tmp_path, synth):
     # the interface timing the AHRS compensates travels with the log (replay, calibrate)
     assert (back.mag_latency_s, back.tas_lag_s) == (SensorSpec().mag.latency_s, SensorSpec().airdata.tas_lag_s) \
         and back.mag_latency_s > 0 and back.tas_lag_s > 0
+    assert (back.gyro_bandwidth_hz, back.accel_bandwidth_hz) == (SensorSpec().gyro.bandwidth_hz,
+                                                                SensorSpec().accel.bandwidth_hz) != (0.0, 0.0)
     bad = tmp_path / "bad.yaml"
     bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\ntas_lag_s: -0.1\n")
     with pytest.raises(sensor_io.SensorLogError, match=r"bad.yaml:5: tas_lag_s"):
@@ -102,6 +105,50 @@ def test_meta_round_trip_and_errors(tmp_path, synth):
     bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\nimu_rate: 3\n")
     with pytest.raises(sensor_io.SensorLogError, match="imu_rate"):
         sensor_io.read_meta(bad)
+
+
+def test_meta_carries_the_imu_boresight(tmp_path, synth):
+    tr, _, _ = synth
+    inst = SensorSpec().installation.model_copy(update={"imu_misalignment_deg": (0.5, -0.3, 0.8),
+                                                        "imu_harmonization_sigma_deg": 0.05})
+    spec = SensorSpec(installation=inst)
+    meta = sensor_meta(tr, spec, DATE)
+    # the nominal boresight and the residual's sigma, as named fields
+    assert (meta.imu_boresight_roll_deg, meta.imu_boresight_pitch_deg, meta.imu_boresight_yaw_deg,
+            meta.imu_boresight_sigma_deg) == (0.5, -0.3, 0.8, 0.05)
+    p = tmp_path / "m.yaml"
+    sensor_io.write_meta(meta, p, "raw")
+    back = sensor_io.read_meta(p)
+    assert back == meta
+    assert (back.imu_boresight_roll_deg, back.imu_boresight_pitch_deg, back.imu_boresight_yaw_deg,
+            back.imu_boresight_sigma_deg) == (0.5, -0.3, 0.8, 0.05)
+    # optional: a metadata file without them is a log already in body axes
+    plain = tmp_path / "plain.yaml"
+    plain.write_text("lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\n")
+    old = sensor_io.read_meta(plain)
+    assert (old.imu_boresight_roll_deg, old.imu_boresight_pitch_deg, old.imu_boresight_yaw_deg,
+            old.imu_boresight_sigma_deg) == (0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("line, match", [
+    ("imu_boresight_yaw_deg: 20", r"bad.yaml:5: imu_boresight_yaw_deg: 20.0 deg is out of range; allowed -10..10 deg "
+                                  r"\(the filter's per-axis saturation check"),
+    ("imu_boresight_roll_deg: -10.5", r"bad.yaml:5: imu_boresight_roll_deg: -10.5 deg is out of range; "
+                                      r"allowed -10..10"),
+    ("imu_boresight_pitch_deg: .nan", r"bad.yaml:5: imu_boresight_pitch_deg: nan deg is out of range"),
+    ("imu_boresight_sigma_deg: 1.5", r"bad.yaml:5: imu_boresight_sigma_deg: 1.5 is out of range; allowed <= 1"),
+    ("imu_boresight_sigma_deg: -0.1", r"bad.yaml:5: imu_boresight_sigma_deg: -0.1 is out of range; allowed >= 0"),
+    ("imu_boresight_yaw_deg: north", r"bad.yaml:5: imu_boresight_yaw_deg: 'north'"),
+])
+def test_bad_boresight_in_meta_gives_one_line_error(tmp_path, line, match):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\n{line}\n")
+    with pytest.raises(sensor_io.SensorLogError, match=match) as exc:
+        sensor_io.read_meta(bad)
+    assert "\n" not in str(exc.value) and str(bad) in str(exc.value)
+    bad.write_text(f"lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\n{line.split(':')[0]}: 9.5\n")
+    if "sigma" not in line:
+        assert getattr(sensor_io.read_meta(bad), line.split(":")[0]) == 9.5  # within the limit: accepted
 
 
 def _args(src, out, seed, **kw):
@@ -128,6 +175,15 @@ def test_sense_command_is_deterministic_and_never_overwrites(tmp_path, synth):
     assert not list((tmp_path / "a").glob(".*part"))
     log = sensor_io.read_sensor_log(tmp_path / "a" / "sensor_log.parquet")
     assert len(log) == 800
+    # the harmonized boresight and its residual sigma travel in the metadata (nominal, not the run's draw),
+    # and the realized errors record the run's true IMU mounting about it
+    meta = sensor_io.read_meta(tmp_path / "a" / "sensor_meta.yaml")
+    inst = SensorSpec().installation
+    assert (meta.imu_boresight_roll_deg, meta.imu_boresight_pitch_deg, meta.imu_boresight_yaw_deg) \
+        == inst.imu_misalignment_deg and meta.imu_boresight_sigma_deg == inst.imu_harmonization_sigma_deg > 0
+    mount = yaml.safe_load((tmp_path / "a" / "realized_errors.yaml").read_text())["imu_mount_deg"]
+    d = np.array([mount["roll"], mount["pitch"], mount["yaw"]]) - np.array(inst.imu_misalignment_deg)
+    assert np.all(d != 0.0) and np.all(np.abs(d) < 5 * inst.imu_harmonization_sigma_deg)
 
 
 def test_sense_command_bad_inputs(tmp_path, synth):
