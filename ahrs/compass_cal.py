@@ -217,6 +217,17 @@ def earth_rate_b(w_ie_n: np.ndarray, cr: np.ndarray, sr: np.ndarray, cp: np.ndar
     return out
 
 
+def _body_log_dt(log, meta):
+    """``(log, meta, t_s, dt)``: the log in body axes (:func:`ahrs.sensor_log.in_body_axes`) and its sample
+    intervals, s (the first one nominal, ``1 / imu_rate_hz``)."""
+    log, meta = in_body_axes(log, meta)
+    t = np.asarray(log.t_s, float)
+    dt = np.empty(t.size)
+    dt[1:] = np.diff(t)
+    dt[0] = 1.0 / meta.imu_rate_hz
+    return log, meta, t, dt
+
+
 def swing_angles(log, meta, m_window_s: float = 1.0,
                  zero_rate_deg_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(roll, pitch, heading)`` (rad, (N,)) of :func:`swing_attitude` (heading not wrapped), compiled:
@@ -325,12 +336,8 @@ def swing_angles_reference(log, meta, m_window_s: float = 1.0,
     """Readable numpy form of :func:`swing_angles` (its specification)."""
     from ahrs.earth import earth_rate_n
 
-    log, meta = in_body_axes(log, meta)
-    t = np.asarray(log.t_s, float)
+    log, meta, t, dt = _body_log_dt(log, meta)
     n = t.size
-    dt = np.empty(n)
-    dt[1:] = np.diff(t)
-    dt[0] = 1.0 / meta.imu_rate_hz
     dv = np.nan_to_num(np.asarray(log.dv_b, float))
     dth = np.nan_to_num(np.asarray(log.dtheta_b, float))
     half = max(int(round(0.5 * m_window_s * meta.imu_rate_hz)), 1)
@@ -378,9 +385,7 @@ def dcm_from_euler_arrays(roll: np.ndarray, pitch: np.ndarray, heading: np.ndarr
 def swing_segments(log, meta, min_gap_s: float = 5.0) -> list[np.ndarray]:
     """Row indices of each swing in a log: a swing is a run of turning (|yaw rate| > 0.3 deg/s, smoothed
     over 1 s) with the standstill around it; a log of two swings (level, then nose-up) gives two."""
-    log, meta = in_body_axes(log, meta)
-    t = np.asarray(log.t_s, float)
-    dt = np.diff(t, prepend=t[0] - 1.0 / meta.imu_rate_hz)
+    log, meta, t, dt = _body_log_dt(log, meta)
     wz = np.nan_to_num(np.asarray(log.dtheta_b, float))[:, 2] / dt
     k = max(int(meta.imu_rate_hz), 1)
     sm = np.convolve(wz, np.ones(k) / k, mode="same")
@@ -420,12 +425,8 @@ def swing_tilt_lever_arm(log, meta, m_window_s: float = 1.0, highpass_s: float =
     mean lever-arm matrix: the turn's steps in ``w^2`` and spikes in ``w'`` are fast, the ground's slope under
     the turning aircraft is slow.  Ridge toward 0 with ``prior_sigma_m`` (a swing without steps gives ``r = 0``).
     """
-    log, meta = in_body_axes(log, meta)
-    t = np.asarray(log.t_s, float)
+    log, meta, t, dt = _body_log_dt(log, meta)
     n = t.size
-    dt = np.empty(n)
-    dt[1:] = np.diff(t)
-    dt[0] = 1.0 / meta.imu_rate_hz
     f = np.nan_to_num(np.asarray(log.dv_b, float)) / dt[:, None]
     w = np.nan_to_num(np.asarray(log.dtheta_b, float)) / dt[:, None]
     half = max(int(round(0.5 * m_window_s * meta.imu_rate_hz)), 1)
