@@ -29,7 +29,7 @@ The WMM field comes from a grid around the start point, interpolated along the
 dead-reckoned track, so that both loops need no callbacks.
 
 Before all of it the increments are rotated into body axes with the IMU's harmonization boresight and freed
-of the lag of the sensors' bandwidth (:func:`without_sensor_lag`); the harmonization residual joins the output
+of the lag of the sensors' bandwidth (:func:`prepare_inputs`); the harmonization residual joins the output
 covariance (:func:`to_estimate`).
 
 Bad rows (documented handling, never NaN output): a row whose increments are not finite keeps the
@@ -401,12 +401,15 @@ def check_time(t_s: np.ndarray) -> None:
 
 def prepare_inputs(log: SensorLog, meta: SensorMeta, settings: EkfSettings, model: Model,
                    mag_cal: MagCal | None, backend: str = "numba") -> LoopInputs:
-    """Validate time, apply temperature compensation and the deviation card, flag bad rows.
+    """Validate time, rotate the IMU increments into body axes with the metadata's harmonization boresight
+    (:func:`ahrs.sensor_log.to_body_axes`), take the sensors' bandwidth lag out of them
+    (:func:`without_sensor_lag`), apply temperature compensation and the deviation card, flag bad rows.
 
     ``backend="numba"``: one compiled pass (:func:`ahrs.prep_kernel.prep_pass`); ``"numpy"``: the readable
     vectorized form below, its specification (``tests/test_speed_prep.py`` holds them equal).
     """
     check_time(log.t_s)
+    log = without_sensor_lag(to_body_axes(log, meta), meta, settings, model)
     n = len(log)
     if backend == "numba":
         from ahrs.prep_kernel import prep_pass
@@ -521,11 +524,11 @@ class RunContext:
 def without_sensor_lag(log: SensorLog, meta: SensorMeta, settings: EkfSettings, model: Model) -> SensorLog:
     """The log with the first-order lag of the gyros' and accelerometers' bandwidths (``gyro_bandwidth_hz``,
     ``accel_bandwidth_hz``; 0: none known) taken out of the increments
-    (:func:`ahrs.strapdown.undo_first_order_lag`; clipped rows are left alone).  The same object without any."""
+    (:func:`ahrs.strapdown.undo_first_order_lag`; clipped rows are left alone).  The same object without any.
+    Time must have been checked (:func:`check_time`)."""
     bw_g, bw_a = settings.gyro_bandwidth_hz, settings.accel_bandwidth_hz
     if bw_g <= 0.0 and bw_a <= 0.0:
         return log
-    check_time(log.t_s)
     dt = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
     dth, dv = log.dtheta_b, log.dv_b
     if bw_g > 0.0:
@@ -537,17 +540,12 @@ def without_sensor_lag(log: SensorLog, meta: SensorMeta, settings: EkfSettings, 
 
 def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = DEFAULT_VARIANT,
             mag_cal: MagCal | None = None, grid: FieldGrid | None = None) -> RunContext:
-    """Pre-processing, WMM grid and alignment: the loop's inputs.
-
-    First of all the IMU increments are rotated from the IMU's axes into body axes with the metadata's
-    harmonization boresight (:func:`ahrs.sensor_log.to_body_axes`) and freed of the lag of the sensors'
-    bandwidth (:func:`without_sensor_lag`)."""
+    """Pre-processing (:func:`prepare_inputs`), WMM grid and alignment: the loop's inputs."""
     settings = EkfSettings() if settings is None else settings
     # the accelerometer bias this log's temperatures allow (ekf.accel_bias_sigma_mg), for the model and alignment
     settings = dataclasses.replace(settings, accel_bias_mg=ekf.accel_bias_sigma_mg(settings, log.temp_c),
                                    accel_bias_temp_mg=0.0)
     model = model_for(variant, settings)
-    log = without_sensor_lag(to_body_axes(log, meta), meta, settings, model)
     inp = prepare_inputs(log, meta, settings, model, mag_cal)
     if not np.any(np.isfinite(inp.tas)):
         model = without_airdata(model)

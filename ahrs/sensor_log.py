@@ -22,7 +22,6 @@ import numpy as np
 
 from ahrs.rotations import Euler, dcm_from_euler
 
-DEG = np.pi / 180.0
 BORESIGHT_LIMIT_DEG = 10.0  # |boresight angle| the AHRS accepts (per-axis saturation and scale-factor states)
 
 
@@ -76,8 +75,9 @@ class SensorLog:
 
 def imu_boresight_C_bs(meta: SensorMeta) -> np.ndarray:
     """``C_bs = Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3) of the metadata's IMU boresight: maps IMU axes to body."""
-    e = Euler(roll=np.float64(meta.imu_boresight_roll_deg * DEG), pitch=np.float64(meta.imu_boresight_pitch_deg * DEG),
-              heading=np.float64(meta.imu_boresight_yaw_deg * DEG))
+    e = Euler(roll=np.radians(np.float64(meta.imu_boresight_roll_deg)),
+              pitch=np.radians(np.float64(meta.imu_boresight_pitch_deg)),
+              heading=np.radians(np.float64(meta.imu_boresight_yaw_deg)))
     return np.asarray(dcm_from_euler(e), float)
 
 

@@ -1,5 +1,6 @@
 """The IMU's first-order bandwidth lags each channel by tau = 1 / (2 pi B); the AHRS takes the lag out of the
-increments before anything else (ahrs.strapdown.undo_first_order_lag, ahrs.run.without_sensor_lag)."""
+increments before anything else (ahrs.strapdown.undo_first_order_lag, ahrs.run.without_sensor_lag in
+ahrs.run.prepare_inputs)."""
 
 from __future__ import annotations
 
