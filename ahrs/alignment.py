@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from ahrs.ekf import DEG, EkfSettings, heading_jacobian
+from ahrs.ekf import DEG, EkfSettings, accel_bias_sigma_mg, heading_jacobian
 from ahrs.rotations import Euler, dcm_from_quat, quat_from_euler, quat_from_rotvec, quat_mul
 from ahrs.scalar_ops import qexp as _qexp
 from ahrs.scalar_ops import qmul as _qmul
@@ -152,8 +152,7 @@ def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.nd
     f_mean = f_sum / max(t_sum, 1e-12)
     roll, pitch = level(f_mean)
     sigma_f2 = settings.accel_noise_mps2**2 / max(t_sum * settings.filter_rate_hz, 1.0)
-    bias_mg = np.hypot(settings.accel_bias_mg, settings.accel_bias_temp_mg)
-    sigma_tilt = np.sqrt((bias_mg * 1e-3 * 9.80665) ** 2 + sigma_abar**2 + sigma_f2) / g
+    sigma_tilt = np.sqrt((accel_bias_sigma_mg(settings) * 1e-3 * 9.80665) ** 2 + sigma_abar**2 + sigma_f2) / g
     if m_count > 0:
         heading = mag_heading(m_sum / m_count, roll, pitch, m_n)
         mh2 = m_n[0] ** 2 + m_n[1] ** 2

@@ -358,7 +358,7 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         alpha0=s.alpha_zero_lift_deg * DEG if ws > 0 else 0.0,
         tau_aero=s.aero_filter_s,
         sf_tau=s.gyro_sf_coherence_s,
-        tilt_floor=(np.hypot(s.accel_bias_mg, s.accel_bias_temp_mg) * 1e-3) ** 2 if use_accel else 0.0,
+        tilt_floor=(accel_bias_sigma_mg(s) * 1e-3) ** 2 if use_accel else 0.0,
         heading_floor=(s.heading_floor_deg * DEG) ** 2 if use_mag else 0.0,
         use_sf=use_sf,
         sf_init=s.gyro_sf_init_ppm * 1e-6 if use_sf else 0.0,
