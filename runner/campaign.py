@@ -58,9 +58,14 @@ Row = dict[str, Any]
 
 
 def row_of(res: SeedResult, wall_s: float = float("nan")) -> Row:
-    """The campaign row of one seed: ``{'seed', 'metrics': flat metrics, 'wall_s', ['swing': ...]}``."""
+    """The campaign row of one seed: ``{'seed', 'metrics': flat metrics, 'wall_s', 'consistency', ['swing': ...]}``.
+
+    ``consistency`` is the seed's 1 Hz error and NEES series (:func:`runner.consistency.consistency_series`)
+    from which the run computes the Monte Carlo NEES over its seeds."""
+    from runner.consistency import consistency_series
+
     row: Row = {"seed": int(res.seed), "metrics": {k: float(v) for k, v in res.score.flat().items()},
-                "wall_s": float(wall_s), "pid": os.getpid()}
+                "wall_s": float(wall_s), "pid": os.getpid(), "consistency": consistency_series(res.errors)}
     if res.swing is not None:
         from runner.calibration_table import calibration_rows
 

@@ -463,6 +463,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
     flat_rows = [r["metrics"] for r in rows]
     agg = aggregate_runs(flat_rows)
     gates = evaluate_gates(agg, dict(sc.gates)) if sc.gates else []
+    consistency = _consistency(rows)
 
     from runner.run_outputs import runs_table, write_parquet
 
@@ -481,7 +482,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "engine": engine,
         "score": rep.score.to_dict(),
         "calibration": rep_row.get("swing"),
-        "monte_carlo": {"n_runs": len(rows), "aggregate": to_jsonable(agg)},
+        "monte_carlo": {"n_runs": len(rows), "aggregate": to_jsonable(agg), "consistency": to_jsonable(consistency)},
         "gates": [to_jsonable(g) for g in gates],
         "gates_passed": all(g.passed for g in gates),
         "comparison": to_jsonable(comparison.to_dict()) if comparison is not None else None,
@@ -490,10 +491,10 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
     }
     write_json(path / "metrics.json", metrics)
     if not quiet:
-        _print_tables(rows, agg, gates)
+        _print_tables(rows, agg, gates, consistency)
 
     with stages("report", "report.html"):
-        _write_report(path, plan, rep, rows, gates, engine, comparison)
+        _write_report(path, plan, rep, rows, gates, engine, comparison, consistency)
     if plan.rerun is not None:
         with stages("rerun", f"Rerun recording ({plan.rerun.mode})"):
             _log_rerun(path, plan, flight, rep, gates)
@@ -530,7 +531,19 @@ def _write_seed_outputs(path: Path, rep, bar) -> None:
         bar.advance()
 
 
-def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, comparison=None) -> None:
+def _consistency(rows):
+    """The Monte Carlo NEES and common-error share over the seeds (None with one seed, or with rows of a
+    resumed run written before rows carried their series)."""
+    from runner.consistency import monte_carlo_consistency
+
+    series = [r.get("consistency") for r in rows]
+    if len(series) < 2 or any(s is None or not s["t_s"] for s in series):
+        return None
+    return monte_carlo_consistency(series)
+
+
+def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, comparison=None,
+                  consistency=None) -> None:
     from runner.report import render_html, write_report
 
     sc = plan.scenario
@@ -549,7 +562,7 @@ def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, compar
     title = f"{sc.name}: " + (f"Monte Carlo, {n} seeds (figures: seed {rep.seed})" if n > 1 else f"seed {rep.seed}")
     text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=cal,
                        monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None,
-                       peers=comparison.metrics if comparison is not None else None)
+                       peers=comparison.metrics if comparison is not None else None, consistency=consistency)
     write_report(path / "report.html", text)
 
 
@@ -570,7 +583,7 @@ def _log_rerun(path: Path, plan: _Plan, flight, rep, gates) -> None:
             recording_id=f"{plan.scenario.name}-{run_stamp(path)}")
 
 
-def _print_tables(rows, agg, gates) -> None:
+def _print_tables(rows, agg, gates, consistency=None) -> None:
     from rich import box
     from rich.console import Console
     from rich.table import Table
@@ -604,6 +617,18 @@ def _print_tables(rows, agg, gates) -> None:
             if k in agg:
                 p.add_row(k, *[_fmt(agg[k][a]) for a in ("p50", "p95", "max", "mean")])
         console.print(p)
+    if consistency is not None:
+        n = consistency.nees
+        c = Table(title=f"Monte Carlo consistency over {n.n_runs} seeds ({consistency.n_samples} s): mean NEES "
+                        f"{n.mean_nees:.2f}, inside the 95 % band [{n.bound_lo:.2f}, {n.bound_hi:.2f}] "
+                        f"{100 * n.frac_inside:.1f} % (above {100 * n.frac_above:.1f} %)",
+                  header_style="bold", box=box.SIMPLE_HEAD)
+        for col in ("eps_n axis", "RMS (deg)", "common to all seeds (deg)", "common share"):
+            c.add_column(col, justify="left" if col == "eps_n axis" else "right")
+        for a in consistency.rms_deg:
+            c.add_row(a, _fmt(consistency.rms_deg[a], 4), _fmt(consistency.common_rms_deg[a], 4),
+                      _fmt(consistency.common_share[a], 2))
+        console.print(c)
     if gates:
         g = Table(title="gates", header_style="bold", box=box.SIMPLE_HEAD)
         for c in ("gate", "value", "limit", "result"):

@@ -477,6 +477,24 @@ th{background:#eef2f7} td{text-align:right;font-variant-numeric:tabular-nums} td
 """
 
 
+def _consistency_section(c) -> str:
+    """Monte Carlo NEES over the seeds and the common / per-seed split of eps_n
+    (:class:`runner.consistency.MonteCarloConsistency`)."""
+    n = c.nees
+    rows = [[a, c.rms_deg[a], c.common_rms_deg[a], c.common_share[a]] for a in c.rms_deg]
+    return "\n".join([
+        f"<h2>Monte Carlo consistency ({n.n_runs} seeds)</h2>",
+        _table(["runs", "mean NEES", "median", "95% lower", "95% upper", "inside", "above", "below"],
+               [[n.n_runs, n.mean_nees, n.median_nees, n.bound_lo, n.bound_hi, n.frac_inside, n.frac_above,
+                 n.frac_below]]),
+        _table(["eps_n axis", "RMS (deg)", "common to all seeds (deg)", "common share"], rows, nd=4),
+        "<p class='note'>The seeds fly the same trajectory with new sensor errors. The NEES averaged over "
+        "them is compared with chi2(3M)/M. The part of the error every seed repeats is what the filter's model "
+        "gets wrong on this trajectory, not sensor noise; a common part near one sigma keeps the average out "
+        "of the band whatever the covariance.</p>",
+    ])
+
+
 def render_html(
     score: RunScore,
     err: ErrorSeries,
@@ -488,6 +506,7 @@ def render_html(
     gates: Sequence[GateResult] | None = None,
     peers: Mapping[str, Mapping[str, float]] | None = None,
     zoom_window_s: float = 45.0,
+    consistency: Any = None,
 ) -> str:
     """The report page (self-contained HTML string).
 
@@ -572,6 +591,8 @@ def render_html(
         "above means the filter is optimistic, below pessimistic.</p>"
     )
 
+    if consistency is not None:
+        parts.append(_consistency_section(consistency))
     if calibration:
         parts.append("<h2>Compass calibration (table 3 style)</h2>")
         parts.append(_calibration_table(calibration))

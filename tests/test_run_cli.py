@@ -166,6 +166,15 @@ def test_monte_carlo_table_parquet_and_seed_files(inputs, tmp_path, capsys):
     agg = m["monte_carlo"]["aggregate"]["roll_rms_deg"]
     assert m["monte_carlo"]["n_runs"] == 3 and agg["max"] == max(rms) and agg["min"] == min(rms)
     assert "Monte Carlo (3 runs)" in (run / "report.html").read_text()
+    # the Monte Carlo NEES over the seeds, from the 1 Hz series each seed file carries
+    cons = m["monte_carlo"]["consistency"]
+    n_t = len(json.loads((run / "seeds" / "7.json").read_text())["consistency"]["t_s"])
+    assert cons["nees"]["n_runs"] == 3 and cons["n_samples"] == n_t > 10
+    assert cons["nees"]["bound_lo"] < 3.0 < cons["nees"]["bound_hi"] and 0.0 <= cons["nees"]["frac_inside"] <= 1.0
+    assert all(0.0 <= cons["common_share"][a] <= 1.0 for a in ("north", "east", "down"))
+    assert all(cons["common_rms_deg"][a] <= cons["rms_deg"][a] for a in ("north", "east", "down"))
+    assert "Monte Carlo consistency (3 seeds)" in (run / "report.html").read_text()
+    assert "Monte Carlo consistency over 3 seeds" in out
 
 
 def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):

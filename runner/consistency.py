@@ -1,0 +1,107 @@
+"""Monte Carlo consistency of the attitude covariance across the seeds of one flight.
+
+Every seed of a campaign flies the same JSBSim truth and draws new sensor errors, so the attitude error
+of seed ``m`` at time ``t`` splits into a part common to all seeds and a part that is not::
+
+    eps_m(t) = c(t) + r_m(t)
+
+``r`` is what the sensor errors do; ``c`` is what the filter's model gets wrong on this trajectory (its
+air-data mean acceleration, its compass model), the same in every seed.  The Monte Carlo NEES averages
+``eps^T P^-1 eps`` over seeds and compares it with ``chi2(3 M) / M``: a ``c`` of about one sigma puts it
+out of that band however well ``P`` covers ``r``, because averaging over seeds removes ``r``'s spread but
+not ``c``.  :func:`monte_carlo_consistency` therefore reports, with the NEES summary, the share of the
+error variance that is common to the seeds, per NED axis, estimated without the ``1/M`` bias of the
+seed mean: with ``mu(t)`` the mean over seeds and ``v(t)`` their sample variance,
+``share = max(sum_t (mu^2 - v / M), 0) / sum_t mean_m eps^2`` (0 for independent errors, 1 for an error
+every seed repeats).
+
+A campaign row carries the decimated series of its seed (:func:`consistency_series`: scored samples, one
+per ``every_s``), so this works the same for rows computed in another process or on a Dask worker.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from runner.scoring import ErrorSeries, NeesSummary, monte_carlo_nees
+
+DEG = np.pi / 180.0
+AXES_N = ("north", "east", "down")
+
+
+def consistency_series(err: ErrorSeries, every_s: float = 1.0) -> dict[str, list]:
+    """The scored samples of one seed, one per ``every_s`` seconds of the time grid (the first sample at or
+    after each multiple of ``every_s``): ``{'t_s', 'nees', 'eps_n'}`` as lists (JSON-able).
+
+    Samples whose NEES is not finite are kept (as NaN); :func:`monte_carlo_consistency` leaves them out.
+    """
+    if every_s <= 0:
+        raise ValueError(f"every_s must be positive, got {every_s}")
+    idx = np.flatnonzero(err.scored)
+    if idx.size == 0:
+        return {"t_s": [], "nees": [], "eps_n": []}
+    bins = np.floor(err.t_s[idx] / every_s + 1e-9).astype(np.int64)
+    keep = idx[np.r_[True, bins[1:] != bins[:-1]]]
+    return {"t_s": err.t_s[keep].tolist(), "nees": err.nees[keep].tolist(), "eps_n": err.eps_n[keep].tolist()}
+
+
+@dataclasses.dataclass
+class MonteCarloConsistency:
+    """NEES over the seeds and the split of the attitude error into common and per-seed parts.
+
+    Attributes:
+        nees: the Monte Carlo NEES summary (:func:`runner.scoring.monte_carlo_nees`).
+        n_samples: common time samples used.
+        rms_deg: RMS of eps_n per NED axis over seeds and time, deg.
+        common_rms_deg: RMS of the common part (bias-corrected, see the module docstring), deg.
+        common_share: common variance / total variance per NED axis (0..1).
+    """
+
+    nees: NeesSummary
+    n_samples: int
+    rms_deg: dict[str, float]
+    common_rms_deg: dict[str, float]
+    common_share: dict[str, float]
+
+
+def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 0.95) -> MonteCarloConsistency:
+    """Consistency of M >= 2 seeds of one flight from their :func:`consistency_series`.
+
+    The seeds are aligned on the sample times they all have (they share the truth's time grid); times where
+    any seed's NEES or error is not finite are left out.  Raises ``ValueError`` with fewer than two series
+    or no common time.
+    """
+    if len(series) < 2:
+        raise ValueError(f"Monte Carlo consistency needs at least 2 seeds, got {len(series)}")
+    times = [np.round(np.asarray(s["t_s"], float), 9) for s in series]
+    common = times[0]
+    for t in times[1:]:
+        common = np.intersect1d(common, t)
+    if common.size == 0:
+        raise ValueError("Monte Carlo consistency: the seeds share no sample time (not the same flight?)")
+    nees = np.empty((len(series), common.size))
+    eps = np.empty((len(series), common.size, 3))
+    for m, (s, t) in enumerate(zip(series, times, strict=True)):
+        pos = np.searchsorted(t, common)
+        nees[m] = np.asarray(s["nees"], float)[pos]
+        eps[m] = np.asarray(s["eps_n"], float).reshape(-1, 3)[pos]
+    good = np.all(np.isfinite(nees), axis=0) & np.all(np.isfinite(eps), axis=(0, 2))
+    if not np.any(good):
+        raise ValueError("Monte Carlo consistency: no time where every seed has a finite error and NEES")
+    nees, eps = nees[:, good], eps[:, good]
+    m = eps.shape[0]
+    mu = eps.mean(axis=0)  # (N, 3)
+    var = eps.var(axis=0, ddof=1)
+    total = np.mean(eps**2, axis=(0, 1))
+    common_var = np.maximum((mu**2 - var / m).mean(axis=0), 0.0)  # clipped after the mean: no bias
+    share = np.where(total > 0, common_var / np.where(total > 0, total, 1.0), 0.0)
+    return MonteCarloConsistency(
+        nees=monte_carlo_nees(nees, prob=prob),
+        n_samples=int(good.sum()),
+        rms_deg={a: float(np.sqrt(total[i]) / DEG) for i, a in enumerate(AXES_N)},
+        common_rms_deg={a: float(np.sqrt(common_var[i]) / DEG) for i, a in enumerate(AXES_N)},
+        common_share={a: float(min(share[i], 1.0)) for i, a in enumerate(AXES_N)},
+    )
