@@ -74,13 +74,17 @@ def _gate(name, axis, reason=None):
 # measured on seeds 1000-1019 with `.venv/bin/python -m pytest -s tests/test_accuracy_flights.py` (2026-12-13)
 ACCURACY_CASES = [_gate(name, axis) for name in ("flight1", "flight2", "flight3")
                   for axis in ("roll", "pitch", "heading")]
-_NEES = "NEES inside the 95 % band {:.3f} of the time vs target 0.90"
+_NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the N/E/D error variance is common "
+         "to all seeds (filter-model error on the trajectory, docs/consistency.md)")
 NEES_CASES = [
-    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.726) + " (mean 3.52; "
+    pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
+                 0.726, "0.21/0.25/0.17") + " (mean 3.52; "
                  "above the band 0.25 of the time: the tilt in level turns is 1.3-1.6 times its variance)")),
-    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.893) + " (mean 2.67; "
+    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
+                 0.893, "0.35/0.35/0.47") + " (mean 2.67; "
                  "below the band 0.09 of the time: the heading variance in long banked turns)")),
-    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(0.681) + " (mean 3.34; "
+    pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
+                 0.681, "0.42/0.26/0.54") + " (mean 3.34; "
                  "above the band 0.22 of the time: the pitch error of loops, common to every seed)")),
 ]
 
