@@ -477,6 +477,13 @@ th{background:#eef2f7} td{text-align:right;font-variant-numeric:tabular-nums} td
 """
 
 
+def _nees_table(n) -> str:
+    """One row: a :class:`runner.scoring.NeesSummary` against its chi-square bounds."""
+    return _table(["runs", "mean NEES", "median", "95% lower", "95% upper", "inside", "above", "below"],
+                  [[n.n_runs, n.mean_nees, n.median_nees, n.bound_lo, n.bound_hi, n.frac_inside, n.frac_above,
+                    n.frac_below]])
+
+
 def _consistency_section(c) -> str:
     """Monte Carlo NEES over the seeds and the common / per-seed split of eps_n
     (:class:`runner.consistency.MonteCarloConsistency`)."""
@@ -484,9 +491,7 @@ def _consistency_section(c) -> str:
     rows = [[a, c.rms_deg[a], c.common_rms_deg[a], c.common_share[a]] for a in c.rms_deg]
     return "\n".join([
         f"<h2>Monte Carlo consistency ({n.n_runs} seeds)</h2>",
-        _table(["runs", "mean NEES", "median", "95% lower", "95% upper", "inside", "above", "below"],
-               [[n.n_runs, n.mean_nees, n.median_nees, n.bound_lo, n.bound_hi, n.frac_inside, n.frac_above,
-                 n.frac_below]]),
+        _nees_table(n),
         _table(["eps_n axis", "RMS (deg)", "common to all seeds (deg)", "common share"], rows, nd=4),
         "<p class='note'>The seeds fly the same trajectory with new sensor errors. The NEES averaged over "
         "them is compared with chi2(3M)/M. The part of the error every seed repeats is what the filter's model "
@@ -580,12 +585,7 @@ def render_html(
 
     n = score.nees
     parts.append("<h2>Covariance consistency (NEES)</h2>")
-    parts.append(
-        _table(
-            ["runs", "mean NEES", "median", "95% lower", "95% upper", "inside", "above", "below"],
-            [[n.n_runs, n.mean_nees, n.median_nees, n.bound_lo, n.bound_hi, n.frac_inside, n.frac_above, n.frac_below]],
-        )
-    )
+    parts.append(_nees_table(n))
     parts.append(
         "<p class='note'>A consistent filter has mean NEES near 3 and 95% of samples inside the bounds; "
         "above means the filter is optimistic, below pessimistic.</p>"
