@@ -623,11 +623,11 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
                         f"{n.mean_nees:.2f}, inside the 95 % band [{n.bound_lo:.2f}, {n.bound_hi:.2f}] "
                         f"{100 * n.frac_inside:.1f} % (above {100 * n.frac_above:.1f} %)",
                   header_style="bold", box=box.SIMPLE_HEAD)
-        for col in ("eps_n axis", "RMS (deg)", "common to all seeds (deg)", "common share"):
+        for col in ("eps_n axis", "RMS (deg)", "common to all seeds (deg)", "common share", "+-"):
             c.add_column(col, justify="left" if col == "eps_n axis" else "right")
         for a in consistency.rms_deg:
             c.add_row(a, _fmt(consistency.rms_deg[a], 4), _fmt(consistency.common_rms_deg[a], 4),
-                      _fmt(consistency.common_share[a], 2))
+                      _fmt(consistency.common_share[a], 2), _fmt(consistency.common_share_se[a], 2))
         console.print(c)
     if gates:
         g = Table(title="gates", header_style="bold", box=box.SIMPLE_HEAD)

@@ -58,6 +58,10 @@ class MonteCarloConsistency:
         rms_deg: RMS of eps_n per NED axis over seeds and time, deg.
         common_rms_deg: RMS of the common part (bias-corrected, see the module docstring), deg.
         common_share: common variance / total variance per NED axis (0..1).
+        common_share_se: its jackknife standard error over the seeds (NaN with two seeds).  When a seed's
+            error is nearly constant over the flight (a harmonization residual, an accelerometer bias), the
+            flight holds few independent samples of it and the share of 20 seeds scatters by about
+            ``sqrt(2) / M`` from one set of seeds to the next: compare shares with this in mind.
     """
 
     nees: NeesSummary
@@ -65,6 +69,7 @@ class MonteCarloConsistency:
     rms_deg: dict[str, float]
     common_rms_deg: dict[str, float]
     common_share: dict[str, float]
+    common_share_se: dict[str, float]
 
 
 def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 0.95) -> MonteCarloConsistency:
@@ -93,15 +98,28 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
         raise ValueError("Monte Carlo consistency: no time where every seed has a finite error and NEES")
     nees, eps = nees[:, good], eps[:, good]
     m = eps.shape[0]
-    mu = eps.mean(axis=0)  # (N, 3)
-    var = eps.var(axis=0, ddof=1)
-    total = np.mean(eps**2, axis=(0, 1))
-    common_var = np.maximum((mu**2 - var / m).mean(axis=0), 0.0)  # clipped after the mean: no bias
-    share = np.where(total > 0, common_var / np.where(total > 0, total, 1.0), 0.0)
+    common_var, total, share = _common_split(eps)
+    if m >= 3:  # jackknife over the seeds: the share's spread from the seeds drawn
+        loo = np.array([_common_split(np.delete(eps, i, axis=0))[2] for i in range(m)])
+        share_se = np.sqrt((m - 1) / m * np.sum((loo - loo.mean(axis=0)) ** 2, axis=0))
+    else:
+        share_se = np.full(3, np.nan)
     return MonteCarloConsistency(
         nees=monte_carlo_nees(nees, prob=prob),
         n_samples=int(good.sum()),
         rms_deg={a: float(np.sqrt(total[i]) / DEG) for i, a in enumerate(AXES_N)},
         common_rms_deg={a: float(np.sqrt(common_var[i]) / DEG) for i, a in enumerate(AXES_N)},
-        common_share={a: float(min(share[i], 1.0)) for i, a in enumerate(AXES_N)},
+        common_share={a: float(share[i]) for i, a in enumerate(AXES_N)},
+        common_share_se={a: float(share_se[i]) for i, a in enumerate(AXES_N)},
     )
+
+
+def _common_split(eps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(common variance, total variance, share)`` per axis of errors ``eps`` (M seeds, N times, 3)."""
+    m = eps.shape[0]
+    mu = eps.mean(axis=0)  # (N, 3)
+    var = eps.var(axis=0, ddof=1)
+    total = np.mean(eps**2, axis=(0, 1))
+    common_var = np.maximum((mu**2 - var / m).mean(axis=0), 0.0)  # clipped after the mean: no bias
+    share = np.where(total > 0, common_var / np.where(total > 0, total, 1.0), 0.0)
+    return common_var, total, np.minimum(share, 1.0)

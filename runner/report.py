@@ -488,15 +488,18 @@ def _consistency_section(c) -> str:
     """Monte Carlo NEES over the seeds and the common / per-seed split of eps_n
     (:class:`runner.consistency.MonteCarloConsistency`)."""
     n = c.nees
-    rows = [[a, c.rms_deg[a], c.common_rms_deg[a], c.common_share[a]] for a in c.rms_deg]
+    rows = [[a, c.rms_deg[a], c.common_rms_deg[a], c.common_share[a], c.common_share_se[a]] for a in c.rms_deg]
     return "\n".join([
         f"<h2>Monte Carlo consistency ({n.n_runs} seeds)</h2>",
         _nees_table(n),
-        _table(["eps_n axis", "RMS (deg)", "common to all seeds (deg)", "common share"], rows, nd=4),
+        _table(["eps_n axis", "RMS (deg)", "common to all seeds (deg)", "common share", "± (jackknife)"], rows,
+               nd=4),
         "<p class='note'>The seeds fly the same trajectory with new sensor errors. The NEES averaged over "
         "them is compared with chi2(3M)/M. The part of the error every seed repeats is what the filter's model "
         "gets wrong on this trajectory, not sensor noise; a common part near one sigma keeps the average out "
-        "of the band whatever the covariance.</p>",
+        "of the band whatever the covariance. Errors that are nearly constant in each seed (a mounting "
+        "residual, an accelerometer bias) make the share scatter between sets of seeds; ± is its jackknife "
+        "standard error over these seeds.</p>",
     ])
 
 

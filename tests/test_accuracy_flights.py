@@ -62,7 +62,8 @@ def monte_carlo(name: str):
           f"1 Hz NEES inside {cons.nees.frac_inside:.3f}, eps_n RMS N/E/D "
           f"{[round(v, 4) for v in cons.rms_deg.values()]} deg of which common to all seeds "
           f"{[round(v, 4) for v in cons.common_rms_deg.values()]} "
-          f"(share {[round(v, 2) for v in cons.common_share.values()]})")
+          f"(share {[round(v, 2) for v in cons.common_share.values()]} "
+          f"+- {[round(v, 2) for v in cons.common_share_se.values()]})")
     return rms, ns, np.array(resid), (np.array(sf_err), np.array(sf_true), np.array(sf_z))
 
 
@@ -75,16 +76,16 @@ def _gate(name, axis, reason=None):
 ACCURACY_CASES = [_gate(name, axis) for name in ("flight1", "flight2", "flight3")
                   for axis in ("roll", "pitch", "heading")]
 _NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the N/E/D error variance is common "
-         "to all seeds (filter-model error on the trajectory, docs/consistency.md)")
+         "to all seeds (docs/consistency.md)")
 NEES_CASES = [
     pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.726, "0.21/0.25/0.17") + " (mean 3.52; "
+                 0.726, "0.21/0.25/0.17 (+-0.07; 0.05/0.05/0.19 and NEES 0.841 on seeds 2000-2019)") + " (mean 3.52; "
                  "above the band 0.25 of the time: the tilt in level turns is 1.3-1.6 times its variance)")),
     pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.893, "0.35/0.35/0.47") + " (mean 2.67; "
+                 0.893, "0.35/0.35/0.47 (+-0.08, the trajectory's)") + " (mean 2.67; "
                  "below the band 0.09 of the time: the heading variance in long banked turns)")),
     pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.681, "0.42/0.26/0.54") + " (mean 3.34; "
+                 0.681, "0.42/0.26/0.54 (+-0.09, the trajectory's)") + " (mean 3.34; "
                  "above the band 0.22 of the time: the pitch error of loops, common to every seed)")),
 ]
 

@@ -80,3 +80,26 @@ def test_alignment_on_common_times_and_errors():
     moved = dict(b, t_s=[x + 0.5 for x in b["t_s"]])
     with pytest.raises(ValueError, match="share no sample time"):
         monte_carlo_consistency([a, moved])
+
+
+@pytest.mark.parametrize("seed", [8, 9])
+def test_jackknife_standard_error_matches_the_scatter_between_seed_sets(seed):
+    """Errors constant within each seed (a mounting residual): the flight holds one independent sample of
+    them, so the share of 10 seeds scatters from set to set; the jackknife SE must report that scatter
+    (mean SE within a factor 1.6 of the empirical standard deviation over 60 sets)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(200.0)
+    shares, ses = [], []
+    for _ in range(60):
+        series = []
+        for _ in range(10):
+            eps = rng.standard_normal(3) * 0.05 * DEG + rng.standard_normal((t.size, 3)) * 0.02 * DEG
+            series.append(consistency_series(_err(t, eps, np.sum(eps**2, axis=1) / (0.054 * DEG) ** 2)))
+        c = monte_carlo_consistency(series)
+        shares.append(c.common_share["north"])
+        ses.append(c.common_share_se["north"])
+    scatter = np.std(shares)
+    assert scatter > 0.05  # the effect the SE is for: independent samples would scatter by about 0.01
+    assert scatter / 1.6 < np.mean(ses) < scatter * 1.6, (scatter, np.mean(ses))
+    two = monte_carlo_consistency(series[:2])
+    assert np.isnan(two.common_share_se["north"])
