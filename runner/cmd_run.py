@@ -539,7 +539,11 @@ def _consistency(rows):
     series = [r.get("consistency") for r in rows]
     if len(series) < 2 or any(s is None or not s["t_s"] for s in series):
         return None
-    return monte_carlo_consistency(series)
+    try:
+        return monte_carlo_consistency(series)
+    except ValueError as e:  # e.g. no time where every seed has a finite NEES: the rest of the run stands
+        print(f"ahrs-testbed run: no Monte Carlo consistency: {e}", file=sys.stderr)
+        return None
 
 
 def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, comparison=None,
@@ -619,7 +623,7 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
         console.print(p)
     if consistency is not None:
         n = consistency.nees
-        c = Table(title=f"Monte Carlo consistency over {n.n_runs} seeds ({consistency.n_samples} s): mean NEES "
+        c = Table(title=f"Monte Carlo consistency over {n.n_runs} seeds ({consistency.n_samples} samples): mean NEES "
                         f"{n.mean_nees:.2f}, inside the 95 % band [{n.bound_lo:.2f}, {n.bound_hi:.2f}] "
                         f"{100 * n.frac_inside:.1f} % (above {100 * n.frac_above:.1f} %)",
                   header_style="bold", box=box.SIMPLE_HEAD)

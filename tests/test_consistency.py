@@ -103,3 +103,16 @@ def test_jackknife_standard_error_matches_the_scatter_between_seed_sets(seed):
     assert scatter / 1.6 < np.mean(ses) < scatter * 1.6, (scatter, np.mean(ses))
     two = monte_carlo_consistency(series[:2])
     assert np.isnan(two.common_share_se["north"])
+
+
+def test_run_keeps_its_results_when_the_seeds_give_no_consistency(capsys):
+    """`run` reports no consistency (one stderr line) rather than failing after the campaign."""
+    from runner.cmd_run import _consistency
+
+    rng = np.random.default_rng(10)
+    a, b = _series(lambda t: np.zeros((t.size, 3)), rng, m=2, n=100)
+    b_nan = dict(b, nees=[float("nan")] * len(b["nees"]))
+    assert _consistency([{"consistency": a}, {"consistency": b_nan}]) is None
+    assert "no Monte Carlo consistency: " in capsys.readouterr().err
+    assert _consistency([{"consistency": a}, {}]) is None  # a resumed run's older row
+    assert _consistency([{"consistency": a}, {"consistency": b}]).nees.n_runs == 2
