@@ -188,6 +188,20 @@ def _rows(path) -> Counter:
     return rows
 
 
+def _wait_settled(path, timeout_s: float = 30.0, quiet_s: float = 1.5) -> None:
+    """Until ``path`` exists and its size has not changed for ``quiet_s`` (or ``timeout_s`` has passed)."""
+    import time
+
+    t_end, last, since = time.monotonic() + timeout_s, -1, time.monotonic()
+    while time.monotonic() < t_end:
+        size = path.stat().st_size if path.exists() else -1
+        if size != last:
+            last, since = size, time.monotonic()
+        elif size > 0 and time.monotonic() - since >= quiet_s:
+            return
+        time.sleep(0.1)
+
+
 def _stop(pid: int) -> None:
     """SIGINT (the receiver finishes its file), then SIGKILL if it does not exit within 10 s."""
     import os
@@ -225,6 +239,7 @@ def test_connect_streams_to_a_running_rerun_server(run, saved, tmp_path):
         rec = RL.log_run(truth, est, slog, [(1.0, "run started")], f"connect rerun+http://127.0.0.1:{port}/proxy",
                          rate_3d_hz=20.0, recording_id="test-connect")
         rec.disconnect()
+        _wait_settled(out)  # the client has flushed; let the receiver write what it got before stopping it
     finally:
         _stop(proc.pid)
         proc.wait()
@@ -252,6 +267,7 @@ def test_spawn_starts_the_viewer_found_on_path(run, saved, tmp_path, monkeypatch
     rec.flush()
     rec.disconnect()
     words = (tmp_path / "args").read_text().split()  # the stub's pid (exec keeps it), then Rerun's arguments
+    _wait_settled(out)
     _stop(int(words[0]))
     assert f"--port={port}" in words
     got, want = _rows(out), saved[2]
