@@ -26,7 +26,6 @@ from ahrs.run import field_grid
 from ahrs.variants import DEFAULT_VARIANT
 from runner.consistency import consistency_series, monte_carlo_consistency
 from runner.pipeline import installation_spec, run_seed
-from runner.scoring import monte_carlo_nees
 from sensors.spec import ideal_spec
 
 SEEDS = range(1000, 1020)
@@ -38,7 +37,7 @@ def monte_carlo(name: str):
     """Per-seed RMS (roll, pitch, heading; deg), the Monte Carlo NEES summary and per-seed swing residuals."""
     f, swing = flown(name), flown("swing")
     grid = field_grid(f.truth.lat[0], f.truth.lon[0], 2026.45)
-    rms, nees, resid, sf_z, sf_err, sf_true, series = [], [], [], [], [], [], []
+    rms, resid, sf_z, sf_err, sf_true, series = [], [], [], [], [], []
     for s in SEEDS:
         r = run_seed(f, s, swing=swing, grid=grid, variant=DEFAULT_VARIANT)
         g = r.realized.gyro  # the end-of-flight scale-factor estimate against the injected repeatability
@@ -47,19 +46,18 @@ def monte_carlo(name: str):
         sf_true.append(g.scale_factor)
         st = r.score.stats
         rms.append([st["roll"].rms_deg, st["pitch"].rms_deg, st["heading"].rms_deg])
-        nees.append(r.errors.nees[r.errors.scored][::20])
         series.append(consistency_series(r.errors))
         d = (r.swing.heading_compass_cal_deg - r.swing.heading_ahrs_deg + 180.0) % 360.0 - 180.0
         resid.append(float(np.max(np.abs(d))))
     rms = np.array(rms)
-    ns = monte_carlo_nees(np.array(nees))
-    cons = monte_carlo_consistency(series)  # what `ahrs-testbed run` reports: 1 Hz, and the common share
+    cons = monte_carlo_consistency(series)  # what `ahrs-testbed run` reports: the 1 Hz NEES and the common share
+    ns = cons.nees
     p50, p95 = np.percentile(rms, 50, axis=0), np.percentile(rms, 95, axis=0)
     print(f"{name}: RMS p50 roll/pitch/heading {np.round(p50, 3)} p95 {np.round(p95, 3)} deg; swing residual max "
           f"{max(resid):.3f} deg; NEES mean {ns.mean_nees:.2f} inside {ns.frac_inside:.3f} above {ns.frac_above:.3f}; "
           f"scale-factor |error| / sigma at the end p50/p90 per axis "
           f"{np.round(np.percentile(np.abs(sf_z), 50, 0), 2)} / {np.round(np.percentile(np.abs(sf_z), 90, 0), 2)}; "
-          f"1 Hz NEES inside {cons.nees.frac_inside:.3f}, eps_n RMS N/E/D "
+          f"eps_n RMS N/E/D "
           f"{[round(v, 4) for v in cons.rms_deg.values()]} deg of which common to all seeds "
           f"{[round(v, 4) for v in cons.common_rms_deg.values()]} "
           f"(share {[round(v, 2) for v in cons.common_share.values()]} "
