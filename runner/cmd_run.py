@@ -633,6 +633,16 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
             c.add_row(a, _fmt(consistency.rms_deg[a], 4), _fmt(consistency.common_rms_deg[a], 4),
                       _fmt(consistency.common_share[a], 2), _fmt(consistency.common_share_se[a], 2))
         console.print(c)
+        if consistency.by_maneuver:
+            b = Table(title="consistency by maneuver (e2/P: error variance over claimed variance, N / E / D)",
+                      header_style="bold", box=box.SIMPLE_HEAD)
+            for col in ("maneuver", "time", "inside", "above", "mean NEES", "e2/P N/E/D", "common N/E/D"):
+                b.add_column(col, justify="left" if col == "maneuver" else "right")
+            for g in consistency.by_maneuver:
+                b.add_row(g.kind, _fmt(g.time_share, 2), _fmt(g.frac_inside, 2), _fmt(g.frac_above, 2),
+                          _fmt(g.mean_nees, 2), " / ".join(_fmt(v, 2) for v in g.variance_ratio.values()),
+                          " / ".join(_fmt(v, 2) for v in g.common_share.values()))
+            console.print(b)
     if gates:
         g = Table(title="gates", header_style="bold", box=box.SIMPLE_HEAD)
         for c in ("gate", "value", "limit", "result"):

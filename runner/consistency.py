@@ -15,6 +15,11 @@ seed mean: with ``mu(t)`` the mean over seeds and ``v(t)`` their sample variance
 ``share = max(sum_t (mu^2 - v / M), 0) / sum_t mean_m eps^2`` (0 for independent errors, 1 for an error
 every seed repeats).
 
+The same figures per maneuver kind (:class:`ManeuverConsistency`: every ``level_turn`` of a sortie together,
+every ``loop``, ...) say where the sigmas are wrong: the NEES inside the band, and per axis the variance
+ratio ``mean eps^2 / mean P`` (above 1: the filter claims too little) and the common share.  A kind whose
+NEES sits above the band while its ratios are near 1 is held out by a common error, not by a wrong ``P``.
+
 A campaign row carries the decimated series of its seed (:func:`consistency_series`: scored samples, one
 per ``every_s``), so this works the same for rows computed in another process or on a Dask worker.
 """
@@ -32,9 +37,18 @@ DEG = np.pi / 180.0
 AXES_N = ("north", "east", "down")
 
 
+def maneuver_kind(segment_name: str) -> str:
+    """The maneuver kind of a segment name: ``"12:level_turn"`` -> ``"level_turn"`` (the ``<index>:<type>``
+    names of :func:`runner.scenario.segment_name`); a scenario's own label is its own kind."""
+    head, sep, tail = segment_name.partition(":")
+    return tail if sep and head.strip().isdigit() and tail else segment_name
+
+
 def consistency_series(err: ErrorSeries, every_s: float = 1.0) -> dict[str, list]:
     """The scored samples of one seed, one per ``every_s`` seconds of the time grid (the first sample at or
-    after each multiple of ``every_s``): ``{'t_s', 'nees', 'eps_n'}`` as lists (JSON-able).
+    after each multiple of ``every_s``), as lists (JSON-able): ``t_s``, ``nees``, ``eps_n`` (rad), ``var_n``
+    (the filter's variance of each axis of ``eps_n``, rad^2), ``kind`` (index into ``kinds``, the sample's
+    :func:`maneuver_kind`).
 
     Samples whose NEES is not finite are kept (as NaN); :func:`monte_carlo_consistency` leaves them out.
     """
@@ -42,10 +56,41 @@ def consistency_series(err: ErrorSeries, every_s: float = 1.0) -> dict[str, list
         raise ValueError(f"every_s must be positive, got {every_s}")
     idx = np.flatnonzero(err.scored)
     if idx.size == 0:
-        return {"t_s": [], "nees": [], "eps_n": []}
+        return {"t_s": [], "nees": [], "eps_n": [], "var_n": [], "kind": [], "kinds": []}
     bins = np.floor(err.t_s[idx] / every_s + 1e-9).astype(np.int64)
     keep = idx[np.r_[True, bins[1:] != bins[:-1]]]
-    return {"t_s": err.t_s[keep].tolist(), "nees": err.nees[keep].tolist(), "eps_n": err.eps_n[keep].tolist()}
+    names = list(err.segment_names)
+    seg = np.asarray(err.segment)[keep]
+    kinds = sorted({maneuver_kind(names[i]) if 0 <= i < len(names) else "?" for i in np.unique(seg)})
+    code = {k: j for j, k in enumerate(kinds)}
+    kind = [code[maneuver_kind(names[i]) if 0 <= i < len(names) else "?"] for i in seg]
+    return {"t_s": err.t_s[keep].tolist(), "nees": err.nees[keep].tolist(), "eps_n": err.eps_n[keep].tolist(),
+            "var_n": (err.sigma_att_n[keep] ** 2).tolist(), "kind": kind, "kinds": kinds}
+
+
+@dataclasses.dataclass
+class ManeuverConsistency:
+    """The consistency of one maneuver kind: all samples of the flight in segments of that kind.
+
+    Attributes:
+        kind: the maneuver kind (:func:`maneuver_kind`).
+        n_samples: common time samples of that kind; time_share: their share of the flight's samples.
+        frac_inside, frac_above, frac_below: of the Monte Carlo NEES against its band.
+        mean_nees: the mean of the Monte Carlo NEES (3 when consistent).
+        variance_ratio: per NED axis ``mean eps^2 / mean P`` over seeds and samples (1 when the sigma is
+            right on average; above 1 the filter claims too little).
+        common_share: per NED axis, as :attr:`MonteCarloConsistency.common_share` over these samples.
+    """
+
+    kind: str
+    n_samples: int
+    time_share: float
+    frac_inside: float
+    frac_above: float
+    frac_below: float
+    mean_nees: float
+    variance_ratio: dict[str, float]
+    common_share: dict[str, float]
 
 
 @dataclasses.dataclass
@@ -62,6 +107,8 @@ class MonteCarloConsistency:
             error is nearly constant over the flight (a harmonization residual, an accelerometer bias), the
             flight holds few independent samples of it and the share of 20 seeds scatters by about
             ``sqrt(2) / M`` from one set of seeds to the next: compare shares with this in mind.
+        by_maneuver: the same per maneuver kind (:class:`ManeuverConsistency`), largest time share first;
+            empty for series without ``var_n`` / ``kind`` (rows of an older campaign).
     """
 
     nees: NeesSummary
@@ -70,6 +117,7 @@ class MonteCarloConsistency:
     common_rms_deg: dict[str, float]
     common_share: dict[str, float]
     common_share_se: dict[str, float]
+    by_maneuver: list[ManeuverConsistency] = dataclasses.field(default_factory=list)
 
 
 def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 0.95) -> MonteCarloConsistency:
@@ -89,15 +137,26 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
         raise ValueError("Monte Carlo consistency: the seeds share no sample time (not the same flight?)")
     nees = np.empty((len(series), common.size))
     eps = np.empty((len(series), common.size, 3))
+    detail = all("var_n" in s and "kind" in s and "kinds" in s for s in series)
+    var = np.empty((len(series), common.size, 3)) if detail else None
+    kind = None
     for m, (s, t) in enumerate(zip(series, times, strict=True)):
         pos = np.searchsorted(t, common)
         nees[m] = np.asarray(s["nees"], float)[pos]
         eps[m] = np.asarray(s["eps_n"], float).reshape(-1, 3)[pos]
+        if detail:
+            var[m] = np.asarray(s["var_n"], float).reshape(-1, 3)[pos]
+            names = np.asarray(s["kinds"], dtype=object)[np.asarray(s["kind"], int)[pos]]
+            if kind is None:
+                kind = names
+            elif not np.array_equal(kind, names):
+                raise ValueError("Monte Carlo consistency: the seeds' maneuver segments differ (not the same flight?)")
     good = np.all(np.isfinite(nees), axis=0) & np.all(np.isfinite(eps), axis=(0, 2))
     if not np.any(good):
         raise ValueError("Monte Carlo consistency: no time where every seed has a finite error and NEES")
     nees, eps = nees[:, good], eps[:, good]
     m = eps.shape[0]
+    by_maneuver = _by_maneuver(nees, eps, var[:, good], kind[good], prob) if detail else []
     common_var, total, share = _common_split(eps)
     if m >= 3:  # jackknife over the seeds: the share's spread from the seeds drawn
         loo = np.array([_common_split(np.delete(eps, i, axis=0))[2] for i in range(m)])
@@ -111,7 +170,29 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
         common_rms_deg={a: float(np.sqrt(common_var[i]) / DEG) for i, a in enumerate(AXES_N)},
         common_share={a: float(share[i]) for i, a in enumerate(AXES_N)},
         common_share_se={a: float(share_se[i]) for i, a in enumerate(AXES_N)},
+        by_maneuver=by_maneuver,
     )
+
+
+def _by_maneuver(nees: np.ndarray, eps: np.ndarray, var: np.ndarray, kind: np.ndarray,
+                 prob: float) -> list[ManeuverConsistency]:
+    """:class:`ManeuverConsistency` per kind from aligned (M, N) NEES, (M, N, 3) errors and variances and the
+    (N,) kind of each sample; largest time share first."""
+    out = []
+    n = kind.size
+    for k in sorted(set(kind.tolist())):
+        sel = kind == k
+        summ = monte_carlo_nees(nees[:, sel], prob=prob)
+        p = var[:, sel].mean(axis=(0, 1))
+        e2 = np.mean(eps[:, sel] ** 2, axis=(0, 1))
+        ratio = np.where(p > 0, e2 / np.where(p > 0, p, 1.0), np.nan)
+        share = _common_split(eps[:, sel])[2]
+        out.append(ManeuverConsistency(
+            kind=str(k), n_samples=int(sel.sum()), time_share=float(sel.sum() / n), frac_inside=summ.frac_inside,
+            frac_above=summ.frac_above, frac_below=summ.frac_below, mean_nees=summ.mean_nees,
+            variance_ratio={a: float(ratio[i]) for i, a in enumerate(AXES_N)},
+            common_share={a: float(share[i]) for i, a in enumerate(AXES_N)}))
+    return sorted(out, key=lambda c: (-c.n_samples, c.kind))
 
 
 def _common_split(eps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

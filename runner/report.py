@@ -500,7 +500,25 @@ def _consistency_section(c) -> str:
         "of the band whatever the covariance. Errors that are nearly constant in each seed (a mounting "
         "residual, an accelerometer bias) make the share scatter between sets of seeds; ± is its jackknife "
         "standard error over these seeds.</p>",
+        *_maneuver_consistency(c.by_maneuver),
     ])
+
+
+def _maneuver_consistency(by_maneuver) -> list[str]:
+    """The consistency per maneuver kind (:class:`runner.consistency.ManeuverConsistency`), if any."""
+    if not by_maneuver:
+        return []
+    rows = [[html.escape(g.kind), g.time_share, g.frac_inside, g.frac_above, g.frac_below, g.mean_nees,
+             *g.variance_ratio.values(), *g.common_share.values()] for g in by_maneuver]
+    return [
+        "<h3>Consistency by maneuver</h3>",
+        _table(["maneuver", "time share", "inside", "above", "below", "mean NEES", "e²/P north", "e²/P east",
+                "e²/P down", "common north", "common east", "common down"], rows, nd=2),
+        "<p class='note'>All segments of one kind together. e²/P is the mean squared error over the mean "
+        "variance the filter claims, per NED axis: 1 when the sigma is right, above 1 when it claims too little. "
+        "A kind above the band with ratios near 1 and a large common share is held out by the model error "
+        "common to all seeds, not by its covariance.</p>",
+    ]
 
 
 def render_html(

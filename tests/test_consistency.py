@@ -3,18 +3,19 @@
 import numpy as np
 import pytest
 
-from runner.consistency import consistency_series, monte_carlo_consistency
+from runner.consistency import consistency_series, maneuver_kind, monte_carlo_consistency
 from runner.scoring import ErrorSeries, monte_carlo_nees
 
 DEG = np.pi / 180.0
 
 
-def _err(t, eps, nees, scored=None) -> ErrorSeries:
+def _err(t, eps, nees, scored=None, sigma=None, segment=None, names=("a",)) -> ErrorSeries:
     n = t.size
     z = np.zeros(n)
     return ErrorSeries(t_s=t, roll=z, pitch=z, heading=z, eps_n=eps, tilt=z, heading_eps=z, truth_euler=None,
-                       est_euler=None, sigma_att_n=np.ones((n, 3)), sigma_euler=np.ones((n, 3)), nees=nees,
-                       segment=np.zeros(n, int), segment_names=["a"],
+                       est_euler=None, sigma_att_n=np.ones((n, 3)) if sigma is None else sigma,
+                       sigma_euler=np.ones((n, 3)), nees=nees,
+                       segment=np.zeros(n, int) if segment is None else segment, segment_names=list(names),
                        scored=np.ones(n, bool) if scored is None else scored, omega_ib_b=np.zeros((n, 3)))
 
 
@@ -70,7 +71,7 @@ def test_common_error_share_and_its_effect_on_the_nees(seed):
 def test_alignment_on_common_times_and_errors():
     rng = np.random.default_rng(7)
     a, b = _series(lambda t: np.zeros((t.size, 3)), rng, m=2)
-    b_short = {k: v[100:] for k, v in b.items()}
+    b_short = {k: v if k == "kinds" else v[100:] for k, v in b.items()}
     assert monte_carlo_consistency([a, b_short]).n_samples == len(a["t_s"]) - 100
     b_nan = {k: list(v) for k, v in b.items()}
     b_nan["nees"][5] = float("nan")
@@ -116,3 +117,51 @@ def test_run_keeps_its_results_when_the_seeds_give_no_consistency(capsys):
     assert "no Monte Carlo consistency: " in capsys.readouterr().err
     assert _consistency([{"consistency": a}, {}]) is None  # a resumed run's older row
     assert _consistency([{"consistency": a}, {"consistency": b}]).nees.n_runs == 2
+
+
+def test_maneuver_kind_of_segment_names():
+    assert maneuver_kind("12:level_turn") == "level_turn"
+    assert maneuver_kind("0:cruise") == "cruise"
+    assert maneuver_kind("break turn east") == "break turn east"  # a scenario's label is its own kind
+    assert maneuver_kind("phase:2") == "phase:2" and maneuver_kind("3:") == "3:"
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_consistency_by_maneuver_says_which_kind_has_the_wrong_sigma(seed):
+    """Four segments, two of them cruise: the loop's errors are twice the claimed sigma (variance ratio 4, NEES
+    above the band), half the labelled turn's error variance is common to all seeds, on every axis, with the
+    right total;
+    cruise is consistent.  Both cruise segments must be pooled into one kind."""
+    rng = np.random.default_rng(seed)
+    sig = 0.05 * DEG
+    t = np.arange(4000) / 10.0
+    segment = np.repeat([0, 1, 2, 3], 1000)
+    names = ["0:cruise", "1:loop", "2:cruise", "turn east"]
+    common = np.where(segment == 3, sig * np.sin(2 * np.pi * t / 20.0), 0.0)  # RMS sig / sqrt(2)
+    series = []
+    for _ in range(20):
+        scale = np.where(segment == 1, 2.0, 1.0)[:, None]
+        indep = rng.standard_normal((t.size, 3)) * sig * scale
+        indep[segment == 3] /= np.sqrt(2.0)
+        eps = indep + common[:, None]
+        series.append(consistency_series(_err(t, eps, np.sum(eps**2, axis=1) / sig**2, sigma=np.full((t.size, 3), sig),
+                                              segment=segment, names=names), every_s=0.1))
+    c = monte_carlo_consistency(series)
+    by = {g.kind: g for g in c.by_maneuver}
+    assert list(by) == ["cruise", "loop", "turn east"]  # largest time share first
+    assert by["cruise"].n_samples == 2000 and by["cruise"].time_share == pytest.approx(0.5)
+    assert all(v == pytest.approx(1.0, abs=0.08) for v in by["cruise"].variance_ratio.values())
+    assert by["cruise"].frac_inside > 0.9 and by["cruise"].mean_nees == pytest.approx(3.0, abs=0.1)
+    assert all(v == pytest.approx(4.0, rel=0.08) for v in by["loop"].variance_ratio.values())
+    assert by["loop"].frac_above > 0.99
+    turn = by["turn east"]
+    assert all(v == pytest.approx(1.0, abs=0.1) for v in turn.variance_ratio.values())
+    assert all(v == pytest.approx(0.5, abs=0.06) for v in turn.common_share.values())
+    assert all(v < 0.03 for g in ("cruise", "loop") for v in by[g].common_share.values())
+    assert turn.frac_inside < 0.8  # the common error holds the seed average out of the band
+    other = [dict(s) for s in series[:2]]
+    other[1]["kind"] = [0] * len(other[1]["kind"])  # a second seed that flew something else
+    with pytest.raises(ValueError, match="maneuver segments differ"):
+        monte_carlo_consistency(other)
+    old = [{k: s[k] for k in ("t_s", "nees", "eps_n")} for s in series[:3]]  # rows of an older campaign
+    assert monte_carlo_consistency(old).by_maneuver == [] and monte_carlo_consistency(old).nees.n_runs == 3

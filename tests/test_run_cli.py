@@ -173,8 +173,14 @@ def test_monte_carlo_table_parquet_and_seed_files(inputs, tmp_path, capsys):
     assert cons["nees"]["bound_lo"] < 3.0 < cons["nees"]["bound_hi"] and 0.0 <= cons["nees"]["frac_inside"] <= 1.0
     assert all(0.0 <= cons["common_share"][a] <= 1.0 for a in ("north", "east", "down"))
     assert all(cons["common_rms_deg"][a] <= cons["rms_deg"][a] for a in ("north", "east", "down"))
-    assert "Monte Carlo consistency (3 seeds)" in (run / "report.html").read_text()
-    assert "Monte Carlo consistency over 3 seeds" in out
+    # and per maneuver kind: the kinds partition the samples, the NEES of the whole is their weighted mean
+    by = cons["by_maneuver"]
+    assert len(by) >= 2 and sum(g["n_samples"] for g in by) == cons["n_samples"]
+    assert sum(g["time_share"] * g["mean_nees"] for g in by) == pytest.approx(cons["nees"]["mean_nees"], rel=1e-9)
+    assert all(g["variance_ratio"]["north"] > 0 for g in by) and "cruise" in {g["kind"] for g in by}
+    report = (run / "report.html").read_text()
+    assert "Monte Carlo consistency (3 seeds)" in report and "Consistency by maneuver" in report
+    assert "Monte Carlo consistency over 3 seeds" in out and "consistency by maneuver" in out
 
 
 def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
