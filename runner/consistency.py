@@ -64,8 +64,16 @@ def consistency_series(err: ErrorSeries, every_s: float = 1.0) -> dict[str, list
     kinds = sorted({maneuver_kind(names[i]) if 0 <= i < len(names) else "?" for i in np.unique(seg)})
     code = {k: j for j, k in enumerate(kinds)}
     kind = [code[maneuver_kind(names[i]) if 0 <= i < len(names) else "?"] for i in seg]
-    return {"t_s": err.t_s[keep].tolist(), "nees": err.nees[keep].tolist(), "eps_n": err.eps_n[keep].tolist(),
-            "var_n": (err.sigma_att_n[keep] ** 2).tolist(), "kind": kind, "kinds": kinds}
+    return {"t_s": err.t_s[keep].tolist(), "nees": _digits(err.nees[keep]), "eps_n": _digits(err.eps_n[keep]),
+            "var_n": _digits(err.sigma_att_n[keep] ** 2), "kind": kind, "kinds": kinds}
+
+
+def _digits(x: np.ndarray, sig: int = 7) -> list:
+    """``x`` as (nested) lists of floats rounded to ``sig`` significant digits: a relative change below
+    ``5e-7``, far under the statistics' own scatter, that keeps a row's JSON near its size without the
+    variances (17 digits are the default)."""
+    x = np.asarray(x, float)
+    return np.array([float(f"{v:.{sig}g}") for v in x.ravel()]).reshape(x.shape).tolist()
 
 
 @dataclasses.dataclass

@@ -34,7 +34,14 @@ def test_series_one_sample_per_second_from_scored_samples_only():
     scored = t >= 2.5
     s = consistency_series(_err(t, np.tile(t[:, None], (1, 3)), t.copy(), scored), every_s=1.0)
     np.testing.assert_allclose(s["t_s"], [2.52, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0], atol=1e-9)
-    assert s["nees"] == s["t_s"] and np.asarray(s["eps_n"]).shape == (8, 3)
+    np.testing.assert_allclose(s["nees"], s["t_s"], rtol=5e-7)
+    assert np.asarray(s["eps_n"]).shape == (8, 3) and np.asarray(s["var_n"]).shape == (8, 3)
+    # stored to 7 significant digits (a row's JSON halves), never more than 5e-7 relative from the values
+    eps = np.random.default_rng(0).standard_normal((t.size, 3)) * 1e-3
+    s = consistency_series(_err(t, eps, t.copy(), scored))
+    kept = eps[np.searchsorted(t, s["t_s"])]
+    np.testing.assert_allclose(s["eps_n"], kept, rtol=5e-7)
+    assert s["eps_n"] != kept.tolist()  # really rounded
     with pytest.raises(ValueError, match="every_s"):
         consistency_series(_err(t, np.zeros((t.size, 3)), t), every_s=0.0)
 
