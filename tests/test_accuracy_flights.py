@@ -82,7 +82,8 @@ _NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the
 NEES_CASES = [
     pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
                  0.726, "0.21/0.25/0.17 (+-0.07; 0.05/0.05/0.19 and NEES 0.841 on seeds 2000-2019)") + " (mean 3.52; "
-                 "above the band 0.25 of the time: the tilt in level turns is 1.3-1.6 times its variance)")),
+                 "above the band 0.25 of the time: the north tilt in level turns is 1.55 times its variance, from the "
+                 "accelerometer bias the tilt floor cannot describe)")),
     pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
                  0.893, "0.35/0.35/0.47 (+-0.08, the trajectory's)") + " (mean 2.67; "
                  "below the band 0.09 of the time: the heading variance in long banked turns)")),
