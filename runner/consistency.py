@@ -60,10 +60,10 @@ def consistency_series(err: ErrorSeries, every_s: float = 1.0) -> dict[str, list
     bins = np.floor(err.t_s[idx] / every_s + 1e-9).astype(np.int64)
     keep = idx[np.r_[True, bins[1:] != bins[:-1]]]
     names = list(err.segment_names)
-    seg = np.asarray(err.segment)[keep]
-    kinds = sorted({maneuver_kind(names[i]) if 0 <= i < len(names) else "?" for i in np.unique(seg)})
-    code = {k: j for j, k in enumerate(kinds)}
-    kind = [code[maneuver_kind(names[i]) if 0 <= i < len(names) else "?"] for i in seg]
+    segs, inv = np.unique(np.asarray(err.segment)[keep], return_inverse=True)
+    seg_kind = [maneuver_kind(names[i]) if 0 <= i < len(names) else "?" for i in segs]
+    kinds = sorted(set(seg_kind))
+    kind = np.array([kinds.index(k) for k in seg_kind], dtype=int)[inv].tolist()
     return {"t_s": err.t_s[keep].tolist(), "nees": _digits(err.nees[keep]), "eps_n": _digits(err.eps_n[keep]),
             "var_n": _digits(err.sigma_att_n[keep] ** 2), "kind": kind, "kinds": kinds}
 
