@@ -474,6 +474,20 @@ def estimate_vertical_terms(m_raw_b: np.ndarray, C_nb: np.ndarray, m_n: np.ndarr
     return MagCal(A, c)
 
 
+#: a ground swing turns through every heading: the largest gap (deg) between its samples' headings allowed
+MAX_SWING_GAP_DEG = 60.0
+#: the median true airspeed (m/s) above which a log is a flight, not a ground swing
+MAX_SWING_TAS = 30.0
+
+
+def largest_heading_gap_deg(heading_rad: np.ndarray) -> float:
+    """Largest arc (deg) of the circle that no heading of ``heading_rad`` falls in (360 for none)."""
+    h = np.sort(np.mod(np.degrees(np.asarray(heading_rad, float)), 360.0))
+    if h.size == 0:
+        return 360.0
+    return float(np.max(np.diff(np.concatenate([h, [h[0] + 360.0]]))))
+
+
 def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float = 100.0,
               kinematic: bool = True, mag_latency_s: float | None = None) -> SwingResult:
     """Calibrate from a ground swing log (:class:`ahrs.sensor_log.SensorLog`, metadata with the true start
@@ -518,6 +532,10 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     rows = np.flatnonzero(np.all(np.isfinite(mag), axis=1))
     if rows.size == 0:
         raise ValueError("columns 'mag_*_nT' are empty on every row; a swing needs the magnetometer")
+    tas = np.asarray(log.tas, float)
+    if np.any(np.isfinite(tas)) and np.nanmedian(tas) > MAX_SWING_TAS:
+        raise ValueError(f"column 'tas_mps' has a median of {np.nanmedian(tas):.0f} m/s: this is a flight, not "
+                         f"a ground swing; allowed: a log taxied through all headings (under {MAX_SWING_TAS:.0f} m/s)")
     roll, pitch, heading = swing_angles(log, meta)
     t = np.asarray(log.t_s, float)
     if mag_latency_s is None:
@@ -538,6 +556,11 @@ def run_swing(log, meta, coning: bool = True, n_table: int = 8, sigma_nT: float 
     segs = swing_segments(log, meta)
     in_first = np.zeros(mag.shape[0], bool)
     in_first[segs[0]] = True
+    gap = largest_heading_gap_deg(heading[rows[in_first[rows]]])
+    if gap > MAX_SWING_GAP_DEG:
+        raise ValueError(f"the swing leaves {gap:.0f} deg of headings unvisited; a compass swing turns through "
+                         f"every heading (allowed: no gap over {MAX_SWING_GAP_DEG:.0f} deg between the "
+                         "magnetometer samples' headings)")
     m1 = np.where(in_first[rows, None], mag[rows], np.nan)
     # the attitude matrices are needed at the magnetometer samples only
     C = dcm_from_euler_arrays(roll[rows], pitch[rows], heading[rows])

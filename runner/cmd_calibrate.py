@@ -10,13 +10,11 @@ never overwriting) and prints a table like the paper's table 3.
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import numpy as np
 import yaml
 
 from runner.cmd_replay import ReplayError, read_log_inputs
+from runner.output_files import write_new_file
 
 
 def add_parser(sub) -> None:
@@ -31,24 +29,20 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     from ahrs.compass_cal import run_swing
 
+    if args.headings < 6:
+        raise ReplayError(f"--headings: {args.headings}; allowed: 6 or more rows (the paper's table 3 has six)")
     out, log, meta, _increments = read_log_inputs(args.log, args.meta, args.out)
     if meta.start_heading_deg is None:
         raise ReplayError(f"{args.meta}: key 'start_heading_deg' is missing; a swing needs its start heading (deg)")
     try:
-        res = run_swing(log, meta, n_table=max(args.headings, 6))  # latency: the metadata's
+        res = run_swing(log, meta, n_table=args.headings)  # latency: the metadata's
     except ValueError as exc:
         raise ReplayError(f"{args.log}: {exc}") from None
     card = {"A": res.cal.A.tolist(), "c_nT": (res.cal.c * 1e9).tolist(),
             "s": [[float(res.s[i, 0] * 1e9)] + [float(v) for v in res.s[i, 1:]] for i in range(2)],
             "note": "m_b = A m_raw + c; s rows: offset (nT), soft-iron (eq. 2)"}
     text = yaml.safe_dump(card, sort_keys=False)
-    fd, tmp = tempfile.mkstemp(dir=out.parent or ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.link(tmp, out)
-    finally:
-        os.unlink(tmp)
+    write_new_file(out, lambda fh: fh.write(text))
     print("      compass_raw_deg  compass_cal_deg  ahrs_deg  residual_deg")
     for i, (r, c, a) in enumerate(zip(res.heading_compass_raw_deg, res.heading_compass_cal_deg,
                                       res.heading_ahrs_deg, strict=True)):

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from runner.config import ConfigError
+from runner.output_files import check_results_root
 from runner.results import RunDir
 from runner.scenario import load_scenario
 
@@ -43,6 +44,7 @@ def main(args) -> int:
     from runner.truth_io import write_truth
 
     scenario, aircraft = load_scenario(args.scenario)
+    check_results_root(args.results)
     result = fly(scenario, aircraft, source=args.scenario, progress=not args.quiet)
     with RunDir(Path(args.results), scenario.name) as run:
         write_truth(result.truth, run.path / "truth.parquet")

@@ -10,8 +10,6 @@ exit 2; an existing ``--out`` is never overwritten.
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +20,7 @@ from ahrs.ekf import EkfSettings
 from ahrs.rotations import euler_from_quat
 from ahrs.variants import DEFAULT_VARIANT, VARIANTS
 from runner import log_import
+from runner.output_files import OutputError, check_new_file, write_new_file
 
 
 class ReplayError(Exception):
@@ -48,15 +47,58 @@ def read_log_inputs(log_path, meta_path, out_path):
     Returns ``(out, log, meta, increments)`` (the increments convention the metadata declares)."""
     from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
 
-    out = Path(out_path)
-    if out.exists():
-        raise ReplayError(f"{out}: exists; not overwritten (choose another --out)")
+    try:
+        out = check_new_file(out_path)
+    except OutputError as exc:
+        raise ReplayError(str(exc)) from None
     try:
         log = read_sensor_log(log_path)
         meta, increments = read_meta_full(meta_path)
     except SensorLogError as exc:
         raise ReplayError(str(exc)) from None
+    check_units(log_path, log, meta)
     return out, log, meta, increments
+
+
+def check_lever_arm(lever_arm) -> None:
+    """``--lever-arm``: three finite numbers (m)."""
+    if not all(np.isfinite(float(v)) and abs(float(v)) <= 100.0 for v in lever_arm):
+        shown = " ".join(f"{float(v):g}" for v in lever_arm)
+        raise ReplayError(f"--lever-arm: {shown}; allowed: three finite numbers within +-100 m (IMU from the CG, FRD)")
+
+
+def check_units(log_path, log, meta) -> None:
+    """Catch a wrong unit that the log's ranges let through, from the physics of the whole log.
+
+    * ``dv_*_mps``: the median specific force must be about g (m/s per interval, not g or ft/s);
+    * ``mag_*_nT``: the median field magnitude must be within a factor of 3 of the Earth's field that the
+      geomagnetic model gives at the log's site (nanotesla, not gauss or microtesla).  Iron on board changes
+      the magnitude by tens of percent, not by a factor of 3.
+    """
+    from ahrs import geomag
+
+    dt_rows = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
+    fmed = float(np.nanmedian(np.linalg.norm(log.dv_b, axis=1) / dt_rows))
+    if not 2.0 < fmed < 100.0:
+        raise ReplayError(f"{log_path}: columns 'dv_*_mps' have median |f| = {fmed:.4g} m/s^2; allowed: about "
+                          "9.8 m/s^2 (m/s per interval; wrong unit?)")
+    mag = np.asarray(log.mag_b, float)
+    rows = np.all(np.isfinite(mag), axis=1)
+    if np.any(rows):
+        m_med = float(np.median(np.linalg.norm(mag[rows], axis=1))) * 1e9
+        m_model = float(np.linalg.norm(geomag.field_n(np.radians(meta.lat_deg), np.radians(meta.lon_deg),
+                                                      meta.alt_m, geomag.decimal_year(meta.date)))) * 1e9
+        if not m_model / 3.0 < m_med < 3.0 * m_model:
+            raise ReplayError(f"{log_path}: columns 'mag_*_nT' have median |m| = {m_med:.4g} nT against "
+                              f"{m_model:.0f} nT from the field model at the log's site; allowed: nanotesla "
+                              "within a factor of 3 of it (gauss or microtesla?)")
+
+
+#: keys of a deviation card (written by ``calibrate``)
+CARD_KEYS = {"A", "c_nT", "s", "note"}
+#: the singular values a deviation card's A may have: soft iron changes gains by tens of percent, not 5x
+CARD_GAIN = (0.2, 5.0)
+CARD_MAX_OFFSET_NT = 130000.0
 
 
 def read_mag_cal(path: str | Path) -> MagCal:
@@ -72,25 +114,35 @@ def read_mag_cal(path: str | Path) -> MagCal:
         raise ReplayError(f"{path}: not a deviation card ({exc}); allowed: keys A (3x3) and c_nT (3)") from None
     if A.shape != (3, 3) or c.shape != (3,) or not (np.all(np.isfinite(A)) and np.all(np.isfinite(c))):
         raise ReplayError(f"{path}: A must be 3x3 and c_nT 3 finite numbers")
+    extra = sorted(set(d) - CARD_KEYS)
+    if extra:
+        raise ReplayError(f"{path}: {extra[0]}: unknown key; allowed: {', '.join(sorted(CARD_KEYS))}")
+    sv = np.linalg.svd(A, compute_uv=False)
+    if not (CARD_GAIN[0] <= sv[-1] and sv[0] <= CARD_GAIN[1]) or np.linalg.det(A) <= 0.0:
+        raise ReplayError(f"{path}: A: gains {sv.min():.3g}..{sv.max():.3g} (det {np.linalg.det(A):.3g}); allowed: a "
+                          f"deviation card, gains within {CARD_GAIN[0]}..{CARD_GAIN[1]} and det > 0 (not a reflection)")
+    if np.linalg.norm(c) > CARD_MAX_OFFSET_NT * 1e-9:
+        raise ReplayError(f"{path}: c_nT: |c| = {np.linalg.norm(c) * 1e9:.0f} nT; allowed: up to "
+                          f"{CARD_MAX_OFFSET_NT:.0f} nT (twice the Earth's strongest field)")
     return MagCal(A, c)
 
 
 def write_csv_atomic(path: Path, header: list[str], cols: list[np.ndarray]) -> None:
-    """Write a CSV through a temporary file renamed into place; refuses to overwrite."""
-    if path.exists():
-        raise ReplayError(f"{path}: exists; not overwritten (choose another --out)")
+    """Write a CSV whole, as a new file (:func:`runner.output_files.write_new_file`)."""
     data = np.column_stack(cols)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(",".join(header) + "\n")
-            np.savetxt(fh, data, delimiter=",", fmt="%.9g")
-        os.link(tmp, path)
-    finally:
-        os.unlink(tmp)
+
+    def write(fh):
+        fh.write(",".join(header) + "\n")
+        np.savetxt(fh, data, delimiter=",", fmt="%.9g")
+
+    write_new_file(path, write)
+
+
+TRUTH_COLUMNS = ("t_s", "roll_deg", "pitch_deg", "heading_deg")
 
 
 def read_truth_angles(path: Path) -> dict:
+    """``--truth``: the four columns of :data:`TRUTH_COLUMNS` (s, deg), finite, time increasing."""
     try:
         import pyarrow.csv as pcsv
 
@@ -100,11 +152,32 @@ def read_truth_angles(path: Path) -> dict:
     except Exception as exc:  # pyarrow's parse errors
         raise ReplayError(f"{path}: not a CSV ({str(exc).splitlines()[0]})") from None
     out = {}
-    for c in ("t_s", "roll_deg", "pitch_deg", "heading_deg"):
+    for c in TRUTH_COLUMNS:
         if c not in t.column_names:
-            raise ReplayError(f"{path}: column {c!r} is missing; allowed: t_s, roll_deg, pitch_deg, heading_deg")
-        out[c] = t.column(c).cast("float64").to_numpy(zero_copy_only=False)
+            raise ReplayError(f"{path}: column {c!r} is missing; allowed: {', '.join(TRUTH_COLUMNS)}")
+        try:
+            x = t.column(c).cast("float64").to_numpy(zero_copy_only=False)
+        except Exception:  # pyarrow's cast errors: a text cell
+            raise ReplayError(f"{path}: column {c!r} holds text; allowed: numbers (deg, s)") from None
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            raise ReplayError(f"{path}: column {c!r} is empty or not finite at data row {bad[0] + 1}; "
+                              "allowed: a finite number on every row")
+        out[c] = x
+    if out["t_s"].size == 0:
+        raise ReplayError(f"{path}: no data rows; allowed: one row per truth sample under the header")
+    if np.any(np.diff(out["t_s"]) <= 0.0):
+        k = int(np.flatnonzero(np.diff(out["t_s"]) <= 0.0)[0]) + 2
+        raise ReplayError(f"{path}: column 't_s' does not increase at data row {k}; allowed: increasing times (s)")
     return out
+
+
+def check_truth_overlap(path, truth: dict, t0: float, t1: float) -> None:
+    """The truth must share time with the log, or the comparison would be empty; one-line error."""
+    tt = truth["t_s"]
+    if not np.any((tt >= t0) & (tt <= t1)):
+        raise ReplayError(f"{path}: column 't_s' spans {tt[0]:.3f}..{tt[-1]:.3f} s, outside the log's "
+                          f"{t0:.3f}..{t1:.3f} s; allowed: truth on the log's clock")
 
 
 def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
@@ -134,22 +207,20 @@ def main(args) -> int:
         return log_import.replay_main(args)
     if not args.meta:
         raise ReplayError(f"{args.log}: --meta META.yaml is required for a CSV/Parquet sensor log")
+    check_lever_arm(args.lever_arm)
     from ahrs.run import run_ahrs
 
     out, log, meta, increments = read_log_inputs(args.log, args.meta, args.out)
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
+    if truth is not None:
+        check_truth_overlap(args.truth, truth, float(log.t_s[0]), float(log.t_s[-1]))
     # the metadata's increments convention decides coning/sculling (ahrs.run.increments_raw)
     meta = dataclasses.replace(meta, increments=increments)
     # the interface timing of the magnetometer and the air data travels in the metadata
     settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm),
                                    mag_latency_s=meta.mag_latency_s, tas_lag_s=meta.tas_lag_s,
                                    gyro_bandwidth_hz=meta.gyro_bandwidth_hz, accel_bandwidth_hz=meta.accel_bandwidth_hz)
-    dt_rows = np.diff(log.t_s, prepend=log.t_s[0] - 1.0 / meta.imu_rate_hz)
-    fmed = float(np.nanmedian(np.linalg.norm(log.dv_b, axis=1) / dt_rows))
-    if not 2.0 < fmed < 100.0:
-        raise ReplayError(f"{args.log}: columns 'dv_*_mps' have median |f| = {fmed:.4g} m/s^2; allowed: about "
-                          "9.8 m/s^2 (m/s per interval; wrong unit?)")
     gaps = np.diff(log.t_s) > 2.5 / meta.imu_rate_hz
     if np.any(gaps):
         print(f"replay: {int(gaps.sum())} time gaps longer than 2.5 IMU periods; increments are taken to cover "

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from runner.config import ConfigError
+from runner.output_files import check_results_root
 from runner.scenario import SCENARIO_DIR, load_scenario
 
 EXIT_GATES = 4
@@ -319,7 +320,7 @@ class _Plan:
         self.mavlink_attitude = args.mavlink_attitude
         if args.mavlink and not (args.mavlink_speed >= 0 and math.isfinite(args.mavlink_speed)):
             raise RunError(f"--mavlink-speed: {args.mavlink_speed!r}; allowed: >= 0 (0 = as fast as possible)")
-        self.results = Path(args.results)
+        self.results = check_results_root(args.results)
         self.cluster = args.cluster
         self.workers = args.workers
 

@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from runner.config import ConfigError, load_yaml, validate
+from runner.output_files import check_results_root
+from runner.scenario import WMM_LIFE_TEXT, in_wmm_life
 from runner.sensor_io import SensorLogError, write_sense_outputs
 from sensors.spec import InstallationSpec, SensorSpec
 
@@ -123,6 +125,8 @@ def _load_input(args):
             date = _dt.date.fromisoformat(args.date)
         except ValueError:
             raise SenseError(f"--date: {args.date!r} is not a date; allowed: YYYY-MM-DD") from None
+        if not in_wmm_life(date):
+            raise SenseError(f"--date: {args.date}: {WMM_LIFE_TEXT}")
     elif scenario is not None:
         date = scenario.start.date
     if date is None:
@@ -151,6 +155,7 @@ def main(args) -> int:
         raise SenseError("--format: empty; allowed: parquet, csv")
     if args.seed < 0:
         raise SenseError(f"--seed: {args.seed} is negative; allowed: an integer >= 0")
+    check_results_root(args.out, "--out")  # a directory, made if missing: before the work, not after
     try:
         truth, date, sensors, inst, heading, source = _load_input(args)
         spec = build_spec(sensors, args.sensors, inst, source)

@@ -130,6 +130,8 @@ def _describe(err: dict) -> str:
     kind = err.get("type", "")
     ctx = err.get("ctx") or {}
     inp = err.get("input")
+    if type(inp).__module__ == "numpy" and hasattr(inp, "item"):  # np.float64(-300.0) reads as -300.0
+        inp = inp.item()
     shown = repr(inp) if not isinstance(inp, (dict, list)) else type(inp).__name__
     if kind == "extra_forbidden":
         return "unknown key"
@@ -152,10 +154,15 @@ def _describe(err: dict) -> str:
     return f"{shown}: {msg}" if kind.endswith("_type") or kind.endswith("_parsing") else msg
 
 
-def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: str) -> BaseModel:
-    """Validate ``data`` against ``model``; the first error becomes a one-line :class:`ConfigError`."""
+def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: str,
+             prefix: tuple = ()) -> BaseModel:
+    """Validate ``data`` against ``model``; the first error becomes a one-line :class:`ConfigError`.
+
+    ``prefix``: where ``data`` sits in the file (``("sensors",)`` for a scenario's ``sensors:`` block), for
+    the key path and the line number of the message (``lines`` are those of the whole file)."""
     if not isinstance(data, dict):
-        raise ConfigError(f"{file}:1: (document): expected a mapping of keys, got {type(data).__name__}")
+        line = _line_for(prefix, lines) if prefix else 1
+        raise ConfigError(f"{file}:{line}: {_path_str(prefix)}: expected a mapping of keys, got {type(data).__name__}")
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -166,6 +173,7 @@ def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: s
         loc = tuple(p for p in loc if p not in _TAGS)
         if err.get("type") in ("union_tag_invalid", "union_tag_not_found"):
             loc = loc + (str((err.get("ctx") or {}).get("discriminator", "type")).strip("'"),)
+        loc = tuple(prefix) + loc
         line = _line_for(loc, lines)
         where = f":{line}" if line else ""
         raise ConfigError(f"{file}{where}: {_path_str(loc)}: {_describe(err)}") from None

@@ -1000,12 +1000,22 @@ def add_replay_args(p) -> None:
 
 def replay_main(args) -> int:
     """``replay`` for ``.bin`` / ``.tlog`` / ``.ulg``: import, run, write EST.csv, print the comparison."""
-    from runner.cmd_replay import error_table, read_mag_cal, read_truth_angles, write_csv_atomic
+    from runner.cmd_replay import (
+        check_lever_arm,
+        check_truth_overlap,
+        error_table,
+        read_mag_cal,
+        read_truth_angles,
+        write_csv_atomic,
+    )
+    from runner.output_files import OutputError, check_new_file
     from runner.sensor_io import SensorLogError, read_meta_full
 
-    out = Path(args.out)
-    if out.exists():
-        raise LogImportError(f"{out}: exists; not overwritten (choose another --out)")
+    try:
+        out = check_new_file(args.out)
+    except OutputError as exc:
+        raise LogImportError(str(exc)) from None
+    check_lever_arm(args.lever_arm)
     meta = None
     if args.meta:
         try:
@@ -1015,6 +1025,8 @@ def replay_main(args) -> int:
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
     r = replay_log(args.log, meta, getattr(args, "sensor_class", "mems"), args.variant, args.lever_arm, cal)
+    if truth is not None:
+        check_truth_overlap(args.truth, truth, float(r.estimate.t_s[0]), float(r.estimate.t_s[-1]))
     for line in r.imported.report.lines():
         print(line)
     if args.variant in ("paper9", "paper9_sf") and not np.any(np.isfinite(r.imported.log.tas)):

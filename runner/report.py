@@ -31,6 +31,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from runner.calibration_table import calibration_rows  # noqa: E402
+from runner.output_files import chmod_default  # noqa: E402
 from runner.scoring import (  # noqa: E402
     DEG,
     ErrorSeries,
@@ -641,7 +642,7 @@ def write_report(path: str | os.PathLike, html_text: str, overwrite: bool = Fals
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(html_text)
-        _chmod_default(tmp)
+        chmod_default(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -649,8 +650,3 @@ def write_report(path: str | os.PathLike, html_text: str, overwrite: bool = Fals
     return path
 
 
-def _chmod_default(path) -> None:
-    """mkstemp creates 0600; give the finished file the user's usual permissions (0666 & ~umask)."""
-    um = os.umask(0)
-    os.umask(um)
-    os.chmod(path, 0o666 & ~um)

@@ -43,6 +43,7 @@ from ahrs import earth
 from ahrs.estimate import Estimate
 from ahrs.rotations import quat_from_dcm, quat_mul, quat_to_xyzw
 from ahrs.sensor_log import SensorLog
+from runner.output_files import chmod_default
 from runner.scoring import ErrorSeries, compute_errors, truth_at
 from sensors.truth import Truth
 
@@ -337,7 +338,7 @@ def log_run(
         rec.flush()
         if tgt.mode == "save":
             rec.disconnect()
-            _chmod_default(tmp)
+            chmod_default(tmp)
             os.replace(tmp, final)
             tmp = None
     finally:
@@ -506,8 +507,3 @@ def _log_all(rr, rec, truth, estimate, sensor_log, events, err, rate_3d_hz, rate
         )
 
 
-def _chmod_default(path) -> None:
-    """mkstemp creates 0600; give the finished file the user's usual permissions (0666 & ~umask)."""
-    um = os.umask(0)
-    os.umask(um)
-    os.chmod(path, 0o666 & ~um)

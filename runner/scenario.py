@@ -22,6 +22,14 @@ SCENARIO_DIR = REPO / "scenarios"
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$"
 
 
+WMM_LIFE_TEXT = "date must be within the WMM2025 model's life, 2025-01-01 to 2029-12-31"
+
+
+def in_wmm_life(date: _dt.date) -> bool:
+    """True for a date the geomagnetic model (WMM2025) covers: a simulated flight must fall in it."""
+    return _dt.date(2025, 1, 1) <= date < _dt.date(2030, 1, 1)
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
@@ -304,8 +312,8 @@ class Start(_Strict):
 
     @model_validator(mode="after")
     def _date_in_model(self):
-        if not (_dt.date(2025, 1, 1) <= self.date < _dt.date(2030, 1, 1)):
-            raise ValueError("date must be within the WMM2025 model's life, 2025-01-01 to 2029-12-31")
+        if not in_wmm_life(self.date):
+            raise ValueError(WMM_LIFE_TEXT)
         return self
 
 
@@ -361,13 +369,15 @@ class Scenario(_Strict):
                         "swing ends (the aircraft is not turned between swings)"
                     )
                 heading = seg.start_heading_deg + 360.0 * seg.turns * (1 if seg.direction == "right" else -1)
-        if "ground_swing" not in kinds and self.start.tas_mps < 100:
-            raise ValueError("start.tas_mps must be at least 100 for an airborne start")
         return self
 
     @property
     def on_ground(self) -> bool:
         return self.segments[0].type == "ground_swing"
+
+
+#: the slowest airborne start (m/s) the trim and the maneuver autopilot take
+MIN_AIRBORNE_TAS = 100.0
 
 
 def aircraft_path(name: str) -> Path:
@@ -393,6 +403,10 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
     line = lines.get(("aircraft",))
     aircraft = load_aircraft(scenario.aircraft, f"{file}:{line}" if line else file)
     _check_against_envelope(scenario, aircraft, file, lines)
+    if scenario.sensors:  # checked here, before anything is flown (runner.pipeline.sensor_spec uses it)
+        from sensors.spec import SensorSpec
+
+        validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",))
     return scenario, aircraft
 
 
@@ -414,6 +428,11 @@ def _check_against_envelope(scenario: Scenario, aircraft: Aircraft, file: str, l
                 f"{file}:{where}: segments[{i}].rate_deg_s: {rate} is beyond the {aircraft.name} roll-rate limit; "
                 f"allowed <= {env.roll_rate_max_deg_s}"
             )
+    if not scenario.on_ground and scenario.start.tas_mps < MIN_AIRBORNE_TAS:
+        raise ConfigError(
+            f"{file}:{lines.get(('start', 'tas_mps'), lines.get(('start',)))}: start.tas_mps: "
+            f"{scenario.start.tas_mps} is too slow for an airborne start; allowed >= {MIN_AIRBORNE_TAS:g}"
+        )
     if not scenario.on_ground and scenario.start.alt_m < env.floor_alt_m:
         raise ConfigError(
             f"{file}:{lines.get(('start', 'alt_m'))}: start.alt_m: {scenario.start.alt_m} is below the floor altitude; "

@@ -12,6 +12,7 @@ import datetime as _dt
 import io
 import json
 import math
+import re
 from pathlib import Path
 from typing import Literal
 
@@ -129,7 +130,9 @@ def _read_table(path: Path) -> pa.Table:
             )
         except pa.ArrowInvalid as exc:
             msg = str(exc).splitlines()[0]
-            col = next((n for n in names if f"'{n}'" in msg or f"column #{names.index(n)}" in msg), None)
+            num = re.search(r"column #(\d+)", msg)
+            col = names[int(num.group(1))] if num and int(num.group(1)) < len(names) else None
+            col = col or next((n for n in names if f"'{n}'" in msg), None)
             where = f"column {col!r}: " if col else ""
             raise SensorLogError(
                 f"{path}: {where}unreadable value ({msg}); allowed: decimal numbers or an empty cell"
@@ -249,9 +252,10 @@ def read_sensor_log(path: str | Path) -> SensorLog:
 # ------------------------------------------------------------------------------------------------
 # metadata
 class MetaFile(BaseModel):
-    """The metadata YAML beside a log (docs/sensor-log.md)."""
+    """The metadata YAML beside a log (docs/sensor-log.md).  Strict: ``imu_rate_hz: true`` or
+    ``lat_deg: "40.1"`` is an error, not a 1 Hz log or a silently converted string."""
 
-    model_config = ConfigDict(extra="forbid", strict=False)
+    model_config = ConfigDict(extra="forbid", strict=True)
     lat_deg: float = Field(ge=-90, le=90)
     lon_deg: float = Field(ge=-180, le=360)
     date: _dt.date

@@ -17,6 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ahrs.rotations import euler_from_quat
+from runner.output_files import chmod_default
 from sensors.truth import Truth
 
 REQUIRED = [
@@ -119,9 +120,7 @@ def atomic_write(path: Path, write) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+    chmod_default(tmp)
     try:
         write(Path(tmp))
         os.replace(tmp, path)

@@ -1,9 +1,19 @@
 """Compass swing (paper section 3): the 6-state KF recovers injected coefficients; vertical terms in flight."""
 
+import dataclasses
+
 import numpy as np
+import pytest
 from ahrs_synth import SensorErrors, synth
 
-from ahrs.compass_cal import MagCal, calibrate_swing, card_from_s, estimate_vertical_terms, run_swing
+from ahrs.compass_cal import (
+    MagCal,
+    calibrate_swing,
+    card_from_s,
+    estimate_vertical_terms,
+    largest_heading_gap_deg,
+    run_swing,
+)
 from ahrs.run import run_ahrs
 
 K_TRUE = ((1.04, 0.03, 0.0), (-0.02, 0.97, 0.0), (0.0, 0.0, 1.0))
@@ -34,8 +44,10 @@ def test_swing_recovers_six_coefficients():
     assert np.sqrt(np.mean(d**2)) < 0.1  # residual heading error at the swing's headings (paper table 3)
 
 
-def test_run_swing_on_synthetic_ground_swing():
+def _ground_swing(turn_fraction=1.0):
+    """A synthetic level swing at 3 deg/s through ``turn_fraction`` of a full turn: (log, meta)."""
     from ahrs import geomag
+    from ahrs.sensor_log import SensorLog, SensorMeta
 
     class _M:  # the swing site
         lat_deg, lon_deg, alt_m = 47.0, 8.0, 0.0
@@ -44,23 +56,43 @@ def test_run_swing_on_synthetic_ground_swing():
     lat = np.radians(_M.lat_deg)
     rate = np.radians(3.0)
     m_n = geomag.field_n(lat, np.radians(_M.lon_deg), 0.0, geomag.decimal_year(_M.date))
-    T = 2 * np.pi / rate
-    t = np.arange(0, T, 1 / 50.0)
+    t = np.arange(0, turn_fraction * 2 * np.pi / rate, 1 / 50.0)
     psi = rate * t
     C = np.zeros((t.size, 3, 3))
     C[:, 0, 0], C[:, 0, 1], C[:, 1, 0], C[:, 1, 1], C[:, 2, 2] = np.cos(psi), -np.sin(psi), np.sin(psi), \
         np.cos(psi), 1.0
-    m_b = np.einsum("nji,j->ni", C, m_n)
-    m_raw = m_b @ np.array(K_TRUE).T + np.array(H_TRUE) * 1e-9
+    m_raw = np.einsum("nji,j->ni", C, m_n) @ np.array(K_TRUE).T + np.array(H_TRUE) * 1e-9
     w_ie = 7.292115e-5 * np.array([np.cos(lat), 0, -np.sin(lat)])
     dth = np.zeros((t.size, 3))
     dth[:, 2] = rate / 50.0
     dth += np.einsum("nji,j->ni", C, w_ie) / 50.0
     dv = np.tile([0.0, 0.0, -9.80665 / 50.0], (t.size, 1))
-    from ahrs.sensor_log import SensorLog, SensorMeta
-
     log = SensorLog(t, dth, dv, m_raw, np.full(t.size, np.nan), np.full(t.size, np.nan), np.full(t.size, np.nan))
-    meta = SensorMeta(_M.lat_deg, _M.lon_deg, _M.date, 50.0, start_heading_deg=0.0)
+    return log, SensorMeta(_M.lat_deg, _M.lon_deg, _M.date, 50.0, start_heading_deg=0.0)
+
+
+def test_heading_gap():
+    assert largest_heading_gap_deg(np.radians([0.0, 90.0, 180.0, 270.0])) == pytest.approx(90.0)
+    assert largest_heading_gap_deg(np.radians([10.0, 20.0])) == pytest.approx(350.0)
+    assert largest_heading_gap_deg(np.radians([350.0, 370.0, 400.0])) == pytest.approx(310.0)  # wraps
+    assert largest_heading_gap_deg(np.array([])) == 360.0
+
+
+def test_run_swing_refuses_what_is_not_a_swing():
+    """A quarter turn, or an airborne log, would give a card fitted to a few headings: refused, named."""
+    log, meta = _ground_swing(0.25)
+    with pytest.raises(ValueError, match="unvisited"):
+        run_swing(log, meta)
+    log, meta = _ground_swing(0.9)  # 36 deg left: still a swing
+    assert run_swing(log, meta).cal is not None
+    log, meta = _ground_swing()
+    log = dataclasses.replace(log, tas=np.full(log.t_s.size, 250.0))
+    with pytest.raises(ValueError, match="'tas_mps'.*not a ground swing"):
+        run_swing(log, meta)
+
+
+def test_run_swing_on_synthetic_ground_swing():
+    log, meta = _ground_swing()
     res = run_swing(log, meta, n_table=8)
     d = (res.heading_compass_cal_deg - res.heading_ahrs_deg + 180) % 360 - 180
     assert np.max(np.abs(d)) < 0.1

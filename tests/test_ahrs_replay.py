@@ -92,6 +92,82 @@ def test_wrong_unit_dv_in_g_is_one_line(tmp_path, run):
         cmd_replay.main(_args(tmp_path, tmp_path / "g.csv"))
 
 
+@pytest.mark.parametrize("scale,unit", [(1e-5, "gauss"), (1e-3, "microtesla")])
+def test_wrong_unit_mag_is_one_line(tmp_path, run, scale, unit):
+    """The magnetometer's median |m| is checked against the field model at the log's site."""
+    r = run
+    log = type(r.log)(r.log.t_s, r.log.dtheta_b, r.log.dv_b, r.log.mag_b * scale, r.log.tas, r.log.alt,
+                      r.log.temp_c)
+    write_sensor_log(log, tmp_path / "m.csv")
+    write_meta(r.meta, tmp_path / "m.yaml", increments="raw")
+    with pytest.raises(cmd_replay.ReplayError, match=r"'mag_\*_nT' have median .* factor of 3") as e:
+        cmd_replay.main(_args(tmp_path, tmp_path / "m.csv"))
+    assert "\n" not in str(e.value)
+    assert not (tmp_path / "est.csv").exists()
+
+
+def test_bad_out_and_lever_arm_fail_before_the_run(tmp_path, run, monkeypatch):
+    """A bad --out or --lever-arm is refused before the filter runs (it would be lost work after)."""
+    log = _write(tmp_path, run)
+    import ahrs.run
+
+    def never(*a, **k):
+        raise AssertionError("the filter ran before the arguments were checked")
+
+    monkeypatch.setattr(ahrs.run, "run_ahrs", never)
+    with pytest.raises(Exception, match="directory .*missing.* does not exist") as e:
+        cmd_replay.main(_args(tmp_path, log, out=str(tmp_path / "missing" / "est.csv")))
+    assert getattr(e.value, "exit_code", 0) == 2
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(Exception, match="is not a directory"):
+        cmd_replay.main(_args(tmp_path, log, out=str(tmp_path / "afile" / "est.csv")))
+    with pytest.raises(cmd_replay.ReplayError, match="--lever-arm: nan 0 0"):
+        cmd_replay.main(_args(tmp_path, log, lever_arm=(float("nan"), 0.0, 0.0)))
+
+
+def test_output_files_get_the_users_permissions(tmp_path, run):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        log = _write(tmp_path, run)
+        assert cmd_replay.main(_args(tmp_path, log)) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "est.csv").stat().st_mode & 0o777 == 0o644
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("body,pattern", [
+    ("t_s,roll_deg,pitch_deg,heading_deg\n1,abc,1,2\n", r"'roll_deg' holds text"),
+    ("t_s,roll_deg,pitch_deg,heading_deg\n", r"no data rows"),
+    ("t_s,roll_deg,pitch_deg,heading_deg\n1,0,0,0\n1,0,0,0\n", r"'t_s' does not increase at data row 2"),
+    ("t_s,roll_deg,pitch_deg,heading_deg\n1,0,,0\n", r"'pitch_deg' is empty or not finite at data row 1"),
+    ("t_s,roll_deg,pitch_deg,heading_deg\n5000,0,0,0\n5001,0,0,0\n", r"outside the log's"),
+])
+def test_bad_truth_csv_is_one_line(tmp_path, run, body, pattern):
+    log = _write(tmp_path, run)
+    (tmp_path / "truth.csv").write_text(body)
+    with pytest.raises(cmd_replay.ReplayError, match=pattern) as e:
+        cmd_replay.main(_args(tmp_path, log, truth=str(tmp_path / "truth.csv")))
+    assert "\n" not in str(e.value)
+    assert not (tmp_path / "est.csv").exists()
+
+
+@pytest.mark.parametrize("card,pattern", [
+    ("A: [[0,0,0],[0,0,0],[0,0,0]]\nc_nT: [0,0,0]\n", r"A: gains 0\.\.0"),
+    ("A: [[-1,0,0],[0,1,0],[0,0,1]]\nc_nT: [0,0,0]\n", r"not a reflection"),
+    ("A: [[1,0,0],[0,1,0],[0,0,1]]\nc_nT: [0,0,0]\nfoo: 1\n", r"foo: unknown key"),
+    ("A: [[1,0,0],[0,1,0],[0,0,1]]\nc_nT: [1.0e6,0,0]\n", r"c_nT: \|c\| = 1000000 nT"),
+])
+def test_implausible_deviation_card_is_refused(tmp_path, card, pattern):
+    (tmp_path / "cal.yaml").write_text(card)
+    with pytest.raises(cmd_replay.ReplayError, match=pattern):
+        cmd_replay.read_mag_cal(tmp_path / "cal.yaml")
+    (tmp_path / "ok.yaml").write_text("A: [[1.05,0.02,0],[0,0.97,0],[0,0,1]]\nc_nT: [1500,-800,300]\n")
+    assert cmd_replay.read_mag_cal(tmp_path / "ok.yaml").A[0, 0] == 1.05
+
+
 def test_time_gap_is_reported_and_output_finite(tmp_path, run, capsys):
     r = run
     keep = np.ones(len(r.log), bool)

@@ -28,6 +28,16 @@ def test_sense_calibrate_replay(tmp_path, capsys):
     assert len(table) >= 6
     assert max(abs(float(r[-1])) for r in table) < 0.1  # paper table 3: relative error under 0.1 deg
 
+    # a flight is not a swing: refused, and no card is written
+    meta_fl = tmp_path / "meta_fl.yaml"
+    meta_fl.write_text((fl / "sensor_meta.yaml").read_text() + "start_heading_deg: 30.0\n")
+    bad = tmp_path / "bad_cal.yaml"
+    assert main(["calibrate", str(fl / "sensor_log.csv"), "--meta", str(meta_fl), "--out", str(bad)]) == 2
+    assert "not a ground swing" in capsys.readouterr().err and not bad.exists()
+    assert main(["calibrate", str(sw / "sensor_log.parquet"), "--meta", str(sw / "sensor_meta.yaml"),
+                 "--out", str(bad), "--headings", "3"]) == 2
+    assert "--headings: 3; allowed: 6 or more" in capsys.readouterr().err and not bad.exists()
+
     est = tmp_path / "est.csv"
     assert main(["replay", str(fl / "sensor_log.csv"), "--meta", str(fl / "sensor_meta.yaml"), "--mag-cal", str(cal),
                  "--out", str(est)]) == 0

@@ -40,6 +40,17 @@ def test_fly_writes_a_complete_run_and_never_overwrites(tmp_path, capsys):
     assert (runs[0] / "scenario.yaml").read_text() == SHORT
 
 
+def test_results_that_is_a_file_is_refused_before_flying(tmp_path, capsys):
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    (tmp_path / "afile").write_text("mine")
+    for cmd in (["fly"], ["run", "--swing", "none"]):
+        assert main([*cmd, str(scen), "--results", str(tmp_path / "afile"), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "afile: --results: exists and is not a directory" in err[0]
+    assert (tmp_path / "afile").read_text() == "mine"
+
+
 def test_failed_run_leaves_nothing_that_looks_complete(tmp_path):
     root = tmp_path / "results"
     try:

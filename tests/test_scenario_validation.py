@@ -59,6 +59,12 @@ BAD = [
     (GOOD.replace("    bank_deg: 60\n", ""), r"give exactly one of bank_deg"),
     (GOOD.replace("{type: cruise, duration_s: 10}", "{type: loop, g: 12}"), r"segments\[0\]\.g: 12"),
     ("", r"expected exactly one YAML document"),
+    # the sensors block is checked when the scenario is read, not after the flight
+    (GOOD.replace("name: t1", "name: t1\nsensors: {gyro_foo: 1}"), r":2: sensors\.gyro_foo: unknown key"),
+    (GOOD.replace("name: t1", "name: t1\nsensors:\n  imu_rate_hz: fast"), r":3: sensors\.imu_rate_hz: 'fast'"),
+    (GOOD.replace("name: t1", "name: t1\nsensors: [1, 2]"), r":2: sensors: "),
+    (GOOD.replace("tas_mps: 250", "tas_mps: 50"),
+     r":3: start\.tas_mps: 50(\.0)? is too slow for an airborne start; allowed >= 100"),
 ]
 
 

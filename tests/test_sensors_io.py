@@ -60,6 +60,9 @@ def _csv(tmp_path, synth, edit):
     (lambda t: [t[0].replace(",temp_c", "")] + [r.rsplit(",", 1)[0] for r in t[1:]], "column 'temp_c' is missing"),
     (lambda t: t[:1] + [t[2], t[1]] + t[3:], "column 't_s', row 2: not increasing"),
     (lambda t: t[:1] + ["x" + t[1]] + t[2:], "unreadable value"),
+    # the column pyarrow names by number (#13) is named right, not confused with #1
+    (lambda t: [t[0] + ",overrange"] + [t[1] + ",nan"] + [r + ",0" for r in t[2:]],
+     "column 'overrange': unreadable value"),
     (lambda t: t[:1] + [",".join(r.split(",")[:1] + [str(float(v) * 57.3 * 1000) if v else v
                                                     for v in r.split(",")[1:4]] + r.split(",")[4:]) for r in t[1:]],
      "column 'dtheta_x_rad', row 1: .* implausible"),
@@ -96,15 +99,20 @@ def test_meta_round_trip_and_errors(tmp_path, synth):
     assert (back.gyro_bandwidth_hz, back.accel_bandwidth_hz) == (SensorSpec().gyro.bandwidth_hz,
                                                                 SensorSpec().accel.bandwidth_hz) != (0.0, 0.0)
     bad = tmp_path / "bad.yaml"
-    bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\ntas_lag_s: -0.1\n")
-    with pytest.raises(sensor_io.SensorLogError, match=r"bad.yaml:5: tas_lag_s"):
-        sensor_io.read_meta(bad)
-    bad.write_text("lat_deg: 95\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\n")
-    with pytest.raises(sensor_io.SensorLogError, match=r"bad.yaml:1: lat_deg"):
-        sensor_io.read_meta(bad)
-    bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: 2025-06-01\nimu_rate_hz: 200\nimu_rate: 3\n")
-    with pytest.raises(sensor_io.SensorLogError, match="imu_rate"):
-        sensor_io.read_meta(bad)
+    head = "lon_deg: 8\ndate: 2025-06-01\n"
+    for text, match in [
+        ("lat_deg: 45\n" + head + "imu_rate_hz: 200\ntas_lag_s: -0.1\n", r"bad.yaml:5: tas_lag_s"),
+        ("lat_deg: 95\n" + head + "imu_rate_hz: 200\n", r"bad.yaml:1: lat_deg"),
+        ("lat_deg: 45\n" + head + "imu_rate_hz: 200\nimu_rate: 3\n", "imu_rate"),
+        # strict types: a boolean is not a rate, a quoted number is not a latitude
+        ("lat_deg: 45\n" + head + "imu_rate_hz: true\n", r"bad.yaml:4: imu_rate_hz: True: Input should be a valid"),
+        ('lat_deg: "45"\n' + head + "imu_rate_hz: 200\n", r"bad.yaml:1: lat_deg: '45'"),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(sensor_io.SensorLogError, match=match):
+            sensor_io.read_meta(bad)
+    bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: '2025-06-01'\nimu_rate_hz: 200\n")  # a quoted date is a date
+    assert sensor_io.read_meta(bad).date == DATE
 
 
 def test_meta_carries_the_imu_boresight(tmp_path, synth):
@@ -173,6 +181,14 @@ def test_sense_command_is_deterministic_and_never_overwrites(tmp_path, synth):
         cmd_sense.main(_args(truth_path, tmp_path / "a", 9))
     assert (tmp_path / "a" / "sensor_log.csv").read_bytes() == before
     assert not list((tmp_path / "a").glob(".*part"))
+    # --out is a directory: a file there is refused before any work; the date must be in the WMM's life
+    (tmp_path / "afile").write_text("mine")
+    with pytest.raises(Exception, match="afile: --out: exists and is not a directory"):
+        cmd_sense.main(_args(truth_path, tmp_path / "afile", 9))
+    assert (tmp_path / "afile").read_text() == "mine"
+    with pytest.raises(cmd_sense.SenseError, match="--date: 2020-01-01: date must be within the WMM2025"):
+        cmd_sense.main(_args(truth_path, tmp_path / "d", 9, date="2020-01-01"))
+    assert not (tmp_path / "d").exists()
     log = sensor_io.read_sensor_log(tmp_path / "a" / "sensor_log.parquet")
     assert len(log) == 800
     # the harmonized boresight and its residual sigma travel in the metadata (nominal, not the run's draw),
