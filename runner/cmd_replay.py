@@ -139,6 +139,8 @@ def write_csv_atomic(path: Path, header: list[str], cols: list[np.ndarray]) -> N
 
 
 TRUTH_COLUMNS = ("t_s", "roll_deg", "pitch_deg", "heading_deg")
+#: a truth file may cover more than the log, but not this many times its span (a unit error: ms for s)
+TRUTH_SPAN_FACTOR = 10.0
 
 
 def read_truth_angles(path: Path) -> dict:
@@ -178,6 +180,10 @@ def check_truth_overlap(path, truth: dict, t0: float, t1: float) -> None:
     if not np.any((tt >= t0) & (tt <= t1)):
         raise ReplayError(f"{path}: column 't_s' spans {tt[0]:.3f}..{tt[-1]:.3f} s, outside the log's "
                           f"{t0:.3f}..{t1:.3f} s; allowed: truth on the log's clock")
+    if tt[-1] - tt[0] > TRUTH_SPAN_FACTOR * (t1 - t0):
+        raise ReplayError(f"{path}: column 't_s' spans {tt[0]:.3f}..{tt[-1]:.3f} s, over {TRUTH_SPAN_FACTOR:g} "
+                          f"times the log's {t0:.3f}..{t1:.3f} s; allowed: seconds on the log's clock "
+                          "(milliseconds?)")
 
 
 def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
@@ -185,7 +191,7 @@ def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
     tt = truth["t_s"]
     sel = (tt >= t_s[0]) & (tt <= t_s[-1])
     tt = tt[sel]
-    lines = ["error   rms_deg   max_deg"]
+    lines = ["error   rms_deg   max_deg       n"]
     for name, est, tru in (("roll", roll, truth["roll_deg"]), ("pitch", pitch, truth["pitch_deg"]),
                            ("heading", heading, truth["heading_deg"])):
         e_rad = np.radians(est)
@@ -195,9 +201,9 @@ def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
         if name == "heading":
             d = d[np.abs(truth["pitch_deg"][sel]) < 80.0]
         if d.size == 0:
-            lines.append(f"{name:8s}      n/a       n/a")
+            lines.append(f"{name:8s}      n/a       n/a       0")
             continue
-        lines.append(f"{name:8s}{np.sqrt(np.mean(d**2)):9.4f}{np.max(np.abs(d)):10.4f}")
+        lines.append(f"{name:8s}{np.sqrt(np.mean(d**2)):9.4f}{np.max(np.abs(d)):10.4f}{d.size:8d}")
     return "\n".join(lines)
 
 

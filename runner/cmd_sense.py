@@ -87,7 +87,7 @@ def build_spec(
         file = sensors_file
     if installation is not None and "installation" not in data:
         data["installation"] = installation.model_dump()
-    return validate(SensorSpec, data, lines, file)  # type: ignore[return-value]
+    return validate(SensorSpec, data, lines, file, strict_json=True)  # type: ignore[return-value]
 
 
 def _load_input(args):

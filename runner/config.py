@@ -8,6 +8,7 @@ line ``FILE:LINE: key.path: what is wrong (what is allowed)``.
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import re
 from pathlib import Path
 from typing import Any
@@ -155,15 +156,24 @@ def _describe(err: dict) -> str:
 
 
 def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: str,
-             prefix: tuple = ()) -> BaseModel:
+             prefix: tuple = (), strict_json: bool = False) -> BaseModel:
     """Validate ``data`` against ``model``; the first error becomes a one-line :class:`ConfigError`.
 
     ``prefix``: where ``data`` sits in the file (``("sensors",)`` for a scenario's ``sensors:`` block), for
-    the key path and the line number of the message (``lines`` are those of the whole file)."""
+    the key path and the line number of the message (``lines`` are those of the whole file).
+    ``strict_json``: validate as strict JSON, for a model that is not strict itself: ``true`` or ``"200"`` is
+    then no number, while a YAML list still fills a tuple field (strict Python mode would refuse it)."""
     if not isinstance(data, dict):
         line = _line_for(prefix, lines) if prefix else 1
         raise ConfigError(f"{file}:{line}: {_path_str(prefix)}: expected a mapping of keys, got {type(data).__name__}")
     try:
+        if strict_json:
+            try:
+                text = json.dumps(data, allow_nan=True)
+            except (TypeError, ValueError):  # a YAML date or the like: not JSON, a type error below
+                text = None
+            if text is not None:
+                return model.model_validate_json(text, strict=True)
         return model.model_validate(data)
     except ValidationError as exc:
         errs = exc.errors(include_url=False)

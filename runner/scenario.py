@@ -406,7 +406,7 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
     if scenario.sensors:  # checked here, before anything is flown (runner.pipeline.sensor_spec uses it)
         from sensors.spec import SensorSpec
 
-        validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",))
+        validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",), strict_json=True)
     return scenario, aircraft
 
 

@@ -134,8 +134,10 @@ def _read_table(path: Path) -> pa.Table:
             col = names[int(num.group(1))] if num and int(num.group(1)) < len(names) else None
             col = col or next((n for n in names if f"'{n}'" in msg), None)
             where = f"column {col!r}: " if col else ""
+            allowed = "an integer 0-63 (bit mask) on every row" if col == "overrange" else \
+                "decimal numbers or an empty cell"
             raise SensorLogError(
-                f"{path}: {where}unreadable value ({msg}); allowed: decimal numbers or an empty cell"
+                f"{path}: {where}unreadable value ({msg}); allowed: {allowed}"
             ) from None
     raise SensorLogError(f"{path}: unknown sensor-log suffix {path.suffix!r}; allowed: .csv, .parquet")
 

@@ -144,6 +144,8 @@ def test_output_files_get_the_users_permissions(tmp_path, run):
     ("t_s,roll_deg,pitch_deg,heading_deg\n1,0,0,0\n1,0,0,0\n", r"'t_s' does not increase at data row 2"),
     ("t_s,roll_deg,pitch_deg,heading_deg\n1,0,,0\n", r"'pitch_deg' is empty or not finite at data row 1"),
     ("t_s,roll_deg,pitch_deg,heading_deg\n5000,0,0,0\n5001,0,0,0\n", r"outside the log's"),
+    ("t_s,roll_deg,pitch_deg,heading_deg\n" + "".join(f"{k * 5},0,0,0\n" for k in range(0, 6000)),
+     r"over 10 times the log's .*milliseconds"),
 ])
 def test_bad_truth_csv_is_one_line(tmp_path, run, body, pattern):
     log = _write(tmp_path, run)

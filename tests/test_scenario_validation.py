@@ -63,6 +63,8 @@ BAD = [
     (GOOD.replace("name: t1", "name: t1\nsensors: {gyro_foo: 1}"), r":2: sensors\.gyro_foo: unknown key"),
     (GOOD.replace("name: t1", "name: t1\nsensors:\n  imu_rate_hz: fast"), r":3: sensors\.imu_rate_hz: 'fast'"),
     (GOOD.replace("name: t1", "name: t1\nsensors: [1, 2]"), r":2: sensors: "),
+    (GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: true}"), r":2: sensors\.imu_rate_hz: True: Input"),
+    (GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: '200'}"), r":2: sensors\.imu_rate_hz: '200': Input"),
     (GOOD.replace("tas_mps: 250", "tas_mps: 50"),
      r":3: start\.tas_mps: 50(\.0)? is too slow for an airborne start; allowed >= 100"),
 ]
@@ -84,6 +86,13 @@ def test_bad_input_is_one_clear_line(tmp_path, capsys, text, pattern):
     assert len(err) == 1 and str(path) in err[0]
     assert not results.exists()
     assert main(["validate", str(path)]) == 2
+
+
+def test_sensors_block_takes_yaml_lists_and_numbers(tmp_path):
+    """Strict types do not refuse what YAML writes: a list for a vector, an integer for a float."""
+    text = GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: 400, installation: {imu_lever_arm_m: [1, 0, 0]}}")
+    scenario, _ = load_scenario(_write(tmp_path, text))
+    assert scenario.sensors["imu_rate_hz"] == 400
 
 
 def test_missing_file(tmp_path):

@@ -62,7 +62,7 @@ def _csv(tmp_path, synth, edit):
     (lambda t: t[:1] + ["x" + t[1]] + t[2:], "unreadable value"),
     # the column pyarrow names by number (#13) is named right, not confused with #1
     (lambda t: [t[0] + ",overrange"] + [t[1] + ",nan"] + [r + ",0" for r in t[2:]],
-     "column 'overrange': unreadable value"),
+     r"column 'overrange': unreadable value .*allowed: an integer 0-63"),
     (lambda t: t[:1] + [",".join(r.split(",")[:1] + [str(float(v) * 57.3 * 1000) if v else v
                                                     for v in r.split(",")[1:4]] + r.split(",")[4:]) for r in t[1:]],
      "column 'dtheta_x_rad', row 1: .* implausible"),
