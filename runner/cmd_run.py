@@ -37,6 +37,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ahrs.variants import DEFAULT_VARIANT
 from runner.config import ConfigError
 from runner.output_files import check_results_root
 from runner.scenario import SCENARIO_DIR, load_scenario
@@ -80,8 +81,8 @@ def add_parser(sub) -> None:
                         "(default: save recording.rrd in the run dir)")
     p.add_argument("--results", default="results", metavar="DIR", help="results root (default: ./results)")
     p.add_argument("--swing", metavar="SWING", help="compass-swing scenario for the calibration, or 'none'")
-    p.add_argument("--variant", default=DEFAULT_VARIANT, choices=VARIANTS,
-                   help=f"AHRS variant (default: {DEFAULT_VARIANT})")
+    p.add_argument("--variant", default=None, choices=VARIANTS,
+                   help=f"AHRS variant (default: {DEFAULT_VARIANT}; with --resume: the campaign's)")
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted campaign in this partial run directory")
     p.add_argument("--mavlink", metavar="TARGET",
                    help="also stream the run as MAVLink, e.g. udpout:127.0.0.1:14550 (writes mavlink.tlog)")
@@ -185,7 +186,7 @@ def _rerun_target(words: list[str] | None):
     try:
         tgt = parse_target(words)
     except ValueError as exc:
-        raise RunError(str(exc)) from None
+        raise RunError(str(exc).replace(" or 'connect [URL]'", ", 'connect [URL]' or 'none'", 1)) from None
     if tgt.mode == "save" and Path(tgt.arg).exists():
         raise RunError(f"--rerun save {tgt.arg}: the file exists; not overwriting it (choose another path)")
     return tgt
@@ -288,8 +289,20 @@ class _Plan:
             if args.first_seed is not None and args.first_seed != self.seeds[0]:
                 raise RunError(f"--resume: the campaign starts at seed {self.seeds[0]}; --first-seed differs")
             self.variant = self.state["variant"]
+            if args.variant is not None and args.variant != self.variant:
+                raise RunError(f"--resume: the campaign runs variant {self.variant}; --variant {args.variant} "
+                               "differs (resume without --variant, or start a new run)")
             sw = self.resume / "swing.yaml"
             self.swing_file = sw if sw.is_file() else None
+            if args.swing is not None:
+                asked = None if args.swing == "none" else Path(args.swing)
+                same = (asked is None and self.swing_file is None) or (
+                    asked is not None and asked.is_file() and self.swing_file is not None
+                    and asked.read_bytes() == self.swing_file.read_bytes())
+                if not same:
+                    had = "no swing" if self.swing_file is None else "the swing in its swing.yaml"
+                    raise RunError(f"--resume: the campaign calibrates with {had}; --swing {args.swing} differs "
+                                   "(resume without --swing, or start a new run)")
         else:
             n = args.seeds if args.seeds is not None else (mc.seeds if mc else 1)
             first = args.first_seed if args.first_seed is not None else (mc.first_seed if mc else 0)
@@ -298,7 +311,7 @@ class _Plan:
             if first < 0:
                 raise RunError(f"--first-seed: {first}; allowed: 0 or more")
             self.seeds = list(range(first, first + n))
-            self.variant = args.variant
+            self.variant = args.variant or DEFAULT_VARIANT
             self.swing_file = None if sc.on_ground else _resolve_swing(args.swing, sc, self.scenario_file)
         if args.workers is not None and args.workers < 1:
             raise RunError(f"--workers: {args.workers}; allowed: 1 or more")
@@ -369,15 +382,28 @@ def _run(plan: _Plan, quiet: bool) -> int:
     try:
         with run:
             code = _in_run_dir(plan, run, flight, swing, fingerprint, stages, quiet)
-    except KeyboardInterrupt:
-        _tell_partial(run, plan, "interrupted")
-        return 130
-    except BaseException:
+    except BaseException as exc:
+        if _interrupted(exc):
+            _tell_partial(run, plan, "interrupted")
+            return 130
         _tell_partial(run, plan, "failed")
         raise
     if not quiet:
         print(f"run {sc.name}: {len(plan.seeds)} seed(s) -> {run.final}")
     return code
+
+
+def _interrupted(exc: BaseException | None) -> bool:
+    """A Ctrl-C (or SIGTERM), also when it surfaced as another error: a KeyboardInterrupt raised inside a
+    numba-compiled function comes out as ``SystemError(... returned a result with an exception set)``
+    chained to it."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def _tell_partial(run, plan: _Plan, what: str) -> None:
@@ -606,7 +632,7 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
     cols = first + [(k, k.removesuffix("_deg").replace("_", " ")) for k in dict.fromkeys(gated) if k not in dict(first)]
     cols += [(k, lab) for k, lab in TABLE_COLUMNS[5:] if k in have and k not in dict(cols)]
     cols = cols[: max(len(first), (console.width - 8) // 9)]  # what fits, most important first
-    t = Table(title="per-run metrics (deg)", header_style="bold", box=box.SIMPLE_HEAD)
+    t = Table(title="per-run metrics (angles in deg)", header_style="bold", box=box.SIMPLE_HEAD)
     t.add_column("seed", justify="right")
     for _, lab in cols:
         t.add_column(lab, justify="right", no_wrap=False, min_width=6)

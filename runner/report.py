@@ -389,7 +389,7 @@ def _segments_table(score: RunScore) -> str:
         r = rec.get(sg.index)
         rows.append(
             [
-                f"{sg.index}: {html.escape(sg.name)}",
+                html.escape(sg.name if sg.name.startswith(f"{sg.index}:") else f"{sg.index}: {sg.name}"),
                 sg.t_start_s,
                 sg.t_end_s,
                 st["roll"].rms_deg,

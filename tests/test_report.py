@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import dataclasses
 import re
 
 import numpy as np
@@ -58,6 +59,11 @@ def test_segment_table_lists_every_segment(scored):
     table = re.search(r"<table class='seg'>(.*?)</table>", page, re.S).group(1)
     for i, name in enumerate(truth.segment_names):
         assert f"{i}: {name}" in table
+    # a flown scenario's segment names carry their index ("0:cruise", runner.scenario.segment_name): shown once
+    named = dataclasses.replace(truth, segment_names=[f"{i}:{n}" for i, n in enumerate(truth.segment_names)])
+    score2, err2 = S.score_run(named, estimate_realistic(named, seed=1))
+    table = re.search(r"<table class='seg'>(.*?)</table>", R.render_html(score2, err2), re.S).group(1)
+    assert "0:level" in table and "0: 0:" not in table
 
 
 def test_zoom_window_is_the_largest_roll_activity(scored):

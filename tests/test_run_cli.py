@@ -9,6 +9,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
+from ahrs.variants import DEFAULT_VARIANT
 from runner import cmd_run
 from runner.cli import main
 
@@ -206,7 +207,7 @@ def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
         ("", ["--seeds", "0"], "--seeds"),
         ("", ["--workers", "0"], "--workers"),
         ("", ["--rerun", "save", "x.txt"], ".rrd"),
-        ("", ["--rerun", "bogus"], "--rerun"),
+        ("", ["--rerun", "bogus"], "'connect [URL]' or 'none'"),
         ("", ["--swing", "missing.yaml"], "missing.yaml"),
         ("", ["--resume", "nowhere"], "--resume"),
     ],
@@ -323,7 +324,49 @@ def test_resume_rejects_a_different_scenario(inputs, tmp_path, monkeypatch):
     other = write_short(tmp_path, "gates: {roll_rms_p95_deg: 1.0}", name="other.yaml")
     assert main(["run", str(other), "--resume", str(partial), "--quiet"]) == 2
     assert main(["run", "--resume", str(partial), "--seeds", "4", "--quiet"]) == 2
+    # nor a different filter or compass swing, which it would otherwise drop without a word
+    assert main(["run", "--resume", str(partial), "--variant", "paper9", "--quiet"]) == 2
+    assert main(["run", "--resume", str(partial), "--swing", str(inputs["swing"]), "--quiet"]) == 2
     assert partial.is_dir() and complete_runs(tmp_path) == []
+    # the same ones, spelled out, are the campaign's own
+    monkeypatch.setattr(campaign, "seed_row", real)
+    assert main(["run", "--resume", str(partial), "--swing", "none", "--variant", DEFAULT_VARIANT, "--workers", "1",
+                 "--rerun", "none", "--quiet"]) == 0
+    assert len(complete_runs(tmp_path)) == 1
+
+
+def test_ctrl_c_inside_compiled_code_is_an_interrupt(inputs, tmp_path, monkeypatch, capsys):
+    """A KeyboardInterrupt raised inside a numba function surfaces as a SystemError chained to it: still
+    "interrupted" (exit 130, partial kept), not "failed" with a traceback."""
+    import runner.campaign as campaign
+
+    real = campaign.seed_row
+
+    def fails(flight, seed, *a, **k):
+        if seed == 1:
+            raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set")
+        return real(flight, seed, *a, **k)
+
+    monkeypatch.setattr(campaign, "seed_row", fails)
+    argv = ["run", str(inputs["short"]), "--swing", "none", "--seeds", "3", "--workers", "1", "--rerun", "none"]
+    with pytest.raises(SystemError):  # without an interrupt behind it: a real failure, re-raised
+        main([*argv, "--results", str(tmp_path / "a"), "--quiet"])
+    assert "failed" in capsys.readouterr().err
+
+    def dies_chained(flight, seed, *a, **k):
+        if seed == 1:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt:
+                # implicitly chained, as numba's is (``from err`` would set the cause, not the context)
+                raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set")  # noqa: B904
+        return real(flight, seed, *a, **k)
+
+    monkeypatch.setattr(campaign, "seed_row", dies_chained)
+    assert main([*argv, "--results", str(tmp_path / "b"), "--quiet"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    (partial,) = partial_runs(tmp_path / "b")
+    assert sorted(p.name for p in (partial / "seeds").iterdir()) == ["0.json"]
 
 
 def test_mavlink_hook_calls_the_module(inputs, tmp_path, monkeypatch):
