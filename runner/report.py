@@ -38,6 +38,7 @@ from runner.scoring import (  # noqa: E402
     GateResult,
     RunScore,
     _parse_gate,
+    aggregate_runs,
     largest_maneuver_window,
 )
 
@@ -620,6 +621,9 @@ def render_html(
         parts.append(_calibration_table(calibration))
     if monte_carlo_rows:
         parts.append(f"<h2>Monte Carlo ({len(monte_carlo_rows)} runs) and gates</h2>")
+        parts.append("<p class='note'>The figures above are the representative run's (the first seed); this table "
+                     "is over every run.</p>")
+        parts.append(_runs_table(monte_carlo_rows))
         if gates:
             parts.append(_gates_table(gates))
         parts.append(
@@ -630,6 +634,19 @@ def render_html(
         parts.append(_peer_table(peers))
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+#: per-run metrics summarized over the runs in the Monte Carlo section (when the runs carry them)
+RUNS_TABLE_METRICS = ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "roll_max_deg", "pitch_max_deg",
+                      "heading_max_deg", "nees_mean", "nees_frac_inside")
+
+
+def _runs_table(rows: Sequence[Mapping[str, float]]) -> str:
+    """p50 / p95 / max / mean over the runs of the main per-run metrics (the console's "over N runs")."""
+    agg = aggregate_runs(rows)
+    body = [[k, agg[k]["p50"], agg[k]["p95"], agg[k]["max"], agg[k]["mean"], agg[k]["n"]]
+            for k in RUNS_TABLE_METRICS if k in agg]
+    return _table(["per-run metric", "p50", "p95", "max", "mean", "runs"], body, cls="runs")
 
 
 def write_report(path: str | os.PathLike, html_text: str, overwrite: bool = False) -> Path:

@@ -96,6 +96,11 @@ def test_optional_sections(scored):
     assert "ablation &lt;no mag&gt;" in page
     # the table-3 arithmetic: -173.12 - -173.35 = 0.23
     assert "<td>0.23</td>" in page
+    # the statistics over the runs, as the console prints them (the figures are one seed's)
+    runs = re.search(r"<table class='runs'>(.*?)</table>", page, re.S).group(1)
+    row = re.search(r"<tr><td class='txt'>roll_rms_deg</td>(.*?)</tr>", runs, re.S).group(1)
+    worst = max(r["roll_rms_deg"] for r in rows)
+    assert f"<td>{R._fmt(worst)}</td>" in row and f"<td>{len(rows)}</td>" in row
 
 
 def test_calibration_rows_wrap_and_offset():
