@@ -181,12 +181,12 @@ def _rerun_target(words: list[str] | None):
 
     if not words:
         return RerunTarget("save", None)
-    if words == ["none"]:
-        return None
     try:
-        tgt = parse_target(words)
+        tgt = parse_target(words, allow_none=True)
     except ValueError as exc:
-        raise RunError(str(exc).replace(" or 'connect [URL]'", ", 'connect [URL]' or 'none'", 1)) from None
+        raise RunError(str(exc)) from None
+    if tgt is None:
+        return None
     if tgt.mode == "save" and Path(tgt.arg).exists():
         raise RunError(f"--rerun save {tgt.arg}: the file exists; not overwriting it (choose another path)")
     return tgt

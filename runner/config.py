@@ -167,13 +167,8 @@ def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: s
         line = _line_for(prefix, lines) if prefix else 1
         raise ConfigError(f"{file}:{line}: {_path_str(prefix)}: expected a mapping of keys, got {type(data).__name__}")
     try:
-        if strict_json:
-            try:
-                text = json.dumps(data, allow_nan=True)
-            except (TypeError, ValueError):  # a YAML date or the like: not JSON, a type error below
-                text = None
-            if text is not None:
-                return model.model_validate_json(text, strict=True)
+        if strict_json:  # a YAML date or the like goes in as its text: a date field parses it, a number refuses it
+            return model.model_validate_json(json.dumps(data, default=str), strict=True)
         return model.model_validate(data)
     except ValidationError as exc:
         errs = exc.errors(include_url=False)

@@ -665,5 +665,3 @@ def write_report(path: str | os.PathLike, html_text: str, overwrite: bool = Fals
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
-
-

@@ -79,8 +79,9 @@ class RerunTarget:
     arg: str | None = None
 
 
-def parse_target(target: str | Sequence[str] | RerunTarget) -> RerunTarget:
-    """``"spawn [PORT]"``, ``"save PATH.rrd"``, ``"connect [URL]"`` (a string or the argv words) -> RerunTarget.
+def parse_target(target: str | Sequence[str] | RerunTarget, allow_none: bool = False) -> RerunTarget | None:
+    """``"spawn [PORT]"``, ``"save PATH.rrd"``, ``"connect [URL]"`` (a string or the argv words) -> RerunTarget;
+    with ``allow_none``, also ``"none"`` -> None (no recording).
 
     Raises ValueError with one line naming what is allowed.
     """
@@ -90,9 +91,12 @@ def parse_target(target: str | Sequence[str] | RerunTarget) -> RerunTarget:
         words = target.split(maxsplit=1)
     else:
         words = [str(w) for w in target]
-    allowed = "--rerun: expected 'spawn [PORT]', 'save PATH.rrd' or 'connect [URL]'"
+    allowed = "--rerun: expected 'spawn [PORT]', 'save PATH.rrd'" + (
+        ", 'connect [URL]' or 'none'" if allow_none else " or 'connect [URL]'")
     if not words:
         raise ValueError(f"{allowed}, got nothing")
+    if allow_none and words == ["none"]:
+        return None
     mode, rest = words[0], words[1:]
     if mode == "spawn" and not rest:
         return RerunTarget("spawn")
@@ -505,5 +509,3 @@ def _log_all(rr, rec, truth, estimate, sensor_log, events, err, rate_3d_hz, rate
             columns=rr.TextLog.columns(text=[e[2] for e in ev], level=[e[1] for e in ev]),
             recording=rec,
         )
-
-
