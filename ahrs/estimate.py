@@ -6,6 +6,22 @@ import dataclasses
 
 import numpy as np
 
+#: share of rejected accelerometer updates above which the acceleration model does not describe the flight.
+#: Measured (per-update share, seeds 1000-1002): flights 1 / 2 / 3 in calm air 0.03 / 0.07 / 0.19, the demo
+#: sampler 0.20 (loops reject most), the shared PX4 and ArduPilot logs 0.00-0.01; the same sorties in light
+#: turbulence 0.93 / 0.87 / 0.81 (docs/turbulence.md).
+ACCEL_REJECTED_WARN = 0.5
+
+
+def model_warning(accel_rejected_frac: float) -> str | None:
+    """The one-line warning for a run whose accelerometer updates the gate mostly rejected, else None."""
+    if not accel_rejected_frac > ACCEL_REJECTED_WARN:  # NaN (no update) gives no warning
+        return None
+    return (f"the innovation gate rejected {100.0 * accel_rejected_frac:.0f} % of the accelerometer updates (the "
+            "shipped calm-air sorties reject 3-20 %): the air-data acceleration model does not describe this flight "
+            "(turbulence?), the attitude rests on the gyros and the sigmas understate the error "
+            "(docs/turbulence.md)")
+
 
 @dataclasses.dataclass
 class Estimate:
@@ -41,6 +57,14 @@ class Estimate:
     variant: str = "paper9_sf"
     gyro_sf_b: np.ndarray | None = None
     sigma_gyro_sf_b: np.ndarray | None = None
+
+    def accel_rejected_fraction(self) -> float:
+        """Share of the accelerometer updates (rows with an innovation) that the innovation gate rejected; NaN
+        without any update.  The filter's own check of its acceleration model, needing no truth
+        (:data:`ACCEL_REJECTED_WARN`)."""
+        upd = np.isfinite(self.innov_accel_b[:, 0])
+        n = int(upd.sum())
+        return float(np.count_nonzero(self.rejected_accel[upd]) / n) if n else float("nan")
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])

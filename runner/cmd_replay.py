@@ -10,6 +10,7 @@ exit 2; an existing ``--out`` is never overwritten.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ import yaml
 
 from ahrs.compass_cal import MagCal
 from ahrs.ekf import EkfSettings
+from ahrs.estimate import model_warning
 from ahrs.rotations import euler_from_quat
 from ahrs.variants import DEFAULT_VARIANT, VARIANTS
 from runner import log_import
@@ -25,6 +27,16 @@ from runner.output_files import OutputError, check_new_file, write_new_file
 
 class ReplayError(Exception):
     exit_code = 2
+
+
+def print_model_check(est) -> None:
+    """Print the share of rejected accelerometer updates, and the warning of
+    :func:`ahrs.estimate.model_warning` on stderr when the filter's acceleration model did not hold."""
+    frac = est.accel_rejected_fraction()
+    print(f"replay: accelerometer updates rejected by the gate: {100.0 * frac:.1f} %")
+    warn = model_warning(frac)
+    if warn:
+        print(f"replay: warning: {warn}", file=sys.stderr)
 
 
 def add_parser(sub) -> None:
@@ -245,6 +257,7 @@ def main(args) -> int:
     write_csv_atomic(out, ["t_s", "roll_deg", "pitch_deg", "heading_deg", "sigma_n_deg", "sigma_e_deg",
                            "sigma_d_deg", "rejected_accel", "rejected_mag"], cols)
     print(f"replay: {len(est)} samples, variant {args.variant} -> {out}")
+    print_model_check(est)
     if truth is not None:
         print(error_table(est.t_s, roll, pitch, heading, truth))
     return 0

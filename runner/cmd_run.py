@@ -31,6 +31,7 @@ import importlib
 import json
 import math
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -54,6 +55,7 @@ TABLE_COLUMNS = (
     ("pitch_max_deg", "pitch max"),
     ("heading_max_deg", "hdg max"),
     ("nees_mean", "NEES"),
+    ("accel_rejected_frac", "acc rej"),
     ("swing_max_relative_deg", "swing"),
 )
 DERIVED = ("runs.parquet", "metrics.json", "report.html", "recording.rrd")
@@ -156,7 +158,7 @@ def _metric_names(with_swing: bool) -> list[str]:
     from runner.scoring import AXES
 
     names = [f"{ax}_{s}_deg" for ax in AXES for s in ("rms", "max", "p95", "mean", "std")]
-    names += ["nees_mean", "nees_frac_inside", "recover_tilt_max_s", "recover_heading_max_s"]
+    names += ["nees_mean", "nees_frac_inside", "recover_tilt_max_s", "recover_heading_max_s", "accel_rejected_frac"]
     names += [f"paper_{ax}_{s}_deg" for ax in ("roll", "pitch", "heading") for s in ("rms", "max")]
     if with_swing:
         names += ["swing_fixed_offset_deg", "swing_max_relative_deg"]
@@ -530,11 +532,25 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
             plan.mavlink.send_run(plan.mavlink_target, truth=flight.truth, estimate=rep.estimate, sensor_log=rep.log,
                                   meta=rep.meta, run_dir=path, quiet=quiet, speed=plan.mavlink_speed,
                                   attitude_source=plan.mavlink_attitude)
+    warn = _model_warning(rows)
+    if warn:
+        print(f"ahrs-testbed run: warning: {warn}", file=sys.stderr)
     failed = [g for g in gates if not g.passed]
     for g in failed:
         print(f"ahrs-testbed run: gate {g.gate} FAILED: {g.value:.6g} against the limit {g.limit:g} "
               f"({len(rows)} seeds)", file=sys.stderr)
     return EXIT_GATES if failed else 0
+
+
+def _model_warning(rows) -> str | None:
+    """The AHRS's self-check over the seeds: the warning of :func:`ahrs.estimate.model_warning` for the
+    median share of rejected accelerometer updates (rows of a resumed run written before rows carried it
+    count as NaN)."""
+    from ahrs.estimate import model_warning
+
+    frac = [r["metrics"].get("accel_rejected_frac", math.nan) for r in rows]
+    frac = [f for f in frac if not math.isnan(f)]
+    return model_warning(float(statistics.median(frac))) if frac else None
 
 
 def _write_seed_outputs(path: Path, rep, bar) -> None:

@@ -1070,6 +1070,9 @@ def replay_main(args) -> int:
         f"replay: {len(est)} samples, variant {args.variant}, sensor class {getattr(args, 'sensor_class', 'mems')}"
         f" -> {out} (t_s on the log's boot clock)"
     )
+    from runner.cmd_replay import print_model_check  # (cmd_replay imports this module)
+
+    print_model_check(est)
     if r.errors is not None:
         print(comparison_table(r.errors, f"estimate - autopilot ({r.imported.reference.source}), after alignment:"))
         if r.errors_clean is not None:

@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ahrs.estimate import model_warning  # noqa: E402
 from runner.calibration_table import calibration_rows  # noqa: E402
 from runner.output_files import chmod_default  # noqa: E402
 from runner.scoring import (  # noqa: E402
@@ -476,6 +477,7 @@ th{background:#eef2f7} td{text-align:right;font-variant-numeric:tabular-nums} td
 .pass{color:#2a7f3f;font-weight:bold} .fail{color:#b0203a;font-weight:bold}
 .summary{display:flex;gap:18px;flex-wrap:wrap} .card{border:1px solid #ccd;border-radius:6px;padding:8px 14px}
 .card b{font-size:20px;display:block}
+p.warn{color:#8a4b00;background:#fff4e0;border:1px solid #e0b060;padding:6px 10px;max-width:1000px}
 """
 
 
@@ -560,6 +562,9 @@ def render_html(
     parts.append(
         "<p class='meta'>" + " · ".join(f"{html.escape(k)}: {html.escape(v)}" for k, v in meta_items.items()) + "</p>"
     )
+    warn = _model_warning(score, monte_carlo_rows)
+    if warn:
+        parts.append(f"<p class='warn'>Warning: {html.escape(warn)}.</p>")
     cards = [
         ("roll RMS", s["roll"].rms_deg),
         ("pitch RMS", s["pitch"].rms_deg),
@@ -638,7 +643,15 @@ def render_html(
 
 #: per-run metrics summarized over the runs in the Monte Carlo section (when the runs carry them)
 RUNS_TABLE_METRICS = ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "roll_max_deg", "pitch_max_deg",
-                      "heading_max_deg", "nees_mean", "nees_frac_inside")
+                      "heading_max_deg", "nees_mean", "nees_frac_inside", "accel_rejected_frac")
+
+
+def _model_warning(score: RunScore, rows: Sequence[Mapping[str, float]] | None) -> str | None:
+    """The AHRS's self-check (:func:`ahrs.estimate.model_warning`): over the runs' median when there are
+    runs, else the run's own share of rejected accelerometer updates."""
+    frac = [float(r["accel_rejected_frac"]) for r in rows or () if "accel_rejected_frac" in r]
+    frac = [f for f in frac if not np.isnan(f)]
+    return model_warning(float(np.median(frac)) if frac else score.accel_rejected_frac)
 
 
 def _runs_table(rows: Sequence[Mapping[str, float]]) -> str:

@@ -948,6 +948,7 @@ class RunScore:
     nees: NeesSummary
     paper_recorder: PaperRecorderScore | None
     config: ScoreConfig
+    accel_rejected_frac: float = float("nan")  # Estimate.accel_rejected_fraction (the filter's self-check)
 
     def to_dict(self) -> dict[str, Any]:
         d = to_jsonable(self)
@@ -968,6 +969,7 @@ class RunScore:
             out[f"{ax}_std_deg"] = s.std_deg
         out["nees_mean"] = self.nees.mean_nees
         out["nees_frac_inside"] = self.nees.frac_inside
+        out["accel_rejected_frac"] = self.accel_rejected_frac
         rec_t = [r.tilt_s for r in self.recovery]
         rec_h = [r.heading_s for r in self.recovery]
         out["recover_tilt_max_s"] = _nanmax_or_inf(rec_t)
@@ -1020,6 +1022,7 @@ def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = Non
         nees=nees_sum,
         paper_recorder=rec,
         config=cfg,
+        accel_rejected_frac=estimate.accel_rejected_fraction(),
     )
     return score, err
 
