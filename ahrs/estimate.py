@@ -8,8 +8,8 @@ import numpy as np
 
 #: share of rejected accelerometer updates above which the acceleration model does not describe the flight.
 #: Measured (per-update share, seeds 1000-1002): flights 1 / 2 / 3 in calm air 0.03 / 0.07 / 0.19, the demo
-#: sampler 0.20 (loops reject most), the shared PX4 and ArduPilot logs 0.00-0.01; the same sorties in light
-#: turbulence 0.93 / 0.87 / 0.81 (docs/turbulence.md).
+#: sampler 0.19 (loops reject most), the shared PX4 and ArduPilot logs 0.00-0.01; the same sorties in light
+#: turbulence 0.93 / 0.87 / 0.81 and the demo 0.75-0.79 (docs/turbulence.md).
 ACCEL_REJECTED_WARN = 0.5
 
 
@@ -18,9 +18,17 @@ def model_warning(accel_rejected_frac: float) -> str | None:
     if not accel_rejected_frac > ACCEL_REJECTED_WARN:  # NaN (no update) gives no warning
         return None
     return (f"the innovation gate rejected {100.0 * accel_rejected_frac:.0f} % of the accelerometer updates (the "
-            "shipped calm-air sorties reject 3-20 %): the air-data acceleration model does not describe this flight "
+            "shipped calm-air sorties reject 3-19 %): the filter's acceleration model does not describe this flight "
             "(turbulence?), the attitude rests on the gyros and the sigmas understate the error "
             "(docs/turbulence.md)")
+
+
+def campaign_warning(accel_rejected_fracs, fallback: float) -> str | None:
+    """:func:`model_warning` for the median over a campaign's runs (NaN entries, e.g. rows of a campaign
+    resumed from an older code, left out); ``fallback`` (the representative run's own share) when none
+    has it."""
+    fracs = [float(f) for f in accel_rejected_fracs if not np.isnan(f)]
+    return model_warning(float(np.median(fracs)) if fracs else float(fallback))
 
 
 @dataclasses.dataclass

@@ -33,6 +33,9 @@ def print_model_check(est) -> None:
     """Print the share of rejected accelerometer updates, and the warning of
     :func:`ahrs.estimate.model_warning` on stderr when the filter's acceleration model did not hold."""
     frac = est.accel_rejected_fraction()
+    if np.isnan(frac):
+        print("replay: no accelerometer updates (this variant or log has none)")
+        return
     print(f"replay: accelerometer updates rejected by the gate: {100.0 * frac:.1f} %")
     warn = model_warning(frac)
     if warn:

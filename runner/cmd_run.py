@@ -31,7 +31,6 @@ import importlib
 import json
 import math
 import signal
-import statistics
 import subprocess
 import sys
 import time
@@ -532,7 +531,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
             plan.mavlink.send_run(plan.mavlink_target, truth=flight.truth, estimate=rep.estimate, sensor_log=rep.log,
                                   meta=rep.meta, run_dir=path, quiet=quiet, speed=plan.mavlink_speed,
                                   attitude_source=plan.mavlink_attitude)
-    warn = _model_warning(rows)
+    warn = _model_warning(rows, rep)
     if warn:
         print(f"ahrs-testbed run: warning: {warn}", file=sys.stderr)
     failed = [g for g in gates if not g.passed]
@@ -542,15 +541,12 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
     return EXIT_GATES if failed else 0
 
 
-def _model_warning(rows) -> str | None:
-    """The AHRS's self-check over the seeds: the warning of :func:`ahrs.estimate.model_warning` for the
-    median share of rejected accelerometer updates (rows of a resumed run written before rows carried it
-    count as NaN)."""
-    from ahrs.estimate import model_warning
+def _model_warning(rows, rep) -> str | None:
+    """The AHRS's self-check over the seeds (:func:`ahrs.estimate.campaign_warning`, as the report does)."""
+    from ahrs.estimate import campaign_warning
 
-    frac = [r["metrics"].get("accel_rejected_frac", math.nan) for r in rows]
-    frac = [f for f in frac if not math.isnan(f)]
-    return model_warning(float(statistics.median(frac))) if frac else None
+    return campaign_warning([r["metrics"].get("accel_rejected_frac", math.nan) for r in rows],
+                            rep.score.accel_rejected_frac)
 
 
 def _write_seed_outputs(path: Path, rep, bar) -> None:

@@ -30,7 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ahrs.estimate import model_warning  # noqa: E402
+from ahrs.estimate import campaign_warning  # noqa: E402
 from runner.calibration_table import calibration_rows  # noqa: E402
 from runner.output_files import chmod_default  # noqa: E402
 from runner.scoring import (  # noqa: E402
@@ -556,6 +556,8 @@ def render_html(
         "variant": score.variant,
         "duration": f"{score.duration_s:.1f} s",
         "estimate samples": str(score.n_samples),
+        "accelerometer updates gated out": "none made" if np.isnan(score.accel_rejected_frac)
+        else f"{100.0 * score.accel_rejected_frac:.1f} %",
         "generated": gen,
     }
     meta_items.update({str(k): str(v) for k, v in (meta or {}).items()})
@@ -647,11 +649,9 @@ RUNS_TABLE_METRICS = ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "roll_
 
 
 def _model_warning(score: RunScore, rows: Sequence[Mapping[str, float]] | None) -> str | None:
-    """The AHRS's self-check (:func:`ahrs.estimate.model_warning`): over the runs' median when there are
+    """The AHRS's self-check (:func:`ahrs.estimate.campaign_warning`): over the runs' median when there are
     runs, else the run's own share of rejected accelerometer updates."""
-    frac = [float(r["accel_rejected_frac"]) for r in rows or () if "accel_rejected_frac" in r]
-    frac = [f for f in frac if not np.isnan(f)]
-    return model_warning(float(np.median(frac)) if frac else score.accel_rejected_frac)
+    return campaign_warning([r.get("accel_rejected_frac", np.nan) for r in rows or ()], score.accel_rejected_frac)
 
 
 def _runs_table(rows: Sequence[Mapping[str, float]]) -> str:

@@ -328,7 +328,8 @@ class Wind(_Strict):
 
 class Turbulence(_Strict):
     severity: Literal["light", "moderate", "severe"] = "light"
-    seed: int = Field(0, ge=0, le=2**31 - 1)
+    # JSBSim's atmosphere/randomseed: 0 flies the same gust field as 1, so the seeds start at 1
+    seed: int = Field(1, ge=1, le=2**31 - 1)
 
 
 class Atmosphere(_Strict):

@@ -243,3 +243,18 @@ def test_replay_takes_the_imu_boresight_from_the_metadata(tmp_path, run, monkeyp
             m.imu_boresight_sigma_deg) == (0.02, -0.03, 0.04, 0.5)
     rows = list(csv.DictReader((tmp_path / "est.csv").open()))
     assert min(float(r["sigma_d_deg"]) for r in rows) >= 0.5  # sigma^2 I added to every row's covariance
+
+
+def test_replay_prints_the_self_check_and_warns_above_its_threshold(tmp_path, run, capsys, monkeypatch):
+    """The share of gated-out accelerometer updates is printed; above ``ACCEL_REJECTED_WARN`` a warning
+    goes to stderr and the exit status stays 0 (a threshold below zero makes this calm log cross it)."""
+    import ahrs.estimate
+
+    log = _write(tmp_path, run)
+    assert cmd_replay.main(_args(tmp_path, log)) == 0
+    out = capsys.readouterr()
+    assert "accelerometer updates rejected by the gate:" in out.out and out.err == ""
+    monkeypatch.setattr(ahrs.estimate, "ACCEL_REJECTED_WARN", -1.0)
+    assert cmd_replay.main(_args(tmp_path, log, out=str(tmp_path / "est2.csv"))) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("replay: warning: the innovation gate rejected")

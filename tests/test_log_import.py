@@ -217,6 +217,7 @@ def test_replay_command_on_bin(tmp_path, capsys):
     assert cli.main(["replay", str(BIN), "--out", str(out), "--variant", "no_maneuver_states"]) == 0
     text = capsys.readouterr().out
     assert "SATURATION" in text and "estimate - autopilot" in text and "heading" in text
+    assert "accelerometer updates rejected by the gate: 1.1 %" in text  # the filter's self-check
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
     assert rows.shape[1] == 9 and np.all(np.isfinite(rows)) and rows[0, 0] > 11.0
     # never overwrites

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ahrs.estimate import ACCEL_REJECTED_WARN, Estimate, model_warning
+from ahrs.estimate import ACCEL_REJECTED_WARN, Estimate, campaign_warning, model_warning
 from runner import cmd_replay, cmd_run, report
 
 
@@ -41,18 +41,22 @@ def test_warning_threshold():
     assert text is not None and "83 %" in text and "docs/turbulence.md" in text and "\n" not in text
 
 
-def test_run_warns_on_the_median_over_seeds():
-    rows = [{"metrics": {"accel_rejected_frac": f}} for f in (0.9, 0.8, 0.1)]
-    assert "80 %" in cmd_run._model_warning(rows)
-    rows = [{"metrics": {"accel_rejected_frac": f}} for f in (0.9, 0.1, 0.2)]
-    assert cmd_run._model_warning(rows) is None
-    assert cmd_run._model_warning([{"metrics": {}}]) is None  # rows of a campaign resumed from an older code
+def test_campaign_warning_takes_the_median_and_falls_back_on_the_run():
+    assert "80 %" in campaign_warning([0.9, 0.8, 0.1], 0.0)
+    assert campaign_warning([0.9, 0.1, 0.2], 1.0) is None
+    assert "70 %" in campaign_warning([np.nan, 0.7], 0.0)  # a row without the share is left out
+    assert "60 %" in campaign_warning([np.nan], 0.6)  # none has it: the representative run's own
+    assert campaign_warning([], np.nan) is None
 
 
-def test_report_warns_on_the_runs_or_the_run():
-    score = SimpleNamespace(accel_rejected_frac=0.9)
-    assert "90 %" in report._model_warning(score, None)
-    assert report._model_warning(score, [{"accel_rejected_frac": 0.2}, {"accel_rejected_frac": 0.3}]) is None
+def test_run_and_report_agree():
+    """The console and the report warn on the same figure, for new rows and for rows of a campaign resumed
+    from a code that did not record the share."""
+    rep = SimpleNamespace(score=SimpleNamespace(accel_rejected_frac=0.9))
+    for fracs in ([0.9, 0.8, 0.1], [0.9, 0.1, 0.2], [None, None]):
+        rows = [{"metrics": {} if f is None else {"accel_rejected_frac": f}} for f in fracs]
+        assert cmd_run._model_warning(rows, rep) == report._model_warning(rep.score, [r["metrics"] for r in rows])
+    assert "90 %" in cmd_run._model_warning([{"metrics": {}}], rep)
 
 
 def test_replay_prints_the_share_and_the_warning(capsys):
@@ -62,3 +66,6 @@ def test_replay_prints_the_share_and_the_warning(capsys):
     assert out.err.startswith("replay: warning: the innovation gate rejected 61 %")
     cmd_replay.print_model_check(_estimate(800, 8, [1]))
     assert capsys.readouterr().err == ""
+    cmd_replay.print_model_check(_estimate(10, 100, []))  # e.g. the gyro-only variant
+    out = capsys.readouterr()
+    assert "no accelerometer updates" in out.out and "nan" not in out.out and out.err == ""

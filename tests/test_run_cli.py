@@ -138,6 +138,27 @@ def test_rerun_recording_reads_back(single):
     assert reader.recordings()[0].recording_id == f"short-{run.name}"
 
 
+def test_self_check_warns_on_stderr_and_in_the_report(single, inputs, tmp_path, capsys, monkeypatch):
+    """``run`` gives the share of gated-out accelerometer updates per seed; above ``ACCEL_REJECTED_WARN``
+    (here made negative so that this calm sortie crosses it) one warning line on stderr and a notice in the
+    report, the exit status unchanged."""
+    import ahrs.estimate
+
+    first = complete_runs(single[1])[0]
+    metrics = json.loads((first / "metrics.json").read_text())
+    assert 0.0 <= metrics["score"]["flat"]["accel_rejected_frac"] < ahrs.estimate.ACCEL_REJECTED_WARN
+    assert "class='warn'" not in (first / "report.html").read_text()
+    monkeypatch.setattr(ahrs.estimate, "ACCEL_REJECTED_WARN", -1.0)
+    capsys.readouterr()
+    rc = main(["run", str(inputs["short"]), "--swing", "none", "--results", str(tmp_path), "--quiet", "--rerun", "none",
+               "--no-compare"])
+    assert rc == 0
+    warn = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(warn) == 1 and warn[0].startswith("ahrs-testbed run: warning: the innovation gate rejected")
+    page = (complete_runs(tmp_path)[0] / "report.html").read_text()
+    assert "<p class='warn'>Warning: the innovation gate rejected" in page
+
+
 def test_second_run_never_overwrites(single, inputs):
     _, results = single
     first = complete_runs(results)[0]

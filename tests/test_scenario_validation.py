@@ -65,6 +65,9 @@ BAD = [
     (GOOD.replace("name: t1", "name: t1\nsensors: [1, 2]"), r":2: sensors: "),
     (GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: true}"), r":2: sensors\.imu_rate_hz: True: Input"),
     (GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: '200'}"), r":2: sensors\.imu_rate_hz: '200': Input"),
+    # JSBSim takes a turbulence seed of 0 for 1: two seeds that fly the same field are refused, not averaged
+    (GOOD.replace("name: t1", "name: t1\natmosphere: {turbulence: {severity: light, seed: 0}}"),
+     r":2: atmosphere\.turbulence\.seed: 0 is out of range; allowed >= 1"),
     (GOOD.replace("tas_mps: 250", "tas_mps: 50"),
      r":3: start\.tas_mps: 50(\.0)? is too slow for an airborne start; allowed >= 100"),
 ]

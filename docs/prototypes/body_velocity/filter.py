@@ -3,7 +3,7 @@
 The accelerometers are integrated into the inertial velocity (NED), which the air data measure: TAS for its
 size, the flow angles as pseudo-measurements of its direction in body axes (sideslip from the side-force
 model, angle of attack from the lift model), the barometric altitude through an altitude state; the compass
-heading as in the product (a consider update that leaves the tilt alone).
+heading as a consider update that corrects the heading alone.
 
 Error state ``[eps_n (3), dv_n (3), dh, db_b (3), ds_b (3)]``: attitude error (``C_nb_est = exp([eps x])
 C_nb``), velocity, altitude, gyro bias and scale-factor errors (true minus estimate).  Error dynamics
@@ -104,8 +104,8 @@ def run(dts, dth, dvs, mags, tass, alts, q0, P0, v0n, h0, lat, lon, g_lat0, g_dl
     dx = np.zeros(N)
     frz_none = np.zeros(N, np.bool_)
     frz_head = np.zeros(N, np.bool_)
-    frz_head[0] = True
-    frz_head[1] = True
+    for i in range(N):  # the compass corrects the heading alone (and eps_D's correlates: none here)
+        frz_head[i] = i != 2
     Phi = np.eye(N)
     Qd = np.zeros((N, N))
     for k in range(n):

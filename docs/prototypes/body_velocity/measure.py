@@ -48,14 +48,15 @@ def run_prototype(log, meta, settings, cal, grid, use_bias: bool):
     ctx = prepare(log, meta, settings, mag_cal=cal, grid=grid)
     inp, n = ctx.inputs, len(ctx.inputs.dt)
     q0 = ctx.state0.q_nb.copy()
-    V0, _, h0, _ = ctx.aid0[:4]
-    f0 = inp.dv[1] / inp.dt[1]
-    rho = 1.225 * (1 - 2.25577e-5 * h0) ** 4.2559
-    al0 = np.radians(-1.5) + K_ALPHA * (-f0[2]) / (0.5 * rho * V0**2)
-    v0n = dcm_from_quat(q0) @ (V0 * np.array([np.cos(al0), 0.0, np.sin(al0)]))
+    V0, _, h0, hdot0 = ctx.aid0[:4]
+    C0 = dcm_from_quat(q0)
+    # the start velocity from the air data alone (TAS, the heading, the altitude rate), so that its error
+    # does not share the alignment's tilt error
+    psi, vh = np.arctan2(C0[1, 0], C0[0, 0]), np.sqrt(max(V0**2 - hdot0**2, 0.0))
+    v0n = np.array([vh * np.cos(psi), vh * np.sin(psi), -hdot0])
     P0 = np.zeros((vb.N, vb.N))
     P0[:3, :3] = ctx.state0.P[:3, :3]
-    P0[3:6, 3:6] = np.eye(3) * 5.0**2
+    P0[3:6, 3:6] = np.eye(3) * 10.0**2
     P0[6, 6] = 25.0
     if use_bias:
         P0[7:10, 7:10] = np.eye(3) * (1.2 * DEG / 3600) ** 2
