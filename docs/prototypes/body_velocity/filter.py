@@ -8,8 +8,9 @@ heading as a consider update that corrects the heading alone.
 Error state ``[eps_n (3), dv_n (3), dh, db_b (3), ds_b (3)]``: attitude error (``C_nb_est = exp([eps x])
 C_nb``), velocity, altitude, gyro bias and scale-factor errors (true minus estimate).  Error dynamics
 ``eps' = -w_in x eps + C_nb db + C_nb diag(w) ds``, ``dv' = [f_n x] eps``, ``dh' = -dv_D``; a body-axis
-measurement of ``v_b = C_bn v_n`` has the rows ``C_bn [-[v_n x], I]``.  Untuned: no accelerometer-bias
-floor, no coherent scale-factor model, white pseudo-measurements decorrelated over ``prm[15]`` seconds.
+measurement of ``v_b = C_bn v_n`` has the rows ``C_bn [-[v_n x], I]``.  Untuned: the product's tilt and
+heading floors and compass variance, but no coherent scale-factor model, no maneuver noise on the velocity,
+and white pseudo-measurements decorrelated over ``prm[15]`` seconds.
 """
 import numba
 import numpy as np
@@ -262,12 +263,17 @@ def run(dts, dth, dvs, mags, tass, alts, q0, P0, v0n, h0, lat, lon, g_lat0, g_dl
                 H[1] = -mn2 * mn1 / mh2
                 H[2] = 1.0
                 tv = (pend_w * mag_ts) ** 2
-                R = r_mag / mh2 + r_hfl + tv
+                nn2 = mn0 * mn0 + mn1 * mn1 + mn2 * mn2  # the product's ekf.mag_variance: grows with the tilt
+                R = (r_mag + prm[22] * nn2 * 2.0 * (1.0 - C[2, 2])) / mh2 + r_hfl + tv
                 nis, rej = upd(P, H, r, R, gate1, frz_head, dx)
                 if not rej:
                     qw, qx, qy, qz, vn0, vn1, vn2, h, b0, b1, b2, s0, s1, s2 = _apply(
                         dx, qw, qx, qy, qz, vn0, vn1, vn2, h, b0, b1, b2, s0, s1, s2)
                 mag_have = False
+            # the product's consider floors: accelerometer bias on the tilt, swing residual on the heading
+            P[0, 0] += max(prm[23] - P[0, 0], 0.0)
+            P[1, 1] += max(prm[23] - P[1, 1], 0.0)
+            P[2, 2] += max(prm[24] - P[2, 2], 0.0)
             for i in range(3):
                 for j in range(3):
                     Cint[i, j] = 0.0

@@ -41,6 +41,7 @@ def prototype_params(use_bias: bool) -> np.ndarray:
         0.5 * DEG, 1.5 * DEG, 1.0 ** 2, 0.1, 2.0 ** 2, 0.3,  # sideslip / alpha sigmas, TAS var and lag, baro
         K_ALPHA, np.radians(-1.5), 0.3, (500e-9) ** 2, (0.03 * DEG) ** 2,  # lift model, compass
         1.0, 10.83, 0.5 / 200.0, float(use_bias), K_BETA, 100e-6, (20e-6) ** 2 / 3600,  # decorrelation, gate...
+        0.03**2, (0.58e-3 if use_bias else 0.0) ** 2, (0.03 * DEG if use_bias else 0.0) ** 2,  # compass, floors
     ])
 
 
