@@ -1,10 +1,13 @@
 """Measure the prototype of ``filter.py`` against the product's filter on a shipped sortie (docs/turbulence.md).
 
     .venv/bin/python docs/prototypes/body_velocity/measure.py flight3 --turbulence 1 --seeds 1000,1001 [--ideal]
+    .venv/bin/python docs/prototypes/body_velocity/measure.py flight3 --seeds 1000-1019
 
 Flies the scenario (with light turbulence of that seed), senses each seed with the scenario's sensors (or
-error-free ones), calibrates on the shipped swing, runs both filters on the same log and prints the RMS
-roll / pitch / heading (deg) of each, their mean over the seeds.
+error-free ones), calibrates on the shipped swing, runs both filters on the same log and prints, for each,
+the mean over the seeds of the RMS roll / pitch / heading (deg); with several seeds also the p95 of those
+RMS, the RMS of the seed-mean attitude error (the error common to all seeds, N / E / D) and the share of
+time the Monte Carlo NEES is inside its 95 % band.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[3]
 sys.path[:0] = [str(ROOT), str(Path(__file__).resolve().parent)]
 
 import filter as vb  # noqa: E402
+from scipy.stats import chi2  # noqa: E402
 
 from ahrs.ekf import EkfSettings  # noqa: E402
 from ahrs.rotations import dcm_from_quat  # noqa: E402
@@ -91,7 +95,14 @@ def main() -> None:
         spec = ideal_spec(installation=spec.installation.model_copy(
             update={"imu_misalignment_deg": (0, 0, 0), "mag_misalignment_deg": (0, 0, 0)}))
     res = {"product": [], "prototype": []}
-    for seed in (int(s) for s in a.seeds.split(",")):
+    eps = {"product": [], "prototype": []}
+    cov = {"product": [], "prototype": []}
+    if "-" in a.seeds:
+        lo, hi = (int(x) for x in a.seeds.split("-"))
+        seeds = list(range(lo, hi + 1))
+    else:
+        seeds = [int(s) for s in a.seeds.split(",")]
+    for seed in seeds:
         cal = None if a.ideal else calibrate_on_swing(swing, spec, seed)[0].cal
         log, _ = synthesize(f.truth, spec, f.scenario.start.date, np.random.default_rng(seed))
         meta = sensor_meta(f.truth, spec, f.scenario.start.date)
@@ -99,12 +110,23 @@ def main() -> None:
         est, _ = run_prototype(log, meta, settings, cal, grid, use_bias=not a.ideal)
         base = run_ahrs(log, meta, settings, mag_cal=cal, grid=grid)
         for name, e in (("product", base), ("prototype", est)):
-            st = score_run(f.truth, e, None, detail=False)[0].stats
+            score, err = score_run(f.truth, e, None, detail=False)
+            st = score.stats
             res[name].append([st["roll"].rms_deg, st["pitch"].rms_deg, st["heading"].rms_deg])
+            idx = np.flatnonzero(err.scored)[::25]
+            eps[name].append(err.eps_n[idx])
+            cov[name].append(e.P_att_n[np.searchsorted(e.t_s, err.t_s[idx])])
     what = f"{a.scenario}{'' if a.turbulence is None else f' light turbulence {a.turbulence}'}"
     for name, r in res.items():
         print(f"{what} {'ideal' if a.ideal else 'table 1/2'} sensors, {name}: mean RMS roll / pitch / heading "
               f"{np.round(np.mean(r, axis=0), 3)} deg over seeds {a.seeds}")
+        if len(seeds) > 1:
+            e, p = np.array(eps[name]), np.array(cov[name])
+            nees = np.einsum("mni,mni->mn", e, np.linalg.solve(p, e[..., None])[..., 0]).mean(axis=0)
+            lo, hi = chi2.ppf([0.025, 0.975], 3 * len(seeds)) / len(seeds)
+            common = np.degrees(np.sqrt(np.mean(e.mean(axis=0) ** 2, axis=0)))
+            print(f"  p95 RMS {np.round(np.percentile(r, 95, axis=0), 3)}, common N / E / D {np.round(common, 3)} "
+                  f"deg, Monte Carlo NEES inside {np.mean((nees > lo) & (nees < hi)):.3f}")
 
 
 if __name__ == "__main__":
