@@ -137,17 +137,21 @@ def test_killed_worker_campaign_finishes_without_loss_or_double_count(flights, c
         if own is not None:
             own[1].close()
             own[0].close()
-    if allowed_failures == 0:
-        assert res.resubmitted and set(res.resubmitted) <= killed["seeds"]
     assert killed, "no task was in flight to kill"
+    if allowed_failures == 0:
+        assert res.resubmitted
     assert sorted(res.rows) == seeds  # nothing lost
     assert set(calls) == set(seeds) and set(calls.values()) == {1}  # nothing double-counted
     for s in seeds:
         assert rows_equal(res.rows[s], reference[s]), s
-    for s in killed["seeds"]:  # the seeds in flight on the killed worker were run again elsewhere
+    # The worker's tasks are read a moment before the kill: one of them may still finish there, and the
+    # worker may take a new one in between.  A resubmitted seed had not delivered and ran on a survivor;
+    # the kill cost at least one task in flight, run again elsewhere; no other task finished on the dead one.
+    assert not set(res.resubmitted) & killed["before"]
+    assert all(res.rows[s]["pid"] != killed["pid"] for s in res.resubmitted)
+    assert any(res.rows[s]["pid"] != killed["pid"] for s in killed["seeds"] | set(res.resubmitted))
+    for s in set(seeds) - killed["before"] - killed["seeds"]:
         assert res.rows[s]["pid"] != killed["pid"], s
-    for s in set(seeds) - killed["before"]:
-        assert res.rows[s]["pid"] != killed["pid"]
     if own is None:  # the cluster recovered its second worker (the nanny restarted it)
         deadline = time.time() + 30
         while len(client.scheduler_info()["workers"]) < 2 and time.time() < deadline:
