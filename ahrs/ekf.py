@@ -236,6 +236,8 @@ class EkfSettings:
     airspeed_states: bool = True  # V and Vd as filter states with TAS as a measurement (module docstring)
     tas_noise_mps: float = 0.3  # one-sigma of the air-data computer's TAS (its datasheet)
     tas_lag_s: float = 0.0  # the air-data computer's TAS lag (its interface document), s
+    alt_noise_m: float = 2.0  # one-sigma of its pressure altitude (datasheet; the airdata_ins variant's baro update)
+    alt_lag_s: float = 0.0  # its first-order static-pressure lag (interface document), s
     airspeed_jerk_base_mps3: float = 1.0  # thrust / drag transients (see the module docstring)
     airspeed_jerk_rel: float = 1.0  # times g |omega_nb|: the gravity along a turning flight path
     gate_tas_chi2: float = 10.83  # 1 dof, 99.9 %

@@ -62,7 +62,7 @@ from ahrs.strapdown import (
     track_second_order,
     undo_first_order_lag,
 )
-from ahrs.variants import DEFAULT_VARIANT, model_for, without_airdata
+from ahrs.variants import DEFAULT_VARIANT, INS_VARIANT, model_for, without_airdata
 
 
 class FieldGrid(NamedTuple):
@@ -565,8 +565,13 @@ def run_ahrs(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = No
     """Run the AHRS over a log and return the :class:`ahrs.estimate.Estimate` (one row per IMU sample).
 
     ``backend`` is ``"numba"`` (compiled :mod:`ahrs.kernel`) or ``"numpy"`` (the reference loop).
+    ``variant`` ``"airdata_ins"`` runs the air-data INS of :mod:`ahrs.ins` (:func:`ahrs.ins_loop.run_ins`).
     ``grid`` reuses a WMM grid (Monte Carlo over one site).  Raises ValueError on a malformed log.
     """
+    if variant == INS_VARIANT:
+        from ahrs.ins_loop import run_ins
+
+        return run_ins(log, meta, settings, mag_cal, backend, grid)
     ctx = prepare(log, meta, settings, variant, mag_cal, grid)
     if backend == "numpy":
         out = numpy_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.model, ctx.params)

@@ -19,6 +19,10 @@
     (the plain current-statistical model; its one-sigma follows ``| |f| - g |``).
 ``gyro_only``
     Strapdown from the alignment on, no accelerometer or magnetometer updates.
+``airdata_ins``
+    Not an ablation of the paper's filter but its alternative (:mod:`ahrs.ins`): the accelerometers
+    integrated into a ground velocity that TAS, the airframe's flow-angle models and the altimeter measure,
+    with no acceleration model to break in turbulence (docs/turbulence.md).  Needs true airspeed.
 
 Every variant but ``paper9_sf`` runs without the scale-factor and airspeed states (the paper's state vector),
 so that the ablation table shows what each part buys against the paper's filter.
@@ -30,8 +34,9 @@ import dataclasses
 
 from ahrs.ekf import EkfSettings, Model, make_model
 
-VARIANTS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only")
+VARIANTS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only", "airdata_ins")
 DEFAULT_VARIANT = "paper9_sf"
+INS_VARIANT = "airdata_ins"
 
 
 def model_for(variant: str, settings: EkfSettings | None = None) -> Model:
@@ -47,6 +52,8 @@ def model_for(variant: str, settings: EkfSettings | None = None) -> Model:
         return make_model(s, use_airdata_mean=False, sigma_man_rel=1.0, use_sf=False)
     if variant == "gyro_only":
         return make_model(s, use_accel=False, use_mag=False, use_sf=False)
+    if variant == INS_VARIANT:  # the model of its in-flight alignment; the INS's own: ahrs.ins.make_ins_model
+        return make_model(s)
     raise ValueError(f"unknown AHRS variant {variant!r}; allowed: {', '.join(VARIANTS)}")
 
 

@@ -1,4 +1,5 @@
-"""Replay throughput of the compiled AHRS loop (IMU samples per second) and its ratio to imufusion.
+"""Replay throughput of the compiled AHRS loop (IMU samples per second) and its ratio to imufusion; the same
+for the air-data INS variant (``airdata_ins``, :mod:`ahrs.ins_kernel`).
 
 Run: ``.venv/bin/python bench/bench_ahrs.py``.  Prints ratios measured in this one run (no timed tests).
 """
@@ -18,6 +19,7 @@ def main() -> None:
     import imufusion
     from ahrs_synth import TABLE12, synth
 
+    from ahrs.ins_kernel import ins_kernel_loop
     from ahrs.kernel import kernel_loop
     from ahrs.run import prepare
 
@@ -41,6 +43,27 @@ def main() -> None:
     fus_rate = n / fbest
     print(f"samples {n}: ahrs kernel {ahrs_rate:,.0f} samples/s, imufusion {fus_rate:,.0f} samples/s, "
           f"per-sample cost ratio ahrs/imufusion = {fus_rate / ahrs_rate:.2f}")
+    ins_args = _ins_args(r)
+    ins_kernel_loop(*ins_args)  # compile / load cache
+    ins_rate = n / min(_timed(lambda: ins_kernel_loop(*ins_args)) for _ in range(5))
+    print(f"airdata_ins kernel {ins_rate:,.0f} samples/s, per-sample cost ratio airdata_ins/imufusion = "
+          f"{fus_rate / ins_rate:.2f}, airdata_ins/paper9_sf = {ahrs_rate / ins_rate:.2f}")
+
+
+def _ins_args(r) -> tuple:
+    """The INS loop's inputs (:func:`ahrs.ins_loop.run_ins` without the timing of its preparation)."""
+    from ahrs import ins
+    from ahrs.ekf import EkfSettings
+    from ahrs.ins_loop import ins_params
+    from ahrs.run import prepare
+
+    ctx = prepare(r.log, r.meta, grid=r.grid)
+    settings = EkfSettings()
+    model = ins.make_ins_model(settings)
+    V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])
+    st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], V0, hdot0, h0, ctx.lat0, ctx.lon0, settings, model)
+    dec = int(round(r.meta.imu_rate_hz / settings.filter_rate_hz))
+    return ctx.inputs, st0, ctx.grid, ins_params(model, dec, True, 0, r.meta.imu_rate_hz)
 
 
 def _timed(fn) -> float:

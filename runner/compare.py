@@ -5,7 +5,8 @@ so the differences are the estimators' alone:
 
 * the run's estimate (by default ``paper9_sf``, the paper's filter plus gyro scale-factor states);
 * ``paper9`` (the paper's 9-state filter), ``no_maneuver_states``, ``no_airdata_mean``, ``gyro_only``:
-  :mod:`ahrs.variants`;
+  :mod:`ahrs.variants`; ``airdata_ins``, the alternative that integrates the accelerometers into a velocity
+  the air data measure (:mod:`ahrs.ins`);
 * ``imufusion``: x-io Fusion (a widely used complementary AHRS, :mod:`runner.peers`), its gain swept once
   on this run against truth and the best kept, which is as fair to it as tuning gets.
 """
@@ -19,7 +20,7 @@ from runner.peers import DEFAULT_GAINS, run_imufusion, sweep_gain
 from runner.pipeline import SeedResult, ahrs_settings
 from runner.scoring import ScoreConfig, score_run, truth_at
 
-ABLATIONS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only")
+ABLATIONS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only", "airdata_ins")
 AXES = ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "tilt_rms_deg", "heading_eps_rms_deg")
 
 

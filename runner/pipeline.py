@@ -107,13 +107,14 @@ def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tupl
 
 def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:
     """The AHRS's settings for an installation: the IMU lever arm of the aircraft (what the installer
-    measured on the drawings), the fluxgate's serial latency and the air-data computer's TAS lag (their
-    interface documents) and the IMU's gyro and accelerometer bandwidths (its datasheet) over the given or
-    default settings.  Sensor errors are not passed: the filter
+    measured on the drawings), the fluxgate's serial latency and the air-data computer's TAS and altitude
+    lags (their interface documents) and the IMU's gyro and accelerometer bandwidths (its datasheet) over the
+    given or default settings.  Sensor errors are not passed: the filter
     knows only its datasheet figures (:class:`ahrs.ekf.EkfSettings`)."""
     base = settings or EkfSettings()
     return dataclasses.replace(base, lever_arm_m=tuple(float(x) for x in spec.installation.imu_lever_arm_m),
                                mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s),
+                               alt_lag_s=float(spec.airdata.alt_lag_s),
                                gyro_bandwidth_hz=float(spec.gyro.bandwidth_hz or 0.0),
                                accel_bandwidth_hz=float(spec.accel.bandwidth_hz or 0.0))
 

@@ -4,7 +4,8 @@ demo sampler flown through two turbulence fields, four sensor seeds each.
 The accelerometer model of eq. 3 takes the body rates for the rotation of the flight path; in turbulence the
 airframe oscillates about a path that does not follow it, the model is off by metres per second squared, and
 the innovation gate rejects most accelerometer updates (docs/turbulence.md).  The filter's self-check must
-say so; the accuracy it then reaches is far from the paper's (a strict xfail with the measured values)."""
+say so; the accuracy it then reaches is far from the paper's (a strict xfail with the measured values).  The
+air-data INS (``airdata_ins``, :mod:`ahrs.ins`) integrates the accelerometers instead and meets them."""
 
 import functools
 
@@ -31,17 +32,17 @@ def demo_in_turbulence(seed: int):
 
 
 @functools.cache
-def runs(turbulent: bool):
+def runs(turbulent: bool, variant: str = "paper9_sf"):
     """(tilt RMS, eps_D RMS, share of rejected accelerometer updates) per run."""
     flights = [demo_in_turbulence(s) for s in TURBULENCE_SEEDS] if turbulent else [flown("demo")]
     out = []
     for f in flights:
         grid = field_grid(f.truth.lat[0], f.truth.lon[0], 2026.45)
         for s in SENSOR_SEEDS:
-            m = run_seed(f, s, swing=flown("swing"), grid=grid, detail=False).score.flat()
+            m = run_seed(f, s, swing=flown("swing"), grid=grid, detail=False, variant=variant).score.flat()
             out.append([m["tilt_rms_deg"], m["heading_eps_rms_deg"], m["accel_rejected_frac"]])
     out = np.array(out)
-    print(f"demo {'light turbulence' if turbulent else 'calm'}: p95 tilt / eps_D RMS "
+    print(f"demo {'light turbulence' if turbulent else 'calm'}, {variant}: p95 tilt / eps_D RMS "
           f"{np.round(np.percentile(out[:, :2], 95, axis=0), 3)} deg, rejected updates "
           f"{np.round(out[:, 2].min(), 3)}-{np.round(out[:, 2].max(), 3)}")
     return out
@@ -71,4 +72,14 @@ def test_self_check_flags_turbulence_and_not_calm_air():
     "body-rate model of the flight path's rotation does not hold (docs/turbulence.md)"))
 def test_light_turbulence_meets_the_papers_figures():
     p95 = np.percentile(runs(True)[:, :2], 95, axis=0)
+    assert p95[0] <= PAPER_LIMIT_DEG["tilt"] and p95[1] <= PAPER_LIMIT_DEG["heading_eps"], p95
+
+
+@pytest.mark.slow
+def test_airdata_ins_meets_the_papers_figures_in_light_turbulence():
+    """The same 8 turbulent runs with the air-data INS: a gust moves its velocity by the gust's metre per second
+    instead of its acceleration model by ``V`` times the airframe's oscillation rate.  Measured: per-run roll /
+    pitch / heading RMS 0.35-0.47 / 0.09-0.15 / 0.48-0.62 deg, most of it the start (the 3-s alignment is
+    3-5 deg out in gusts and the INS takes a minute to converge on this 4.5-minute sortie)."""
+    p95 = np.percentile(runs(True, "airdata_ins")[:, :2], 95, axis=0)
     assert p95[0] <= PAPER_LIMIT_DEG["tilt"] and p95[1] <= PAPER_LIMIT_DEG["heading_eps"], p95

@@ -1,0 +1,465 @@
+"""The air-data-aided INS AHRS (variant ``airdata_ins``): the accelerometers integrated into a velocity that
+the air data measure, instead of an acceleration model (docs/turbulence.md, "What would fix it").
+
+Why.  The paper's filter (:mod:`ahrs.ekf`, eq. 3-8) measures the tilt with the specific force against a
+model of the acceleration, ``a = V' u + omega x V u``, which takes the body rates for the rotation of the
+flight path.  In gusts the airframe weathercocks and pitches at 1-3 deg/s about a path that barely turns,
+an error of ``V omega`` = several m/s^2 against a model sigma of tenths.  Integrated, a gust moves the
+velocity by its own size (about 1 m/s), not by ``V`` times the oscillation rate.
+
+Nominal state: ``q_nb``; the ground velocity ``v_n`` (NED, m/s, relative to the Earth); the altitude ``h``
+(m, the pressure altitude of the ISA, which the altimeter measures); latitude and longitude (rad,
+dead-reckoned); the gyro bias ``b_b`` (rad/s) and scale factor ``s_b`` of :mod:`ahrs.ekf`.
+
+Error state (16), true minus estimate except the attitude::
+
+    dx = [eps_n (3), dv_n (3), dh, db_b (3), ds_b (3), dw_n (3)]
+
+``w_n`` (m/s, NED) is the gust: the velocity of the air about the aircraft relative to the steady air mass.
+The velocity ``v_n`` is relative to the steady air mass: a steady wind moves the air mass and the aircraft
+alike, changes no measurement and needs no state (the transport rate it leaves out is that of the wind,
+under 0.3 deg/h at 30 m/s).
+
+with ``C_nb_est = exp([eps_n x]) C_nb_true`` as in :mod:`ahrs.ekf` (reset ``q_nb <- exp(-eps/2) q_nb``).
+
+Strapdown, per IMU sample (increments over ``dt``)::
+
+    phi_b = (dtheta - b dt) / (1 + s) + coning          q_nb <- exp(-omega_in_n dt) q_nb exp(phi_b)
+    v_n  <- v_n + (C_nb (dv + rot phi x dv) / dt + g_n - (2 omega_ie_n + omega_en_n) x v_n) dt
+    h    <- h - v_D dt,   lat, lon dead-reckoned with v_n
+
+(``C_nb`` at the start of the sample; ``rot`` 1/2 for raw increments, the first-order rotation correction).
+
+Continuous error dynamics::
+
+    eps'  = -omega_in_n x eps + C_nb db + C_nb diag(omega_ib_b) ds + w_g
+    dv'   = [f_n x] eps + w_v                 (f_n = C_nb f_b, the specific force in n)
+    dh'   = -dv_D
+    db'   = w_b,   ds' = w_s
+    dw'   = -dw / tau_g + w_w           (a first-order Gauss-Markov gust, one-sigma sigma_g)
+
+(``dv' = (C_true - C_est) f = -[eps x] f_n``; ``w_v`` covers the accelerometer errors and the strapdown's
+velocity approximations; the accelerometer bias is not a state: it bounds the tilt as the consider floor of
+:func:`ahrs.ekf.attitude_floor`, ``(sigma_b / g)^2``).
+
+Measurements, of the air velocity ``v_a = v_n - w_n``:
+
+* true airspeed, the air-data computer's first-order lag of ``|v_a|`` (``tas_lag_s``): residual
+  ``TAS - V_lag`` formed at the sample's time, with ``V_lag`` the same lag run on the nominal ``|v_a|`` at the
+  IMU rate, ``H = [0, u_n^T, 0, ..., -u_n^T]`` (``u_n = v_a / |v_a|``; the norm does not depend on the
+  attitude);
+* sideslip ``beta = asin(v_y / |v_b|)`` and angle of attack ``alpha = atan2(v_z, v_x)`` of the body air velocity
+  ``v_b = C_bn v_a`` against the airframe's side-force and lift models
+  (``beta_m = (W/S)/CY_beta f_y / q``, ``alpha_m = alpha0 + (W/S)/CL_alpha (-f_z) / q``, ``q = rho V^2 / 2``,
+  :func:`ahrs.strapdown.flow_angles`), pseudo-measurements whose model error is correlated over
+  ``flow_corr_s``: a white variance ``sigma^2 max(flow_corr_s / T, 1)`` per interval ``T``.  With
+  ``dv_b = C_bn (-[v_a x] eps + dv_n - dw_n)`` (:func:`body_velocity_jacobian`) their rows are
+  ``d angle / d v_b`` times that;
+* the barometric altitude, its static-pressure lag of ``h`` (``alt_lag_s``): residual ``alt - h_lag`` with
+  the lag run on the nominal ``h``, ``H = [0, 0, 0, 0, 0, 0, 1, 0...]``.  The lag filters are exact where
+  ``h + v_D lag`` is not: in a loop's pull ``lag^2 h''`` is 4 m at 0.3 s (the filter's pitch error on
+  flight 3, sensor seeds 1000-1002, fell from 0.094 to 0.041 deg RMS with it).  A correction moves the
+  lagged values with the unlagged ones (``h_lag += dh``, ``V_lag += u . (dv - dw)``), so that it is not
+  measured a second time;
+* the magnetic heading of :func:`ahrs.ekf.update_mag_heading`, a consider update that corrects ``eps_D``
+  alone (neither the tilt nor the velocity, which it would otherwise turn with the deviation card's error).
+
+After the updates the attitude variances are held at the consider floors of :func:`ahrs.ekf.attitude_floor`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from ahrs import earth, ekf
+from ahrs.ekf import EkfSettings, Model
+from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_normalize, skew
+from ahrs.strapdown import isa_density
+
+N = 16
+I_EPS, I_VEL, I_ALT, I_BIAS, I_SF, I_GUST = slice(0, 3), slice(3, 6), 6, slice(7, 10), slice(10, 13), slice(13, 16)
+#: the states the heading update may correct (everything else is considered): eps_D
+HEADING_CORRECTS = (2,)
+
+
+@dataclasses.dataclass(frozen=True)
+class InsSettings:
+    """What the air-data INS assumes beyond :class:`ahrs.ekf.EkfSettings` (defaults: an F-16).
+
+    * Airframe (the flow-angle models): ``wing_loading_kg_m2`` 416 (11.7 t over 27.9 m^2),
+      ``lift_curve_slope_per_rad`` 4.2, ``sideforce_slope_per_rad`` -0.9, ``alpha_zero_lift_deg`` -1.5; the
+      specific force they read is low-passed with ``flow_filter_s`` 0.3 (the short-period response: the
+      lift follows the incidence, not the accelerometer pulse).
+    * ``alpha_sigma_deg`` 1.5 and ``beta_sigma_deg`` 0.5: one-sigma of the models' error (the lift model
+      has no pitch-rate, flap or Mach term; the fly-by-wire coordinates turns with the rudder, which the
+      side-force slope does not describe), correlated over ``flow_corr_s`` 1.0.
+    * ``tas_sigma_mps`` 1.0: TAS against the air-mass speed beyond the gust states (sensor noise 0.3).
+    * ``gust_sigma_mps`` 1.0 and ``gust_tau_s`` 2.0: the gust states, a first-order Gauss-Markov process per
+      NED axis.  Light turbulence (MIL-F-8785C) is about 1 m/s with a length scale of 533 m above 2000 ft:
+      ``L / V`` is 2 s at 270 m/s.
+    * ``velocity_noise_mps2`` 0.1: white acceleration noise of the velocity prediction per axis (what the
+      velocity does that the strapdown does not model: accelerometer noise, scale factor, nonlinearity and
+      misalignment, sculling and lever-arm residuals).  No single sensor error dominates the filter's error
+      (flight 3, removing one group of errors at a time lowers the roll RMS by 0.02 deg each from 0.09), so
+      this is where their sum is carried.  Measured on flight 3, seeds 1000-1003: 0.03 gave a Monte Carlo
+      NEES inside its band 0.60 of the time (mean 5.4, too confident), 0.1 0.72, 0.3 0.90 but roll RMS 0.113
+      (0.099 at 0.1) and flight 1 0.70.
+    * ``start_velocity_sigma_mps`` 10: the start velocity comes from the air data (TAS along the aligned
+      heading, the altitude rate), so that its error does not share the alignment's tilt error.
+    * ``bad_accel_sigma_mps2`` 10: per axis, the acceleration uncertainty of a sample whose accelerometer
+      reading is unusable (the previous specific force is held).
+    """
+
+    wing_loading_kg_m2: float = 416.0
+    lift_curve_slope_per_rad: float = 4.2
+    sideforce_slope_per_rad: float = -0.9
+    alpha_zero_lift_deg: float = -1.5
+    flow_filter_s: float = 0.3
+    alpha_sigma_deg: float = 1.5
+    beta_sigma_deg: float = 0.5
+    flow_corr_s: float = 1.0
+    tas_sigma_mps: float = 1.0
+    gust_sigma_mps: float = 1.0
+    gust_tau_s: float = 2.0
+    velocity_noise_mps2: float = 0.1
+    start_velocity_sigma_mps: float = 10.0
+    bad_accel_sigma_mps2: float = 10.0
+
+
+@dataclasses.dataclass(frozen=True)
+class InsModel:
+    """Numeric model in SI: the shared sensor terms of :class:`ahrs.ekf.Model` plus the INS's own."""
+
+    base: Model  # gyro noise, scale factor, magnetometer, gates, floors (ahrs.ekf.make_model)
+    k_alpha: float  # rad per (m/s^2 / Pa)
+    k_beta: float
+    alpha0: float  # rad
+    tau_flow: float  # s
+    r_alpha: float  # rad^2
+    r_beta: float  # rad^2
+    flow_corr: float  # s
+    r_tas: float  # (m/s)^2
+    gust_var: float  # (m/s)^2, stationary variance of each gust state
+    gust_tau: float  # s
+    tas_lag: float  # s
+    r_alt: float  # m^2
+    alt_lag: float  # s
+    q_vel: float  # (m/s^2)^2 s: PSD of w_v
+    v0_sigma: float  # m/s
+    bad_accel_sigma: float  # m/s^2
+    gate: float  # chi-square gate of the scalar air-data updates (1 dof)
+
+
+def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> InsModel:
+    """Convert settings to SI; the scale factor is a state (``gyro_sf_init_ppm`` > 0), the heading form of the
+    magnetometer update is used (the vector form would correct the tilt with the iron)."""
+    s, ins = settings, InsSettings() if ins is None else ins
+    base = ekf.make_model(dataclasses.replace(s, mag_measurement="heading"), use_maneuver=False,
+                          use_airdata_mean=False, use_air_states=False)
+    ws = ins.wing_loading_kg_m2
+    return InsModel(
+        base=base,
+        k_alpha=ws / ins.lift_curve_slope_per_rad if ins.lift_curve_slope_per_rad else 0.0,
+        k_beta=ws / ins.sideforce_slope_per_rad if ins.sideforce_slope_per_rad else 0.0,
+        alpha0=np.radians(ins.alpha_zero_lift_deg),
+        tau_flow=ins.flow_filter_s,
+        r_alpha=np.radians(ins.alpha_sigma_deg) ** 2,
+        r_beta=np.radians(ins.beta_sigma_deg) ** 2,
+        flow_corr=ins.flow_corr_s,
+        r_tas=ins.tas_sigma_mps**2,
+        gust_var=ins.gust_sigma_mps**2,
+        gust_tau=ins.gust_tau_s,
+        tas_lag=s.tas_lag_s,
+        r_alt=s.alt_noise_m**2,
+        alt_lag=s.alt_lag_s,
+        q_vel=ins.velocity_noise_mps2**2,
+        v0_sigma=ins.start_velocity_sigma_mps,
+        bad_accel_sigma=ins.bad_accel_sigma_mps2,
+        gate=s.gate_tas_chi2,
+    )
+
+
+class InsState(NamedTuple):
+    """Nominal state and the (16, 16) error covariance of ``[eps_n, dv_n, dh, db_b, ds_b, dw_n]``."""
+
+    q_nb: np.ndarray
+    v_n: np.ndarray
+    h: float
+    lat: float
+    lon: float
+    bias_b: np.ndarray
+    sf_b: np.ndarray
+    P: np.ndarray
+    w_n: np.ndarray = np.zeros(3)
+    h_lag: float = 0.0  # the altimeter's lag run on h, m
+    V_lag: float = 0.0  # the air-data computer's lag run on |v_a|, m/s
+
+
+class InsInterval(NamedTuple):
+    """What the strapdown accumulated over one filter interval: ``T`` (s); ``C_int = int C_nb dt`` (s);
+    ``C_phi = sum C_nb diag(phi_k)`` (rad); ``F_int = int f_n dt`` (m/s); ``omega_in_n`` (rad/s, the last);
+    ``rot_sf_b`` the scale-factor-weighted signed angle (:func:`ahrs.ekf.sf_weighted_angle`); ``saturated_s``
+    the time a gyro axis was clipped; ``bad_accel_s`` the time the accelerometers were unusable."""
+
+    T: float
+    C_int: np.ndarray
+    C_phi: np.ndarray
+    F_int: np.ndarray
+    omega_in_n: np.ndarray
+    rot_sf_b: np.ndarray
+    saturated_s: float
+    bad_accel_s: float
+
+
+def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, h: float, lat: float, lon: float,
+                  settings: EkfSettings, model: InsModel) -> InsState:
+    """The start after alignment: the velocity from the air data, ``|v_h| = sqrt(V^2 - hdot^2)`` along the
+    heading of body x, ``v_D = -hdot``, with ``start_velocity_sigma`` per axis; the altitude from the
+    altimeter (its noise); zero gyro bias, scale factor and gust with their sigmas."""
+    C = dcm_from_quat(q_nb)
+    psi = np.arctan2(C[1, 0], C[0, 0])
+    vh = np.sqrt(max(V * V - hdot * hdot, 0.0))
+    v_n = np.array([vh * np.cos(psi), vh * np.sin(psi), -hdot])
+    P = np.zeros((N, N))
+    P[I_EPS, I_EPS] = P_att_n
+    P[I_VEL, I_VEL] = np.eye(3) * model.v0_sigma**2
+    P[I_ALT, I_ALT] = model.r_alt
+    P[I_BIAS, I_BIAS] = np.eye(3) * (settings.gyro_bias_init_deg_hr * ekf.DEG_HR) ** 2
+    P[I_SF, I_SF] = np.eye(3) * model.base.sf_init**2
+    P[I_GUST, I_GUST] = np.eye(3) * model.gust_var
+    return InsState(quat_normalize(np.asarray(q_nb, float)), v_n, float(h), float(lat), float(lon), np.zeros(3),
+                    np.zeros(3), P, np.zeros(3), float(h), float(np.linalg.norm(v_n)))
+
+
+def nav_rates(lat: float, h: float, v_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(omega_ie_n, omega_en_n)`` (rad/s): Earth rate and transport rate at ``lat``, ``h`` with ``v_n``."""
+    r_n, r_e = earth.radii(lat)
+    w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+    w_en = np.array([v_n[1] / (r_e + h), -v_n[0] / (r_n + h), -v_n[1] * np.tan(lat) / (r_e + h)])
+    return w_ie, w_en
+
+
+def propagate(state: InsState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, dv_b: np.ndarray, dt: float,
+              coning: float, rot: float) -> tuple[InsState, np.ndarray, np.ndarray, np.ndarray]:
+    """One strapdown step (module docstring).  ``dtheta_prev_b`` is the previous corrected increment.
+
+    Returns ``(state, phi_b, dtheta_b_corrected, f_n)``: the corrected rotation with coning, the corrected
+    increment and the specific force in n (m/s^2) of the sample.
+    """
+    C0 = dcm_from_quat(state.q_nb)
+    w_ie, w_en = nav_rates(state.lat, state.h, state.v_n)
+    dth = (dtheta_b - state.bias_b * dt) / (1.0 + state.sf_b)
+    phi = dth + coning * np.cross(dtheta_prev_b, dth)
+    f_n = C0 @ (dv_b + rot * np.cross(dth, dv_b)) / dt
+    g = float(earth.gravity_magnitude(state.lat, state.h))
+    a_n = f_n + np.array([0.0, 0.0, g]) - np.cross(2.0 * w_ie + w_en, state.v_n)
+    v_n = state.v_n + a_n * dt
+    h = state.h - state.v_n[2] * dt
+    r_n, r_e = earth.radii(state.lat)
+    lat = state.lat + state.v_n[0] / (r_n + state.h) * dt
+    lon = state.lon + state.v_n[1] / ((r_e + state.h) * np.cos(lat)) * dt
+    q = quat_mul(state.q_nb, quat_from_rotvec(phi))
+    q = quat_normalize(quat_mul(quat_from_rotvec(-(w_ie + w_en) * dt), q))
+    return state._replace(q_nb=q, v_n=v_n, h=float(h), lat=float(lat), lon=float(lon)), phi, dth, f_n
+
+
+def lag_filter(y_lag: float, y: float, dt: float, tau: float) -> float:
+    """One step of the first-order lag ``y_lag' = (y - y_lag) / tau`` over ``dt`` with ``y`` held (``y`` itself
+    for ``tau`` = 0)."""
+    if tau <= 0.0:
+        return float(y)
+    return float(y_lag + (y - y_lag) * (1.0 - np.exp(-dt / tau)))
+
+
+def advance_lags(state: InsState, dt: float, model: InsModel) -> InsState:
+    """The air-data lags run on the nominal altitude and airspeed after a strapdown step."""
+    V = float(np.linalg.norm(air_velocity_n(state)))
+    return state._replace(h_lag=lag_filter(state.h_lag, state.h, dt, model.alt_lag),
+                          V_lag=lag_filter(state.V_lag, V, dt, model.tas_lag))
+
+
+def transition(iv: InsInterval, gust_tau: float) -> np.ndarray:
+    """Phi (16, 16) over one interval: ``I + F T`` with the interval integrals, plus the second-order terms
+    of what the attitude error does to the velocity within the interval (``[F x] C_int db / 2``,
+    ``[F x] C_phi ds / 2``, ``dh = -T/2 ([F x] eps)_D``: 2 % of the first-order change in a 4 g pull at
+    25 Hz without them, ``tests/test_ins.py``); the gust's ``exp(-T / tau_g)``."""
+    Phi = np.eye(N)
+    Fx = skew(iv.F_int)
+    Phi[I_EPS, I_EPS] -= skew(iv.omega_in_n) * iv.T
+    Phi[I_EPS, I_BIAS] = iv.C_int
+    Phi[I_EPS, I_SF] = iv.C_phi
+    Phi[I_VEL, I_EPS] = Fx
+    Phi[I_VEL, I_BIAS] = 0.5 * Fx @ iv.C_int
+    Phi[I_VEL, I_SF] = 0.5 * Fx @ iv.C_phi
+    Phi[I_ALT, I_EPS] = -0.5 * iv.T * Fx[2]
+    Phi[I_ALT, 5] = -iv.T
+    Phi[I_GUST, I_GUST] = np.eye(3) * np.exp(-iv.T / gust_tau)
+    return Phi
+
+
+def process_noise(iv: InsInterval, C_nb: np.ndarray, rot_run_b: np.ndarray, model: InsModel) -> np.ndarray:
+    """Q (16, 16): the attitude terms of :func:`ahrs.ekf.process_noise` (ARW, the coherent scale-factor growth
+    ``C diag(max((2 R + theta) theta, 0)) C^T``, clipped rates), ``q_vel T`` plus
+    ``(bad_accel_sigma bad_accel_s)^2`` on the velocity, the bias and scale-factor random walks, the gust's
+    ``sigma_g^2 (1 - exp(-2 T / tau_g))``."""
+    m = model.base
+    Q = np.zeros((N, N))
+    sf = np.maximum((2.0 * rot_run_b + iv.rot_sf_b) * iv.rot_sf_b, 0.0)
+    Q[I_EPS, I_EPS] = np.eye(3) * (m.q_arw * iv.T + (m.sat_sigma * iv.saturated_s) ** 2) + C_nb @ np.diag(sf) @ C_nb.T
+    Q[I_VEL, I_VEL] = np.eye(3) * (model.q_vel * iv.T + (model.bad_accel_sigma * iv.bad_accel_s) ** 2)
+    Q[I_BIAS, I_BIAS] = np.eye(3) * m.q_bias_rw * iv.T
+    Q[I_SF, I_SF] = np.eye(3) * m.q_sf_rw * iv.T
+    Q[I_GUST, I_GUST] = np.eye(3) * model.gust_var * (1.0 - np.exp(-2.0 * iv.T / model.gust_tau))
+    return Q
+
+
+def predict_covariance(state: InsState, iv: InsInterval, rot_run_b: np.ndarray, model: InsModel) -> InsState:
+    """``P <- Phi P Phi^T + Q`` (symmetrized); the gust estimate decays, ``w <- exp(-T / tau_g) w``."""
+    Phi = transition(iv, model.gust_tau)
+    P = Phi @ state.P @ Phi.T + process_noise(iv, dcm_from_quat(state.q_nb), rot_run_b, model)
+    return state._replace(P=0.5 * (P + P.T), w_n=state.w_n * np.exp(-iv.T / model.gust_tau))
+
+
+def air_velocity_n(state: InsState) -> np.ndarray:
+    """``v_a = v_n - w_n`` (m/s): the air velocity of the aircraft, NED."""
+    return state.v_n - state.w_n
+
+
+def body_velocity_jacobian(q_nb: np.ndarray, v_a_n: np.ndarray) -> np.ndarray:
+    """``d v_b / d dx`` (3, 16) of ``v_b = C_bn v_a``: ``C_bn [-[v_a x], I, 0, ..., -I]``."""
+    C_bn = dcm_from_quat(q_nb).T
+    H = np.zeros((3, N))
+    H[:, I_EPS] = -C_bn @ skew(v_a_n)
+    H[:, I_VEL] = C_bn
+    H[:, I_GUST] = -C_bn
+    return H
+
+
+def flow_angles_of(v_b: np.ndarray) -> tuple[float, float]:
+    """``(alpha, beta) = (atan2(v_z, v_x), asin(v_y / |v|))`` of a body velocity (rad)."""
+    V = float(np.linalg.norm(v_b))
+    return float(np.arctan2(v_b[2], v_b[0])), float(np.arcsin(np.clip(v_b[1] / V, -1.0, 1.0)))
+
+
+def flow_angle_gradients(v_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(d alpha / d v_b, d beta / d v_b)`` (each (3,), rad per m/s) of :func:`flow_angles_of`."""
+    vx, vy, vz = v_b
+    vxz2 = vx * vx + vz * vz
+    V2 = vxz2 + vy * vy
+    d_alpha = np.array([-vz, 0.0, vx]) / vxz2
+    d_beta = (np.array([0.0, 1.0, 0.0]) - vy * v_b / V2) / np.sqrt(vxz2)  # d asin(vy/V) = d(vy/V) / cos(beta)
+    return d_alpha, d_beta
+
+
+def model_flow_angles(f_lp_b: np.ndarray, V: float, h: float, model: InsModel) -> tuple[float, float]:
+    """The airframe's ``(alpha_m, beta_m)`` (rad) from the low-passed specific force (module docstring),
+    clipped to +-20 / +-10 deg."""
+    q = 0.5 * isa_density(h) * V * V
+    a = min(max(model.alpha0 + model.k_alpha * (-f_lp_b[2]) / q, -0.35), 0.35)
+    b = min(max(model.k_beta * f_lp_b[1] / q, -0.175), 0.175)
+    return float(a), float(b)
+
+
+class Update(NamedTuple):
+    state: InsState
+    innovation: float
+    nis: float
+    rejected: bool
+
+
+def joseph_update(state: InsState, r: float, H: np.ndarray, R: float, gate: float,
+                  corrects: tuple[int, ...] | None = None) -> Update:
+    """Gated scalar Joseph update of :func:`ahrs.ekf.joseph_update` for ``r ~ H dx + v``, ``v ~ N(0, R)``;
+    ``corrects`` (None: all) lists the states the update may correct, the others are considered."""
+    P = state.P
+    PH = P @ H
+    S = float(H @ PH) + R
+    nis = r * r / S
+    if not nis <= gate:
+        return Update(state, r, nis, True)
+    K = PH / S
+    if corrects is not None:
+        keep = np.zeros(N, bool)
+        keep[list(corrects)] = True
+        K = np.where(keep, K, 0.0)
+    IKH = np.eye(N) - np.outer(K, H)
+    P_new = IKH @ P @ IKH.T
+    P_new = 0.5 * (P_new + P_new.T) + np.outer(K, K) * R
+    return Update(apply_correction(state, K * r, P_new), r, nis, False)
+
+
+def apply_correction(state: InsState, dx: np.ndarray, P: np.ndarray) -> InsState:
+    """``q_nb <- exp(-eps/2) q_nb``; velocity, altitude, bias, scale factor and gust plus their errors; the
+    lagged altitude and airspeed move with them (``h_lag += dh``, ``V_lag += u . (dv - dw)``)."""
+    q = quat_normalize(quat_mul(quat_from_rotvec(-dx[I_EPS]), state.q_nb))
+    v_a = air_velocity_n(state)
+    dV = float(v_a @ (dx[I_VEL] - dx[I_GUST])) / float(np.linalg.norm(v_a))
+    return state._replace(q_nb=q, v_n=state.v_n + dx[I_VEL], h=state.h + float(dx[I_ALT]),
+                          bias_b=state.bias_b + dx[I_BIAS], sf_b=state.sf_b + dx[I_SF], P=P,
+                          w_n=state.w_n + dx[I_GUST], h_lag=state.h_lag + float(dx[I_ALT]), V_lag=state.V_lag + dV)
+
+
+def tas_residual(state: InsState, tas: float) -> float:
+    """``TAS - V_lag`` at the sample's time (module docstring)."""
+    return float(tas - state.V_lag)
+
+
+def update_tas(state: InsState, r: float, model: InsModel) -> Update:
+    """TAS update with the residual of :func:`tas_residual`: ``H = [0, u_n^T, 0, ..., -u_n^T]``."""
+    v_a = air_velocity_n(state)
+    H = np.zeros(N)
+    H[I_VEL] = v_a / np.linalg.norm(v_a)
+    H[I_GUST] = -H[I_VEL]
+    return joseph_update(state, r, H, model.r_tas, model.gate)
+
+
+def baro_residual(state: InsState, alt: float) -> float:
+    """``alt - h_lag`` at the sample's time (module docstring)."""
+    return float(alt - state.h_lag)
+
+
+def update_baro(state: InsState, r: float, model: InsModel) -> Update:
+    """Altitude update: ``H = [0, 0, 0, 0, 0, 0, 1, 0...]``."""
+    H = np.zeros(N)
+    H[I_ALT] = 1.0
+    return joseph_update(state, r, H, model.r_alt, model.gate)
+
+
+def flow_variance(r_angle: float, T: float, model: InsModel) -> float:
+    """White-noise equivalent of a model error correlated over ``flow_corr``: ``r max(flow_corr / T, 1)``."""
+    return r_angle * max(model.flow_corr / T, 1.0)
+
+
+def update_flow(state: InsState, f_lp_b: np.ndarray, T: float, model: InsModel) -> tuple[Update, Update]:
+    """Sideslip then angle-of-attack pseudo-measurements against the airframe models (module docstring)."""
+    out = []
+    for axis in ("beta", "alpha"):
+        v_a = air_velocity_n(state)
+        v_b = dcm_from_quat(state.q_nb).T @ v_a
+        V = float(np.linalg.norm(v_b))
+        a_m, b_m = model_flow_angles(f_lp_b, V, state.h, model)
+        a_e, b_e = flow_angles_of(v_b)
+        d_a, d_b = flow_angle_gradients(v_b)
+        Hv = body_velocity_jacobian(state.q_nb, v_a)
+        if axis == "beta":
+            res = joseph_update(state, b_m - b_e, d_b @ Hv, flow_variance(model.r_beta, T, model), model.gate)
+        else:
+            res = joseph_update(state, a_m - a_e, d_a @ Hv, flow_variance(model.r_alpha, T, model), model.gate)
+        state = res.state
+        out.append(res)
+    return out[0], out[1]
+
+
+def update_heading(state: InsState, m_meas_b: np.ndarray, m_n: np.ndarray, model: InsModel,
+                   timing_var: float = 0.0) -> Update:
+    """Magnetic-heading consider update of :func:`ahrs.ekf.update_mag_heading`, correcting ``eps_D`` alone."""
+    m = model.base
+    r = ekf.heading_residual(state.q_nb, m_meas_b, m_n)
+    mh2 = m_n[0] ** 2 + m_n[1] ** 2
+    H = np.zeros(N)
+    H[:3] = ekf.heading_jacobian(m_n)[0, :3]
+    R = ekf.mag_variance(state.q_nb, m_n, m) / mh2 + m.r_heading_floor + timing_var
+    return joseph_update(state, r, H, R, m.gate_mag, corrects=HEADING_CORRECTS)

@@ -1,0 +1,195 @@
+"""The air-data INS over a whole log: the numpy reference loop of :mod:`ahrs.ins` and its entry point.
+
+Per IMU sample ``k`` (increments over ``(t[k-1], t[k]]``, pre-processed by :func:`ahrs.run.prepare_inputs`):
+
+1. gyro: a row with non-finite increments keeps the previous rate and counts as clipped (as in
+   :mod:`ahrs.run`); an accelerometer row flagged bad keeps the previous specific force and adds
+   ``bad_accel_sigma`` to the velocity's process noise;
+2. strapdown (:func:`ahrs.ins.propagate`), the flow-angle models' low-passed specific force;
+3. the air-data lags run on the nominal airspeed and altitude (:func:`ahrs.ins.advance_lags`); the TAS and
+   altitude residuals formed at their sample's time (:func:`ahrs.ins.tas_residual`,
+   :func:`ahrs.ins.baro_residual`) held for the interval's end;
+4. accumulate the interval integrals (:class:`ahrs.ins.InsInterval`); the magnetometer sample rotated to n
+   with the attitude of its measurement instant (ring buffer, as in :mod:`ahrs.run`).
+
+Every ``imu_rate / filter_rate`` samples: covariance prediction, then the TAS, sideslip, angle-of-attack,
+altitude and heading updates (each scalar, gated, Joseph form), the consider floors.  The flow angles are
+used above ``FLOW_MIN_TAS`` (below it no lift model applies).  A log without any true airspeed raises
+ValueError: nothing would measure the velocity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ahrs import ekf, ins
+from ahrs.ins import InsInterval, InsModel, InsState
+from ahrs.rotations import dcm_from_quat
+from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs, field_at
+
+FLOW_MIN_TAS = 40.0  # m/s
+
+# index of each entry of the flat parameter vector (shared with ahrs.ins_kernel)
+(Q_DEC, Q_CON, Q_ROT, Q_MAGLAG, Q_MAGTS, Q_QARW, Q_QBRW, Q_QSF, Q_SF, Q_SFNL, Q_RANGE, Q_SFTAU, Q_SATR, Q_SATS,
+ Q_RMAG, Q_RMAGT, Q_RHFL, Q_GATEM, Q_MTOL, Q_MLOCK, Q_TFLOOR, Q_HFLOOR, Q_KA, Q_KB, Q_A0, Q_TAUF, Q_RA, Q_RB,
+ Q_FCORR, Q_RTAS, Q_TASLAG, Q_RALT, Q_ALTLAG, Q_QVEL, Q_BADA, Q_GATE, Q_FLOWMIN, Q_GVAR, Q_GTAU) = range(39)
+
+
+def ins_params(model: InsModel, dec: int, raw: bool, mag_lag: int, imu_rate_hz: float) -> np.ndarray:
+    """The flat float64 parameter vector of both loops (indices ``Q_*``)."""
+    m = model.base
+    return np.array([
+        dec, 1.0 / 12.0 if raw else 0.0, 0.5 if raw else 0.0, mag_lag, 0.5 / imu_rate_hz, m.q_arw, m.q_bias_rw,
+        m.q_sf_rw, m.sf, m.sf_nl, m.rate_range, m.sf_tau, m.sat_rate, m.sat_sigma, m.r_mag, m.r_mag_tilt,
+        m.r_heading_floor, m.gate_mag, m.mag_norm_tol, m.mag_lockout_n, m.tilt_floor, m.heading_floor,
+        model.k_alpha, model.k_beta, model.alpha0, model.tau_flow, model.r_alpha, model.r_beta, model.flow_corr,
+        model.r_tas, model.tas_lag, model.r_alt, model.alt_lag, model.q_vel, model.bad_accel_sigma, model.gate,
+        FLOW_MIN_TAS, model.gust_var, model.gust_tau,
+    ], float)
+
+
+def _new_acc() -> dict:
+    return {"T": 0.0, "C_int": np.zeros((3, 3)), "C_phi": np.zeros((3, 3)), "F_int": np.zeros(3), "rot": np.zeros(3),
+            "sat": 0.0, "bad": 0.0, "n": 0}
+
+
+def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsModel, params: np.ndarray) -> LoopOutputs:
+    """The reference loop (module docstring); outputs as :func:`ahrs.run.numpy_loop` (no maneuver states:
+    ``accel`` zero, no accelerometer innovations; ``innov_heading`` the heading residuals)."""
+    n = inp.dt.shape[0]
+    base = model.base
+    dec, con, rot_c = int(params[Q_DEC]), params[Q_CON], params[Q_ROT]
+    mag_lag, mag_ts = int(params[Q_MAGLAG]), params[Q_MAGTS]
+    out = _alloc_outputs(n)
+    st = st0
+    prev_dth = np.zeros(3)
+    prev_w = np.zeros(3)
+    k1 = min(1, n - 1)
+    f_prev = inp.dv[k1] / inp.dt[k1]
+    f_lp = f_prev.copy()
+    hist = np.tile(st.q_nb, (HIST, 1))
+    acc = _new_acc()
+    rot_run = np.zeros(3)
+    tas_r = alt_r = None
+    pend_mag, pend_w = None, 0.0
+    n_rej_head = 0
+    _store(out, 0, st, None, False, False)
+    for k in range(1, n):
+        dt = inp.dt[k]
+        # 1. gyro and accelerometer rows
+        raw = inp.dtheta[k] if not inp.bad_gyro[k] else (prev_w * (1.0 + st.sf_b) + st.bias_b) * dt
+        sat = bool(inp.bad_gyro[k] or np.any(np.abs(raw) > base.sat_rate * dt))
+        bad_f = bool(inp.bad_accel[k])
+        dv = f_prev * dt if bad_f else inp.dv[k]
+        # 2. strapdown
+        C0 = dcm_from_quat(st.q_nb)
+        w_ie, w_en = ins.nav_rates(st.lat, st.h, st.v_n)
+        st, phi, dth, f_n = ins.propagate(st, raw, prev_dth, dv, dt, con, rot_c)
+        st = ins.advance_lags(st, dt, model)
+        w = dth / dt
+        if k == 1:
+            prev_w = w
+        f_b = dv / dt
+        f_lp = f_lp + (f_b - f_lp) * (1.0 - np.exp(-dt / model.tau_flow))
+        # 3. air data at their sample's time
+        if np.isfinite(inp.tas[k]):
+            tas_r = ins.tas_residual(st, float(inp.tas[k]))
+        if np.isfinite(inp.alt[k]):
+            alt_r = ins.baro_residual(st, float(inp.alt[k]))
+        # 4. interval integrals
+        acc["T"] += dt
+        acc["C_int"] += C0 * dt
+        acc["C_phi"] += C0 * phi[None, :]
+        acc["F_int"] += f_n * dt
+        acc["rot"] += ekf.sf_weighted_angle(phi, w, base)
+        acc["sat"] += dt if sat else 0.0
+        acc["bad"] += dt if bad_f else 0.0
+        hist[k % HIST] = st.q_nb
+        if np.all(np.isfinite(inp.mag[k])):
+            pend_mag = dcm_from_quat(hist[(k - mag_lag) % HIST]) @ inp.mag[k]
+            pend_w = float(np.linalg.norm(w))
+        prev_dth, prev_w = dth, w
+        if not bad_f:
+            f_prev = f_b
+        acc["n"] += 1
+        r_h, rej_m = None, False
+        if acc["n"] >= dec or k == n - 1:
+            T = acc["T"]
+            iv = InsInterval(T, acc["C_int"], acc["C_phi"], acc["F_int"], w_ie + w_en, acc["rot"], acc["sat"],
+                             acc["bad"])
+            st = ins.predict_covariance(st, iv, rot_run, model)
+            rot_run = ekf.next_rot_run(rot_run, acc["rot"], T, base)
+            if tas_r is not None:
+                st = ins.update_tas(st, tas_r, model).state
+                tas_r = None
+            if np.linalg.norm(ins.air_velocity_n(st)) > params[Q_FLOWMIN]:
+                _, ua = ins.update_flow(st, f_lp, T, model)
+                st = ua.state
+            if alt_r is not None:
+                st = ins.update_baro(st, alt_r, model).state
+                alt_r = None
+            if pend_mag is not None:
+                m_n = field_at(grid, st.lat, st.lon, st.h)
+                m_b = dcm_from_quat(st.q_nb).T @ pend_mag
+                if ekf.mag_plausible(m_b, m_n, base):
+                    res = ins.update_heading(st, m_b, m_n, model, (pend_w * mag_ts) ** 2)
+                    r_h = res.innovation
+                    if res.rejected:
+                        P_rel, n_rej_head = ekf.release_heading_lockout(res.state.P, r_h, n_rej_head, base)
+                        res = res._replace(state=res.state._replace(P=P_rel))
+                    else:
+                        n_rej_head = 0
+                    st, rej_m = res.state, res.rejected
+                else:
+                    rej_m = True
+                pend_mag = None
+            st = st._replace(P=ekf.attitude_floor(st.P, base))
+            acc = _new_acc()
+        _store(out, k, st, r_h, rej_m, sat)
+    return out
+
+
+def _store(out: LoopOutputs, k: int, st: InsState, r_h, rej_m: bool, sat: bool) -> None:
+    out.q_nb[k] = st.q_nb
+    out.P_att[k] = st.P[:3, :3]
+    out.bias[k] = st.bias_b
+    out.sigma_bias[k] = np.sqrt(np.diag(st.P)[ins.I_BIAS])
+    out.sf[k] = st.sf_b
+    out.sigma_sf[k] = np.sqrt(np.diag(st.P)[ins.I_SF])
+    if r_h is not None:
+        out.innov_heading[k] = r_h
+    out.rejected_mag[k] = rej_m
+    out.saturated[k] = sat
+
+
+def run_ins(log, meta, settings=None, mag_cal=None, backend: str = "numba", grid: FieldGrid | None = None,
+            ins_settings: ins.InsSettings | None = None):
+    """The ``airdata_ins`` variant over a log: :func:`ahrs.run.run_ahrs`'s pre-processing and in-flight
+    alignment, the INS start (:func:`ahrs.ins.initial_state`), then the numba kernel
+    (:mod:`ahrs.ins_kernel`) or the numpy reference loop.  ValueError for a log without true airspeed."""
+    import dataclasses
+
+    from ahrs.ekf import EkfSettings, accel_bias_sigma_mg
+    from ahrs.run import P_MAGLAG, increments_raw, prepare, to_estimate
+
+    settings = EkfSettings() if settings is None else settings
+    if not np.any(np.isfinite(np.asarray(log.tas, float))):
+        raise ValueError("tas: the airdata_ins variant needs true airspeed and this log has none; "
+                         "allowed: a variant of the acceleration model (paper9_sf, ...)")
+    ctx = prepare(log, meta, settings, "paper9_sf", mag_cal, grid)
+    s = dataclasses.replace(settings, accel_bias_mg=accel_bias_sigma_mg(settings, log.temp_c), accel_bias_temp_mg=0.0)
+    model = ins.make_ins_model(s, ins_settings)
+    V0, _, h0, hdot0 = ctx.aid0[:4]
+    st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], float(V0), float(hdot0), float(h0), ctx.lat0,
+                            ctx.lon0, s, model)
+    dec = max(int(round(meta.imu_rate_hz / s.filter_rate_hz)), 1)
+    params = ins_params(model, dec, increments_raw(s, meta), int(ctx.params[P_MAGLAG]), meta.imu_rate_hz)
+    if backend == "numpy":
+        out = numpy_ins_loop(ctx.inputs, st0, ctx.grid, model, params)
+    elif backend == "numba":
+        from ahrs.ins_kernel import ins_kernel_loop
+
+        out = ins_kernel_loop(ctx.inputs, st0, ctx.grid, params)
+    else:
+        raise ValueError(f"backend: {backend!r}; allowed: numba, numpy")
+    return to_estimate(log.t_s, out, "airdata_ins", np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0))))

@@ -1,0 +1,177 @@
+"""The air-data INS (variant ``airdata_ins``, :mod:`ahrs.ins`): Jacobians and the transition against finite
+differences, the kernel against the numpy reference, a noiseless sortie, the consider heading update."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from ahrs_synth import TABLE12, attitude_errors_deg, synth
+
+from ahrs import ins
+from ahrs.ekf import EkfSettings
+from ahrs.ins import InsInterval, InsSettings
+from ahrs.ins_loop import run_ins
+from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_normalize
+from ahrs.run import run_ahrs
+
+# the synthetic airframe of tests/ahrs_synth.py: alpha = 0.03 rad per g at 220 m/s and 5000 m, no sideslip.
+# Its kinematics have no side force: rolling about body x at alpha it reads f_y = -p V sin(alpha) with zero
+# sideslip (20 m/s^2 in its 180 deg/s rolls), so the side-force model is off (slope 0: beta_m = 0).
+SYNTH_AIRFRAME = InsSettings(lift_curve_slope_per_rad=416.0 / 54.4, alpha_zero_lift_deg=0.0,
+                             sideforce_slope_per_rad=0.0)
+MODEL = ins.make_ins_model(EkfSettings(tas_lag_s=0.1, alt_lag_s=0.3), SYNTH_AIRFRAME)
+
+
+def _state(rng) -> ins.InsState:
+    q = quat_normalize(rng.normal(size=4))
+    v = np.array([180.0, -90.0, 12.0]) + rng.normal(0, 5, 3)
+    P = np.eye(ins.N) * 1e-4
+    return ins.InsState(q, v, 4000.0, 0.8, 0.14, rng.normal(0, 1e-5, 3), rng.normal(0, 1e-4, 3), P,
+                        rng.normal(0, 1.0, 3))
+
+
+def _error(true: ins.InsState, est: ins.InsState) -> np.ndarray:
+    """``dx = true - est`` in the filter's convention (``C_est = exp([eps x]) C_true``)."""
+    E = dcm_from_quat(est.q_nb) @ dcm_from_quat(true.q_nb).T
+    eps = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    return np.concatenate([eps, true.v_n - est.v_n, [true.h - est.h], true.bias_b - est.bias_b,
+                           true.sf_b - est.sf_b, true.w_n - est.w_n])
+
+
+def _measurements(st: ins.InsState) -> np.ndarray:
+    """The measured quantities as functions of the state: |v_a|, beta, alpha, lagged altitude, heading."""
+    v_a = ins.air_velocity_n(st)
+    v_b = dcm_from_quat(st.q_nb).T @ v_a
+    alpha, beta = ins.flow_angles_of(v_b)
+    m_n = np.array([20e-6, 1e-6, 43e-6])
+    m_b = dcm_from_quat(st.q_nb).T @ m_n  # the true field seen with this attitude
+    return np.array([np.linalg.norm(v_a), beta, alpha, st.h]), m_b
+
+
+def test_measurement_jacobians_against_finite_differences():
+    """For each measurement ``z = h(x)``: ``h(x + dx) - h(x) = H dx`` to first order (``apply_correction`` is
+    how an error is added).  The heading residual of a field measured at the true attitude is ``H dx``."""
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        est = _state(rng)
+        dx = rng.normal(0, 1, ins.N) * np.r_[[1e-4] * 3, [1e-3] * 3, 1e-3, [1e-8] * 3, [1e-7] * 3, [1e-3] * 3]
+        true = ins.apply_correction(est, dx, est.P)
+        np.testing.assert_allclose(_error(true, est), dx, rtol=1e-6, atol=1e-12)
+        z_t, m_b = _measurements(true)
+        z_e, _ = _measurements(est)
+        v_a = ins.air_velocity_n(est)
+        d_a, d_b = ins.flow_angle_gradients(dcm_from_quat(est.q_nb).T @ v_a)
+        Hv = ins.body_velocity_jacobian(est.q_nb, v_a)
+        H_tas = np.zeros(ins.N)
+        H_tas[ins.I_VEL] = v_a / np.linalg.norm(v_a)
+        H_tas[ins.I_GUST] = -H_tas[ins.I_VEL]
+        H_alt = np.zeros(ins.N)
+        H_alt[ins.I_ALT] = 1.0
+        H = np.stack([H_tas, d_b @ Hv, d_a @ Hv, H_alt])
+        lin = H @ dx
+        np.testing.assert_allclose(z_t - z_e, lin, rtol=2e-3, atol=1e-3 * np.abs(lin).max())
+        # body velocity, all three rows
+        vb_t = dcm_from_quat(true.q_nb).T @ ins.air_velocity_n(true)
+        vb_e = dcm_from_quat(est.q_nb).T @ v_a
+        np.testing.assert_allclose(vb_t - vb_e, Hv @ dx, rtol=2e-3, atol=1e-5)
+        # heading: the field the true attitude sees, predicted with the estimate
+        m_n = np.array([20e-6, 1e-6, 43e-6])
+        r = ins.ekf.heading_residual(est.q_nb, m_b, m_n)
+        H_h = np.zeros(ins.N)
+        H_h[:3] = ins.ekf.heading_jacobian(m_n)[0, :3]
+        assert r == pytest.approx(float(H_h @ dx), rel=5e-3, abs=1e-9)
+
+
+def test_transition_against_finite_differences():
+    """Two nominal states a small error apart, propagated with the same increments over one interval: their
+    error after it is ``Phi dx`` to first order (eq. of :mod:`ahrs.ins`)."""
+    rng = np.random.default_rng(2)
+    est = _state(rng)
+    est = est._replace(sf_b=np.zeros(3))
+    dx = rng.normal(0, 1, ins.N) * np.r_[[2e-4] * 3, [2e-2] * 3, 0.05, [2e-6] * 3, [1e-4] * 3, [0.1] * 3]
+    true = ins.apply_correction(est, dx, est.P)
+    dt, n = 0.005, 8
+    w_b = np.array([0.8, -0.3, 0.4])  # rad/s: a rolling pull
+    f_b = np.array([2.0, 1.0, -40.0])  # m/s^2: a 4 g pull
+    C_int, C_phi, F_int, T = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3), 0.0
+    prev_e, prev_t = w_b * dt, w_b * dt
+    for _ in range(n):
+        dth, dv = w_b * dt + est.bias_b * dt, f_b * dt
+        C0 = dcm_from_quat(est.q_nb)
+        w_ie, w_en = ins.nav_rates(est.lat, est.h, est.v_n)
+        est, phi, prev_e, f_n = ins.propagate(est, dth, prev_e, dv, dt, 1.0 / 12.0, 0.5)
+        true, _, prev_t, _ = ins.propagate(true, dth, prev_t, dv, dt, 1.0 / 12.0, 0.5)
+        C_int += C0 * dt
+        C_phi += C0 * phi[None, :]
+        F_int += f_n * dt
+        T += dt
+    iv = InsInterval(T, C_int, C_phi, F_int, w_ie + w_en, np.zeros(3), 0.0, 0.0)
+    Phi = ins.transition(iv, MODEL.gust_tau)
+    est = est._replace(w_n=est.w_n * np.exp(-T / MODEL.gust_tau))  # the gust decays in the prediction
+    true = true._replace(w_n=true.w_n * np.exp(-T / MODEL.gust_tau))
+    got, want = _error(true, est), Phi @ dx
+    change, err = want - dx, got - want
+    tol = 0.02 * np.abs(change) + 1e-12
+    tol[ins.I_ALT] = 0.15 * abs(change[ins.I_ALT])  # the altitude integrates the velocity of the sample's start:
+    assert np.all(np.abs(err) <= tol)  # -(T - dt)/2 [F x] eps against Phi's -T/2, 1/8 less at 8 samples
+    assert np.all(np.abs(change[ins.I_VEL]) > 1e-4)  # the pull moved the velocity error: the test has teeth
+
+
+def test_kernel_equals_numpy_reference():
+    """Table 1/2 errors, a magnetometer outage, an unusable gyro row and an unusable accelerometer row."""
+    profile = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
+    r = synth(profile=profile, errors=TABLE12, seed=3)
+    log = r.log
+    log.mag_b[3000:3500] = np.nan
+    log.dtheta_b[1500] = np.nan
+    log.dv_b[2500] = np.nan
+    settings = dataclasses.replace(EkfSettings(), lever_arm_m=(4.0, 0.1, 0.3), tas_lag_s=0.1, alt_lag_s=0.3)
+    a = run_ins(log, r.meta, settings, None, "numpy", r.grid, SYNTH_AIRFRAME)
+    b = run_ins(log, r.meta, settings, None, "numba", r.grid, SYNTH_AIRFRAME)
+    for name in ("q_nb", "P_att_n", "gyro_bias_b", "sigma_gyro_bias_b", "gyro_sf_b", "sigma_gyro_sf_b"):
+        x, y = getattr(a, name), getattr(b, name)
+        scale = float(np.max(np.abs(x))) or 1.0
+        np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9 * scale, err_msg=name)
+    np.testing.assert_array_equal(a.rejected_mag, b.rejected_mag)
+    np.testing.assert_array_equal(np.isnan(a.innov_mag_b), np.isnan(b.innov_mag_b))
+    assert np.all(np.isfinite(a.q_nb)) and np.all(np.isfinite(a.P_att_n))
+
+
+def test_noiseless_sortie_near_zero_error():
+    """Error-free sensors on the synthetic fighter sortie with its airframe's lift model.  What remains is the
+    difference between the synthetic incidence (0.03 rad/g through a 0.3 s lag of the load factor) and the
+    flow model's (the lift equation on the specific force low-passed over 0.3 s), the largest after the
+    180 deg/s rolls: 0.063 deg of heading, 0.035 of tilt (measured); bound 0.1, and 0.02 in the final
+    cruise (0.015 measured)."""
+    r = synth()
+    est = run_ins(r.log, r.meta, EkfSettings(), None, "numba", r.grid, SYNTH_AIRFRAME)
+    err = attitude_errors_deg(est.q_nb, r.q_nb)
+    e = np.max(np.abs(np.degrees(err["eps_n"])), axis=1)
+    assert np.max(e) < 0.1
+    assert np.max(e[est.t_s > 170.0]) < 0.02
+    assert np.all(np.isfinite(est.P_att_n))
+
+
+def test_variant_by_name_and_without_airspeed():
+    r = synth(profile=[(0, 6.0)])
+    est = run_ahrs(r.log, r.meta, variant="airdata_ins", grid=r.grid)
+    assert est.variant == "airdata_ins"
+    r.log.tas[:] = np.nan
+    with pytest.raises(ValueError, match="^tas: the airdata_ins variant needs true airspeed"):
+        run_ahrs(r.log, r.meta, variant="airdata_ins", grid=r.grid)
+
+
+def test_heading_update_corrects_eps_d_alone():
+    """The compass is a consider update (:func:`ahrs.ins.update_heading`): neither the tilt nor the velocity
+    take its correction, even when correlated with the heading."""
+    rng = np.random.default_rng(4)
+    st = _state(rng)
+    A = rng.normal(size=(ins.N, ins.N)) * 1e-2
+    st = st._replace(P=A @ A.T + np.eye(ins.N) * 1e-4)
+    m_n = np.array([20e-6, 1e-6, 43e-6])
+    C = dcm_from_quat(quat_mul(quat_from_rotvec(np.array([0.0, 0.0, 2e-3])), st.q_nb))
+    res = ins.update_heading(st, C.T @ m_n, m_n, MODEL)
+    assert not res.rejected
+    moved = _error(res.state, st)
+    assert abs(moved[2]) > 1e-5 and np.all(np.abs(moved[[0, 1]]) < 1e-12) and np.all(moved[3:] == 0.0)
+    assert np.all(np.linalg.eigvalsh(res.state.P) > 0.0)  # Joseph form: still a covariance
