@@ -11,9 +11,14 @@ Nominal state: ``q_nb``; the ground velocity ``v_n`` (NED, m/s, relative to the 
 (m, the pressure altitude of the ISA, which the altimeter measures); latitude and longitude (rad,
 dead-reckoned); the gyro bias ``b_b`` (rad/s) and scale factor ``s_b`` of :mod:`ahrs.ekf`.
 
-Error state (16), true minus estimate except the attitude::
+Error state (22), true minus estimate except the attitude::
 
-    dx = [eps_n (3), dv_n (3), dh, db_b (3), ds_b (3), dw_n (3)]
+    dx = [eps_n (3), dv_n (3), dh, db_b (3), ds_b (3), dw_n (3), dba_b (3), ddelta_b (3)]
+
+``ba_b`` (m/s^2) is the accelerometer bias (random walk, ``f = f_meas - ba``).  Velocity aiding makes it
+observable as soon as the specific force turns relative to it; until then it is the tilt's equal
+(``ba / g``) and their covariance says so.  (The acceleration-model filter of :mod:`ahrs.ekf` floors the tilt
+variance at ``(sigma_ba / g)^2`` instead; in level turns that floor was 0.6 of the tilt error's variance.)
 
 ``w_n`` (m/s, NED) is the gust: the velocity of the air about the aircraft relative to the steady air mass.
 The velocity ``v_n`` is relative to the steady air mass: a steady wind moves the air mass and the aircraft
@@ -22,10 +27,25 @@ under 0.3 deg/h at 30 m/s).
 
 with ``C_nb_est = exp([eps_n x]) C_nb_true`` as in :mod:`ahrs.ekf` (reset ``q_nb <- exp(-eps/2) q_nb``).
 
+``delta_b`` (rad) is the harmonization residual: the rotation of the airframe's axes from the IMU's after the
+measured boresight, ``C_n,body = C_n,imu (I + [delta x])``, a constant drawn at installation (one-sigma
+``imu_boresight_sigma_deg`` of the metadata, 0.03 deg on the F-16).  The strapdown, the accelerometers and the
+compass (calibrated on gyro-propagated headings) live in the IMU's axes; the flow angles are the airframe's,
+so they see it: ``v_body = v_imu + [v_imu x] delta``.  Flying inverted turns it into twice its heading
+component (on flight 3 the heading error jumped by 0.04-0.15 deg at every entry into inverted flight before
+it was a state).  The output is the airframe's attitude ``q_nb exp(delta / 2)``, its error
+``eps_out = eps - C_nb ddelta`` (:func:`output_attitude`).  By default ``delta`` is a consider state
+(``InsSettings.misalignment_estimated`` False): no update corrects it, but every update and the output
+covariance account for it.  The flow-angle models' errors (0.1-1 deg, correlated over whole turns) are
+larger than ``delta`` (0.03 deg) and an estimated ``delta`` takes them in: measured (seeds 1000-1019, p95 of
+RMS roll / pitch / heading), flight 2 went from 0.086 / 0.070 / 0.065 to 0.107 / 0.127 / 0.153 deg with
+its Monte Carlo NEES inside its band 0.09 of the time, while flight 3, with its inverted passes, gained
+(heading 0.114 to 0.110, NEES 0.61 to 0.70).
+
 Strapdown, per IMU sample (increments over ``dt``)::
 
     phi_b = (dtheta - b dt) / (1 + s) + coning          q_nb <- exp(-omega_in_n dt) q_nb exp(phi_b)
-    v_n  <- v_n + (C_nb (dv + rot phi x dv) / dt + g_n - (2 omega_ie_n + omega_en_n) x v_n) dt
+    v_n  <- v_n + (C_nb (dv + rot phi x dv) / dt + g_n - (2 omega_ie_n + omega_en_n) x v_n) dt,  dv - ba dt
     h    <- h - v_D dt,   lat, lon dead-reckoned with v_n
 
 (``C_nb`` at the start of the sample; ``rot`` 1/2 for raw increments, the first-order rotation correction).
@@ -33,14 +53,13 @@ Strapdown, per IMU sample (increments over ``dt``)::
 Continuous error dynamics::
 
     eps'  = -omega_in_n x eps + C_nb db + C_nb diag(omega_ib_b) ds + w_g
-    dv'   = [f_n x] eps + w_v                 (f_n = C_nb f_b, the specific force in n)
+    dv'   = [f_n x] eps - C_nb dba + w_v      (f_n = C_nb f_b, the specific force in n)
     dh'   = -dv_D
-    db'   = w_b,   ds' = w_s
+    db'   = w_b,   ds' = w_s,   dba' = w_ba
     dw'   = -dw / tau_g + w_w           (a first-order Gauss-Markov gust, one-sigma sigma_g)
 
-(``dv' = (C_true - C_est) f = -[eps x] f_n``; ``w_v`` covers the accelerometer errors and the strapdown's
-velocity approximations; the accelerometer bias is not a state: it bounds the tilt as the consider floor of
-:func:`ahrs.ekf.attitude_floor`, ``(sigma_b / g)^2``).
+(``dv' = (C_true - C_est) f = -[eps x] f_n``; ``w_v`` covers the other accelerometer errors and the
+strapdown's velocity approximations).
 
 Measurements, of the air velocity ``v_a = v_n - w_n``:
 
@@ -53,7 +72,7 @@ Measurements, of the air velocity ``v_a = v_n - w_n``:
   (``beta_m = (W/S)/CY_beta f_y / q``, ``alpha_m = alpha0 + (W/S)/CL_alpha (-f_z) / q``, ``q = rho V^2 / 2``,
   :func:`ahrs.strapdown.flow_angles`), pseudo-measurements whose model error is correlated over
   ``flow_corr_s``: a white variance ``sigma^2 max(flow_corr_s / T, 1)`` per interval ``T``.  With
-  ``dv_b = C_bn (-[v_a x] eps + dv_n - dw_n)`` (:func:`body_velocity_jacobian`) their rows are
+  ``dv_b = C_bn (-[v_a x] eps + dv_n - dw_n)`` (:func:`body_velocity_jacobian`, with ``delta``) their rows are
   ``d angle / d v_b`` times that;
 * the barometric altitude, its static-pressure lag of ``h`` (``alt_lag_s``): residual ``alt - h_lag`` with
   the lag run on the nominal ``h``, ``H = [0, 0, 0, 0, 0, 0, 1, 0...]``.  The lag filters are exact where
@@ -64,7 +83,8 @@ Measurements, of the air velocity ``v_a = v_n - w_n``:
 * the magnetic heading of :func:`ahrs.ekf.update_mag_heading`, a consider update that corrects ``eps_D``
   alone (neither the tilt nor the velocity, which it would otherwise turn with the deviation card's error).
 
-After the updates the attitude variances are held at the consider floors of :func:`ahrs.ekf.attitude_floor`.
+After the updates the heading variance is held at the consider floor of :func:`ahrs.ekf.attitude_floor` (the
+deviation card's residual); the tilt has no floor, the accelerometer bias being a state.
 """
 
 from __future__ import annotations
@@ -79,8 +99,9 @@ from ahrs.ekf import EkfSettings, Model
 from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_normalize, skew
 from ahrs.strapdown import isa_density
 
-N = 16
+N = 22
 I_EPS, I_VEL, I_ALT, I_BIAS, I_SF, I_GUST = slice(0, 3), slice(3, 6), 6, slice(7, 10), slice(10, 13), slice(13, 16)
+I_ABIAS, I_MIS = slice(16, 19), slice(19, 22)
 #: the states the heading update may correct (everything else is considered): eps_D
 HEADING_CORRECTS = (2,)
 
@@ -93,9 +114,14 @@ class InsSettings:
       ``lift_curve_slope_per_rad`` 4.2, ``sideforce_slope_per_rad`` -0.9, ``alpha_zero_lift_deg`` -1.5; the
       specific force they read is low-passed with ``flow_filter_s`` 0.3 (the short-period response: the
       lift follows the incidence, not the accelerometer pulse).
-    * ``alpha_sigma_deg`` 1.5 and ``beta_sigma_deg`` 0.5: one-sigma of the models' error (the lift model
-      has no pitch-rate, flap or Mach term; the fly-by-wire coordinates turns with the rudder, which the
-      side-force slope does not describe), correlated over ``flow_corr_s`` 1.0.
+    * The one-sigma of the models' error grows with the roll rate ``p`` (interval maximum of ``|omega_x|``):
+      ``sigma = sigma_0 + sigma_roll (1 - exp(-|p| / flow_roll_rate_deg_s))`` with ``alpha_sigma_deg`` 1.0
+      and ``alpha_sigma_roll_deg`` 2.5, ``beta_sigma_deg`` 0.1 and ``beta_sigma_roll_deg`` 0.9,
+      ``flow_roll_rate_deg_s`` 5; the error is correlated over ``flow_corr_s`` 1.0.  Measured on the JSBSim
+      F-16 (flights 2 and 3, the models against the true flow angles): RMS sideslip / angle-of-attack error
+      0.03-0.08 / 0.5-1.0 deg below 0.3 deg/s of roll rate, 0.25-0.38 / 1.5-1.7 at 1-5 deg/s, 0.4-0.8 /
+      1.6-2.9 at 5-60 deg/s, 0.9-1.1 / 3.2-4.0 above (the lift model has no pitch-rate, flap or Mach term
+      and the fly-by-wire coordinates rolls with the rudder, which the side-force slope does not describe).
     * ``tas_sigma_mps`` 1.0: TAS against the air-mass speed beyond the gust states (sensor noise 0.3).
     * ``gust_sigma_mps`` 1.0 and ``gust_tau_s`` 2.0: the gust states, a first-order Gauss-Markov process per
       NED axis.  Light turbulence (MIL-F-8785C) is about 1 m/s with a length scale of 533 m above 2000 ft:
@@ -111,6 +137,9 @@ class InsSettings:
       heading, the altitude rate), so that its error does not share the alignment's tilt error.
     * ``bad_accel_sigma_mps2`` 10: per axis, the acceleration uncertainty of a sample whose accelerometer
       reading is unusable (the previous specific force is held).
+    * ``accel_bias_rw_mg_rthr`` 0.1: the accelerometer bias states' random walk (mg per sqrt(h)): the bias
+      follows the unit's temperature over a sortie; their initial one-sigma is ``EkfSettings.accel_bias_mg``
+      with its temperature term (:func:`ahrs.ekf.accel_bias_sigma_mg`).
     """
 
     wing_loading_kg_m2: float = 416.0
@@ -118,8 +147,11 @@ class InsSettings:
     sideforce_slope_per_rad: float = -0.9
     alpha_zero_lift_deg: float = -1.5
     flow_filter_s: float = 0.3
-    alpha_sigma_deg: float = 1.5
-    beta_sigma_deg: float = 0.5
+    alpha_sigma_deg: float = 1.0
+    alpha_sigma_roll_deg: float = 2.5
+    beta_sigma_deg: float = 0.1
+    beta_sigma_roll_deg: float = 0.9
+    flow_roll_rate_deg_s: float = 5.0
     flow_corr_s: float = 1.0
     tas_sigma_mps: float = 1.0
     gust_sigma_mps: float = 1.0
@@ -127,6 +159,9 @@ class InsSettings:
     velocity_noise_mps2: float = 0.1
     start_velocity_sigma_mps: float = 10.0
     bad_accel_sigma_mps2: float = 10.0
+    mag_tilt_noise_rel: float | None = None
+    misalignment_estimated: bool = False
+    accel_bias_rw_mg_rthr: float = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,8 +173,11 @@ class InsModel:
     k_beta: float
     alpha0: float  # rad
     tau_flow: float  # s
-    r_alpha: float  # rad^2
-    r_beta: float  # rad^2
+    sig_alpha: float  # rad, at zero roll rate
+    sig_alpha_roll: float  # rad, its growth with the roll rate
+    sig_beta: float  # rad
+    sig_beta_roll: float  # rad
+    flow_roll_rate: float  # rad/s
     flow_corr: float  # s
     r_tas: float  # (m/s)^2
     gust_var: float  # (m/s)^2, stationary variance of each gust state
@@ -151,6 +189,9 @@ class InsModel:
     v0_sigma: float  # m/s
     bad_accel_sigma: float  # m/s^2
     gate: float  # chi-square gate of the scalar air-data updates (1 dof)
+    air_corrects: int = N  # the air-data updates correct states [0, air_corrects): N, or I_MIS.start (consider)
+    ba_sigma: float = 0.0  # m/s^2, initial one-sigma of the accelerometer bias states
+    q_ba: float = 0.0  # (m/s^2)^2 / s, their random walk
 
 
 def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> InsModel:
@@ -159,6 +200,9 @@ def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> Ins
     s, ins = settings, InsSettings() if ins is None else ins
     base = ekf.make_model(dataclasses.replace(s, mag_measurement="heading"), use_maneuver=False,
                           use_airdata_mean=False, use_air_states=False)
+    base = dataclasses.replace(base, tilt_floor=0.0)  # the accelerometer bias is a state, not a floor
+    if ins.mag_tilt_noise_rel is not None:
+        base = dataclasses.replace(base, r_mag_tilt=ins.mag_tilt_noise_rel**2)
     ws = ins.wing_loading_kg_m2
     return InsModel(
         base=base,
@@ -166,8 +210,11 @@ def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> Ins
         k_beta=ws / ins.sideforce_slope_per_rad if ins.sideforce_slope_per_rad else 0.0,
         alpha0=np.radians(ins.alpha_zero_lift_deg),
         tau_flow=ins.flow_filter_s,
-        r_alpha=np.radians(ins.alpha_sigma_deg) ** 2,
-        r_beta=np.radians(ins.beta_sigma_deg) ** 2,
+        sig_alpha=np.radians(ins.alpha_sigma_deg),
+        sig_alpha_roll=np.radians(ins.alpha_sigma_roll_deg),
+        sig_beta=np.radians(ins.beta_sigma_deg),
+        sig_beta_roll=np.radians(ins.beta_sigma_roll_deg),
+        flow_roll_rate=np.radians(ins.flow_roll_rate_deg_s),
         flow_corr=ins.flow_corr_s,
         r_tas=ins.tas_sigma_mps**2,
         gust_var=ins.gust_sigma_mps**2,
@@ -179,11 +226,14 @@ def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> Ins
         v0_sigma=ins.start_velocity_sigma_mps,
         bad_accel_sigma=ins.bad_accel_sigma_mps2,
         gate=s.gate_tas_chi2,
+        air_corrects=N if ins.misalignment_estimated else I_MIS.start,
+        ba_sigma=s.accel_bias_mg * 1e-3 * earth.G0,
+        q_ba=(ins.accel_bias_rw_mg_rthr * 1e-3 * earth.G0 / 60.0) ** 2,
     )
 
 
 class InsState(NamedTuple):
-    """Nominal state and the (16, 16) error covariance of ``[eps_n, dv_n, dh, db_b, ds_b, dw_n]``."""
+    """Nominal state and the (22, 22) error covariance of ``[eps_n, dv_n, dh, db_b, ds_b, dw_n, dba_b, ddelta_b]``."""
 
     q_nb: np.ndarray
     v_n: np.ndarray
@@ -196,6 +246,8 @@ class InsState(NamedTuple):
     w_n: np.ndarray = np.zeros(3)
     h_lag: float = 0.0  # the altimeter's lag run on h, m
     V_lag: float = 0.0  # the air-data computer's lag run on |v_a|, m/s
+    mis_b: np.ndarray = np.zeros(3)  # harmonization residual delta_b, rad
+    accel_bias_b: np.ndarray = np.zeros(3)  # accelerometer bias, m/s^2
 
 
 class InsInterval(NamedTuple):
@@ -215,10 +267,11 @@ class InsInterval(NamedTuple):
 
 
 def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, h: float, lat: float, lon: float,
-                  settings: EkfSettings, model: InsModel) -> InsState:
+                  settings: EkfSettings, model: InsModel, mis_sigma: float = 0.0) -> InsState:
     """The start after alignment: the velocity from the air data, ``|v_h| = sqrt(V^2 - hdot^2)`` along the
     heading of body x, ``v_D = -hdot``, with ``start_velocity_sigma`` per axis; the altitude from the
-    altimeter (its noise); zero gyro bias, scale factor and gust with their sigmas."""
+    altimeter (its noise); zero gyro bias, scale factor, gust and harmonization residual with their sigmas
+    (``mis_sigma``, rad per axis: the metadata's ``imu_boresight_sigma_deg``)."""
     C = dcm_from_quat(q_nb)
     psi = np.arctan2(C[1, 0], C[0, 0])
     vh = np.sqrt(max(V * V - hdot * hdot, 0.0))
@@ -230,6 +283,8 @@ def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, 
     P[I_BIAS, I_BIAS] = np.eye(3) * (settings.gyro_bias_init_deg_hr * ekf.DEG_HR) ** 2
     P[I_SF, I_SF] = np.eye(3) * model.base.sf_init**2
     P[I_GUST, I_GUST] = np.eye(3) * model.gust_var
+    P[I_ABIAS, I_ABIAS] = np.eye(3) * model.ba_sigma**2
+    P[I_MIS, I_MIS] = np.eye(3) * mis_sigma**2
     return InsState(quat_normalize(np.asarray(q_nb, float)), v_n, float(h), float(lat), float(lon), np.zeros(3),
                     np.zeros(3), P, np.zeros(3), float(h), float(np.linalg.norm(v_n)))
 
@@ -253,7 +308,8 @@ def propagate(state: InsState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, 
     w_ie, w_en = nav_rates(state.lat, state.h, state.v_n)
     dth = (dtheta_b - state.bias_b * dt) / (1.0 + state.sf_b)
     phi = dth + coning * np.cross(dtheta_prev_b, dth)
-    f_n = C0 @ (dv_b + rot * np.cross(dth, dv_b)) / dt
+    dv_c = dv_b - state.accel_bias_b * dt
+    f_n = C0 @ (dv_c + rot * np.cross(dth, dv_c)) / dt
     g = float(earth.gravity_magnitude(state.lat, state.h))
     a_n = f_n + np.array([0.0, 0.0, g]) - np.cross(2.0 * w_ie + w_en, state.v_n)
     v_n = state.v_n + a_n * dt
@@ -282,7 +338,7 @@ def advance_lags(state: InsState, dt: float, model: InsModel) -> InsState:
 
 
 def transition(iv: InsInterval, gust_tau: float) -> np.ndarray:
-    """Phi (16, 16) over one interval: ``I + F T`` with the interval integrals, plus the second-order terms
+    """Phi (22, 22) over one interval: ``I + F T`` with the interval integrals, plus the second-order terms
     of what the attitude error does to the velocity within the interval (``[F x] C_int db / 2``,
     ``[F x] C_phi ds / 2``, ``dh = -T/2 ([F x] eps)_D``: 2 % of the first-order change in a 4 g pull at
     25 Hz without them, ``tests/test_ins.py``); the gust's ``exp(-T / tau_g)``."""
@@ -296,12 +352,14 @@ def transition(iv: InsInterval, gust_tau: float) -> np.ndarray:
     Phi[I_VEL, I_SF] = 0.5 * Fx @ iv.C_phi
     Phi[I_ALT, I_EPS] = -0.5 * iv.T * Fx[2]
     Phi[I_ALT, 5] = -iv.T
+    Phi[I_VEL, I_ABIAS] = -iv.C_int
+    Phi[I_ALT, I_ABIAS] = 0.5 * iv.T * iv.C_int[2]
     Phi[I_GUST, I_GUST] = np.eye(3) * np.exp(-iv.T / gust_tau)
     return Phi
 
 
 def process_noise(iv: InsInterval, C_nb: np.ndarray, rot_run_b: np.ndarray, model: InsModel) -> np.ndarray:
-    """Q (16, 16): the attitude terms of :func:`ahrs.ekf.process_noise` (ARW, the coherent scale-factor growth
+    """Q (22, 22): the attitude terms of :func:`ahrs.ekf.process_noise` (ARW, the coherent scale-factor growth
     ``C diag(max((2 R + theta) theta, 0)) C^T``, clipped rates), ``q_vel T`` plus
     ``(bad_accel_sigma bad_accel_s)^2`` on the velocity, the bias and scale-factor random walks, the gust's
     ``sigma_g^2 (1 - exp(-2 T / tau_g))``."""
@@ -313,6 +371,7 @@ def process_noise(iv: InsInterval, C_nb: np.ndarray, rot_run_b: np.ndarray, mode
     Q[I_BIAS, I_BIAS] = np.eye(3) * m.q_bias_rw * iv.T
     Q[I_SF, I_SF] = np.eye(3) * m.q_sf_rw * iv.T
     Q[I_GUST, I_GUST] = np.eye(3) * model.gust_var * (1.0 - np.exp(-2.0 * iv.T / model.gust_tau))
+    Q[I_ABIAS, I_ABIAS] = np.eye(3) * model.q_ba * iv.T
     return Q
 
 
@@ -328,14 +387,33 @@ def air_velocity_n(state: InsState) -> np.ndarray:
     return state.v_n - state.w_n
 
 
-def body_velocity_jacobian(q_nb: np.ndarray, v_a_n: np.ndarray) -> np.ndarray:
-    """``d v_b / d dx`` (3, 16) of ``v_b = C_bn v_a``: ``C_bn [-[v_a x], I, 0, ..., -I]``."""
+def body_air_velocity(state: InsState) -> np.ndarray:
+    """The air velocity in the airframe's axes, ``v_body = v_imu + v_imu x delta`` with ``v_imu = C_bn v_a``."""
+    v_imu = dcm_from_quat(state.q_nb).T @ air_velocity_n(state)
+    return v_imu + np.cross(v_imu, state.mis_b)
+
+
+def body_velocity_jacobian(q_nb: np.ndarray, v_a_n: np.ndarray, mis_b: np.ndarray) -> np.ndarray:
+    """``d v_body / d dx`` (3, 22) of ``v_body = (I - [delta x]) C_bn v_a``: ``M [-C_bn [v_a x], C_bn, 0, ...,
+    -C_bn, 0, 0]`` with ``M = I - [delta x]``, and ``[v_imu x]`` on ``ddelta``."""
     C_bn = dcm_from_quat(q_nb).T
+    M = np.eye(3) - skew(mis_b)
     H = np.zeros((3, N))
-    H[:, I_EPS] = -C_bn @ skew(v_a_n)
-    H[:, I_VEL] = C_bn
-    H[:, I_GUST] = -C_bn
+    H[:, I_EPS] = -M @ C_bn @ skew(v_a_n)
+    H[:, I_VEL] = M @ C_bn
+    H[:, I_GUST] = -M @ C_bn
+    H[:, I_MIS] = skew(C_bn @ v_a_n)
     return H
+
+
+def output_attitude(state: InsState) -> tuple[np.ndarray, np.ndarray]:
+    """The airframe's attitude and its error covariance: ``q_nb exp(delta / 2)`` and ``A P A^T`` with
+    ``A = [I, 0, ..., -C_nb]`` on ``(eps, ddelta)`` (module docstring)."""
+    q = quat_normalize(quat_mul(state.q_nb, quat_from_rotvec(state.mis_b)))
+    A = np.zeros((3, N))
+    A[:, I_EPS] = np.eye(3)
+    A[:, I_MIS] = -dcm_from_quat(state.q_nb)
+    return q, A @ state.P @ A.T
 
 
 def flow_angles_of(v_b: np.ndarray) -> tuple[float, float]:
@@ -399,7 +477,13 @@ def apply_correction(state: InsState, dx: np.ndarray, P: np.ndarray) -> InsState
     dV = float(v_a @ (dx[I_VEL] - dx[I_GUST])) / float(np.linalg.norm(v_a))
     return state._replace(q_nb=q, v_n=state.v_n + dx[I_VEL], h=state.h + float(dx[I_ALT]),
                           bias_b=state.bias_b + dx[I_BIAS], sf_b=state.sf_b + dx[I_SF], P=P,
-                          w_n=state.w_n + dx[I_GUST], h_lag=state.h_lag + float(dx[I_ALT]), V_lag=state.V_lag + dV)
+                          w_n=state.w_n + dx[I_GUST], h_lag=state.h_lag + float(dx[I_ALT]), V_lag=state.V_lag + dV,
+                          mis_b=state.mis_b + dx[I_MIS], accel_bias_b=state.accel_bias_b + dx[I_ABIAS])
+
+
+def _air(model: InsModel) -> tuple[int, ...] | None:
+    """The states the air-data updates may correct (None: all)."""
+    return None if model.air_corrects >= N else tuple(range(model.air_corrects))
 
 
 def tas_residual(state: InsState, tas: float) -> float:
@@ -413,7 +497,7 @@ def update_tas(state: InsState, r: float, model: InsModel) -> Update:
     H = np.zeros(N)
     H[I_VEL] = v_a / np.linalg.norm(v_a)
     H[I_GUST] = -H[I_VEL]
-    return joseph_update(state, r, H, model.r_tas, model.gate)
+    return joseph_update(state, r, H, model.r_tas, model.gate, _air(model))
 
 
 def baro_residual(state: InsState, alt: float) -> float:
@@ -425,29 +509,37 @@ def update_baro(state: InsState, r: float, model: InsModel) -> Update:
     """Altitude update: ``H = [0, 0, 0, 0, 0, 0, 1, 0...]``."""
     H = np.zeros(N)
     H[I_ALT] = 1.0
-    return joseph_update(state, r, H, model.r_alt, model.gate)
+    return joseph_update(state, r, H, model.r_alt, model.gate, _air(model))
 
 
-def flow_variance(r_angle: float, T: float, model: InsModel) -> float:
-    """White-noise equivalent of a model error correlated over ``flow_corr``: ``r max(flow_corr / T, 1)``."""
-    return r_angle * max(model.flow_corr / T, 1.0)
+def flow_variances(roll_rate: float, T: float, model: InsModel) -> tuple[float, float]:
+    """``(var_alpha, var_beta)`` (rad^2) of the flow-angle models at the roll rate ``|p|`` (rad/s, the
+    interval's largest; :class:`InsSettings`), as the white-noise equivalent of an error correlated over
+    ``flow_corr``: ``sigma^2 max(flow_corr / T, 1)``."""
+    g = 1.0 - np.exp(-abs(roll_rate) / model.flow_roll_rate)
+    c = max(model.flow_corr / T, 1.0)
+    return ((model.sig_alpha + model.sig_alpha_roll * g) ** 2 * c,
+            (model.sig_beta + model.sig_beta_roll * g) ** 2 * c)
 
 
-def update_flow(state: InsState, f_lp_b: np.ndarray, T: float, model: InsModel) -> tuple[Update, Update]:
-    """Sideslip then angle-of-attack pseudo-measurements against the airframe models (module docstring)."""
+def update_flow(state: InsState, f_lp_b: np.ndarray, T: float, roll_rate: float,
+                model: InsModel) -> tuple[Update, Update]:
+    """Sideslip then angle-of-attack pseudo-measurements against the airframe models (module docstring),
+    with the variances of :func:`flow_variances`."""
+    var_a, var_b = flow_variances(roll_rate, T, model)
     out = []
     for axis in ("beta", "alpha"):
         v_a = air_velocity_n(state)
-        v_b = dcm_from_quat(state.q_nb).T @ v_a
+        v_b = body_air_velocity(state)
         V = float(np.linalg.norm(v_b))
         a_m, b_m = model_flow_angles(f_lp_b, V, state.h, model)
         a_e, b_e = flow_angles_of(v_b)
         d_a, d_b = flow_angle_gradients(v_b)
-        Hv = body_velocity_jacobian(state.q_nb, v_a)
+        Hv = body_velocity_jacobian(state.q_nb, v_a, state.mis_b)
         if axis == "beta":
-            res = joseph_update(state, b_m - b_e, d_b @ Hv, flow_variance(model.r_beta, T, model), model.gate)
+            res = joseph_update(state, b_m - b_e, d_b @ Hv, var_b, model.gate, _air(model))
         else:
-            res = joseph_update(state, a_m - a_e, d_a @ Hv, flow_variance(model.r_alpha, T, model), model.gate)
+            res = joseph_update(state, a_m - a_e, d_a @ Hv, var_a, model.gate, _air(model))
         state = res.state
         out.append(res)
     return out[0], out[1]
@@ -461,5 +553,6 @@ def update_heading(state: InsState, m_meas_b: np.ndarray, m_n: np.ndarray, model
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
     H = np.zeros(N)
     H[:3] = ekf.heading_jacobian(m_n)[0, :3]
+    H[I_MIS] = -dcm_from_quat(state.q_nb)[2]  # the card's heading is the airframe's (its tilt the IMU's)
     R = ekf.mag_variance(state.q_nb, m_n, m) / mh2 + m.r_heading_floor + timing_var
     return joseph_update(state, r, H, R, m.gate_mag, corrects=HEADING_CORRECTS)

@@ -32,21 +32,26 @@ from ahrs.ins_loop import (
     Q_MAGTS,
     Q_MLOCK,
     Q_MTOL,
+    Q_NCORR,
+    Q_PREF,
     Q_QARW,
+    Q_QBA,
     Q_QBRW,
     Q_QSF,
     Q_QVEL,
-    Q_RA,
     Q_RALT,
     Q_RANGE,
-    Q_RB,
     Q_RHFL,
     Q_RMAG,
     Q_RMAGT,
     Q_ROT,
     Q_RTAS,
+    Q_SA,
+    Q_SAR,
     Q_SATR,
     Q_SATS,
+    Q_SB,
+    Q_SBR,
     Q_SF,
     Q_SFNL,
     Q_SFTAU,
@@ -58,14 +63,14 @@ from ahrs.kernel import _density, _field, _gravity
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
 from ahrs.scalar_ops import cross3, dcm_into, mtv, mv, qexp, qmul, qnorm
 
-_N = 16
+_N = 22
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 
 
 @numba.njit(cache=True)
-def _update(P, H, r, R, gate, only, dx, PH, IKH, A):
-    """Scalar gated Joseph update of ``P`` in place (:func:`ahrs.ins.joseph_update`); ``only`` >= 0: the one
-    state it may correct.  Writes ``dx``; returns (nis, rejected)."""
+def _update(P, H, r, R, gate, c_lo, c_hi, dx, PH, IKH, A):
+    """Scalar gated Joseph update of ``P`` in place (:func:`ahrs.ins.joseph_update`); it corrects the states
+    ``[c_lo, c_hi)``, the others are considered.  Writes ``dx``; returns (nis, rejected)."""
     for i in range(_N):
         s = 0.0
         for j in range(_N):
@@ -81,7 +86,7 @@ def _update(P, H, r, R, gate, only, dx, PH, IKH, A):
     if not nis <= gate:
         return nis, True
     for i in range(_N):
-        dx[i] = PH[i] / S if (only < 0 or i == only) else 0.0  # the gain, then the correction
+        dx[i] = PH[i] / S if c_lo <= i < c_hi else 0.0  # the gain, then the correction
     for i in range(_N):
         for j in range(_N):
             IKH[i, j] = (1.0 if i == j else 0.0) - dx[i] * H[j]
@@ -107,7 +112,7 @@ def _update(P, H, r, R, gate, only, dx, PH, IKH, A):
 
 
 @numba.njit(cache=True, inline="always")
-def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g2, hl, Vl):
+def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g2, hl, Vl, m0, m1, m2, a0, a1, a2):
     """:func:`ahrs.ins.apply_correction` on the kernel's scalars (the lagged altitude and airspeed included)."""
     a_, b_, c_, d_ = qexp(-dx[0], -dx[1], -dx[2])
     t0, t1, t2, t3 = qmul(a_, b_, c_, d_, qw, qx, qy, qz)
@@ -116,22 +121,26 @@ def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g
     dV = (va0 * (dx[3] - dx[13]) + va1 * (dx[4] - dx[14]) + va2 * (dx[5] - dx[15])) / np.sqrt(
         va0 * va0 + va1 * va1 + va2 * va2)
     return (qw, qx, qy, qz, v0 + dx[3], v1 + dx[4], v2 + dx[5], h + dx[6], b0 + dx[7], b1 + dx[8], b2 + dx[9],
-            s0 + dx[10], s1 + dx[11], s2 + dx[12], g0 + dx[13], g1 + dx[14], g2 + dx[15], hl + dx[6], Vl + dV)
+            s0 + dx[10], s1 + dx[11], s2 + dx[12], g0 + dx[13], g1 + dx[14], g2 + dx[15], hl + dx[6], Vl + dV,
+            m0 + dx[19], m1 + dx[20], m2 + dx[21], a0 + dx[16], a1 + dx[17], a2 + dx[18])
 
 
 @numba.njit(cache=True)
 def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h, lat, lon, b_in, s_in, w_in, hl, Vl,
-          P,
+          m_in, a_in, P,
           g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm, o_q, o_P, o_b, o_sb, o_sf, o_ssf, o_rh, o_jm, o_sat):
     n = dts.shape[0]
     dec, con, rotc = int(prm[Q_DEC]), prm[Q_CON], prm[Q_ROT]
     mag_lag, mag_ts = int(prm[Q_MAGLAG]), prm[Q_MAGTS]
     sat_rate = prm[Q_SATR]
+    nc = int(prm[Q_NCORR])
     qw, qx, qy, qz = q_in[0], q_in[1], q_in[2], q_in[3]
     v0, v1, v2 = v_in[0], v_in[1], v_in[2]
     b0, b1, b2 = b_in[0], b_in[1], b_in[2]
     s0, s1, s2 = s_in[0], s_in[1], s_in[2]
     gu0, gu1, gu2 = w_in[0], w_in[1], w_in[2]
+    mi0, mi1, mi2 = m_in[0], m_in[1], m_in[2]
+    ab0, ab1, ab2 = a_in[0], a_in[1], a_in[2]
     C = np.empty((3, 3))
     Cint = np.zeros((3, 3))
     Cphi = np.zeros((3, 3))
@@ -148,7 +157,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
     hist = np.empty((HIST, 4))
     for i in range(HIST):
         hist[i, 0], hist[i, 1], hist[i, 2], hist[i, 3] = qw, qx, qy, qz
-    T = tsat = tbad = 0.0
+    T = tsat = tbad = pmax = 0.0
     cnt = 0
     pw0 = pw1 = pw2 = 0.0
     pd0 = pd1 = pd2 = 0.0
@@ -190,8 +199,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
             e0, e1, e2 = (r0 - b0 * dt) / (1.0 + s0), (r1 - b1 * dt) / (1.0 + s1), (r2 - b2 * dt) / (1.0 + s2)
             c0, c1, c2 = cross3(pd0, pd1, pd2, e0, e1, e2)
             ph0, ph1, ph2 = e0 + con * c0, e1 + con * c1, e2 + con * c2
-            c0, c1, c2 = cross3(e0, e1, e2, u0, u1, u2)
-            fn0, fn1, fn2 = mv(C, u0 + rotc * c0, u1 + rotc * c1, u2 + rotc * c2)
+            uc0, uc1, uc2 = u0 - ab0 * dt, u1 - ab1 * dt, u2 - ab2 * dt  # accelerometer bias removed
+            c0, c1, c2 = cross3(e0, e1, e2, uc0, uc1, uc2)
+            fn0, fn1, fn2 = mv(C, uc0 + rotc * c0, uc1 + rotc * c1, uc2 + rotc * c2)
             fn0, fn1, fn2 = fn0 / dt, fn1 / dt, fn2 / dt
             g = _gravity(lat, h)
             c0, c1, c2 = cross3(2.0 * we0 + wn0, wn1, 2.0 * we2 + wn2, v0, v1, v2)
@@ -247,6 +257,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                 tsat += dt
             if bad_f:
                 tbad += dt
+            pmax = max(pmax, abs(w0))
             hk = k % HIST
             hist[hk, 0], hist[hk, 1], hist[hk, 2], hist[hk, 3] = qw, qx, qy, qz
             if np.isfinite(mags[k, 0]) and np.isfinite(mags[k, 1]) and np.isfinite(mags[k, 2]):
@@ -284,6 +295,11 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     Phi[3 + 1, 10 + j] = 0.5 * (Fint[2] * Cphi[0, j] - Fint[0] * Cphi[2, j])
                     Phi[3 + 2, 10 + j] = 0.5 * (-Fint[1] * Cphi[0, j] + Fint[0] * Cphi[1, j])
                 Phi[6, 0], Phi[6, 1] = -0.5 * T * Phi[5, 0], -0.5 * T * Phi[5, 1]
+                for i in range(3):  # the accelerometer bias: -C_int on the velocity, T/2 C_int[2] on h
+                    for j in range(3):
+                        Phi[3 + i, 16 + j] = -Cint[i, j]
+                for j in range(3):
+                    Phi[6, 16 + j] = 0.5 * T * Cint[2, j]
                 eg = np.exp(-T / prm[Q_GTAU])
                 Phi[13, 13] = Phi[14, 14] = Phi[15, 15] = eg
                 for i in range(_N):
@@ -311,6 +327,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     A[7 + i, 7 + i] += prm[Q_QBRW] * T
                     A[10 + i, 10 + i] += prm[Q_QSF] * T
                     A[13 + i, 13 + i] += prm[Q_GVAR] * (1.0 - np.exp(-2.0 * T / prm[Q_GTAU]))
+                    A[16 + i, 16 + i] += prm[Q_QBA] * T
                 for i in range(_N):
                     for j in range(_N):
                         P[i, j] = 0.5 * (A[i, j] + A[j, i])
@@ -326,17 +343,24 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         H[j] = 0.0
                     H[3], H[4], H[5] = va0 / V, va1 / V, va2 / V
                     H[13], H[14], H[15] = -H[3], -H[4], -H[5]
-                    nis, rej = _update(P, H, tas_r, prm[Q_RTAS], prm[Q_GATE], -1, dx, PH, IKH, A)
+                    nis, rej = _update(P, H, tas_r, prm[Q_RTAS], prm[Q_GATE], 0, nc, dx, PH, IKH, A)
                     if not rej:
-                        qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl = _inject(
-                            dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl)
+                        (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
+                         mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
+                                                        gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
                     have_tas = False
                 # ---- flow angles (ahrs.ins.update_flow): sideslip, then angle of attack
                 if np.sqrt((v0 - gu0) ** 2 + (v1 - gu1) ** 2 + (v2 - gu2) ** 2) > prm[Q_FLOWMIN]:
+                    gr = 1.0 - np.exp(-pmax / prm[Q_PREF])  # ahrs.ins.flow_variances
+                    cr = max(prm[Q_FCORR] / T, 1.0)
+                    var_a = (prm[Q_SA] + prm[Q_SAR] * gr) ** 2 * cr
+                    var_b = (prm[Q_SB] + prm[Q_SBR] * gr) ** 2 * cr
                     for ax in range(2):
                         dcm_into(C, qw, qx, qy, qz)
                         va0, va1, va2 = v0 - gu0, v1 - gu1, v2 - gu2
-                        vb0, vb1, vb2 = mtv(C, va0, va1, va2)
+                        vi0, vi1, vi2 = mtv(C, va0, va1, va2)  # IMU axes; the airframe's (ahrs.ins.body_air_velocity)
+                        c0, c1, c2 = cross3(vi0, vi1, vi2, mi0, mi1, mi2)
+                        vb0, vb1, vb2 = vi0 + c0, vi1 + c1, vi2 + c2
                         V = np.sqrt(vb0 * vb0 + vb1 * vb1 + vb2 * vb2)
                         qb = 0.5 * _density(h) * V * V
                         am = min(max(prm[Q_A0] + prm[Q_KA] * (-fl2) / qb, -0.35), 0.35)
@@ -349,33 +373,37 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                             g0 = (0.0 - vb1 * vb0 / (V * V)) / sq
                             g1 = (1.0 - vb1 * vb1 / (V * V)) / sq
                             g2 = (0.0 - vb1 * vb2 / (V * V)) / sq
-                            Rv = prm[Q_RB] * max(prm[Q_FCORR] / T, 1.0)
+                            Rv = var_b
                         else:
                             ang = np.arctan2(vb2, vb0)
                             res = am - ang
                             g0, g1, g2 = -vb2 / vxz2, 0.0, vb0 / vxz2
-                            Rv = prm[Q_RA] * max(prm[Q_FCORR] / T, 1.0)
+                            Rv = var_a
                         # H = g^T C_bn [-[v_a x], I, -I]: velocity C g, attitude v_a x (C g), gust -C g
-                        cg0, cg1, cg2 = mv(C, g0, g1, g2)
+                        c0, c1, c2 = cross3(mi0, mi1, mi2, g0, g1, g2)  # (I - [delta x])^T g = g + delta x g
+                        cg0, cg1, cg2 = mv(C, g0 + c0, g1 + c1, g2 + c2)
                         x0, x1, x2 = cross3(va0, va1, va2, cg0, cg1, cg2)
                         for j in range(_N):
                             H[j] = 0.0
                         H[0], H[1], H[2] = x0, x1, x2
                         H[3], H[4], H[5] = cg0, cg1, cg2
                         H[13], H[14], H[15] = -cg0, -cg1, -cg2
-                        nis, rej = _update(P, H, res, Rv, prm[Q_GATE], -1, dx, PH, IKH, A)
+                        H[19], H[20], H[21] = cross3(g0, g1, g2, vi0, vi1, vi2)  # g^T [v_imu x]
+                        nis, rej = _update(P, H, res, Rv, prm[Q_GATE], 0, nc, dx, PH, IKH, A)
                         if not rej:
-                            qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl = _inject(
-                                dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl)
+                            (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
+                             mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
+                                                            gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
                 # ---- altitude
                 if have_alt:
                     for j in range(_N):
                         H[j] = 0.0
                     H[6] = 1.0
-                    nis, rej = _update(P, H, alt_r, prm[Q_RALT], prm[Q_GATE], -1, dx, PH, IKH, A)
+                    nis, rej = _update(P, H, alt_r, prm[Q_RALT], prm[Q_GATE], 0, nc, dx, PH, IKH, A)
                     if not rej:
-                        qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl = _inject(
-                            dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl)
+                        (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
+                         mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
+                                                        gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
                     have_alt = False
                 # ---- magnetic heading (consider: eps_D alone)
                 if have_mag:
@@ -395,9 +423,11 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         H[0] = -mn2 * mn0 / mh2
                         H[1] = -mn2 * mn1 / mh2
                         H[2] = 1.0
+                        for j in range(3):  # the card's heading is the airframe's (its tilt the IMU's)
+                            H[19 + j] = -C[2, j]
                         rv = prm[Q_RMAG] + prm[Q_RMAGT] * nn2 * 2.0 * (1.0 - C[2, 2])
                         Rh = rv / mh2 + prm[Q_RHFL] + (pend_w * mag_ts) ** 2
-                        nis, rej_m = _update(P, H, rh, Rh, prm[Q_GATEM], 2, dx, PH, IKH, A)
+                        nis, rej_m = _update(P, H, rh, Rh, prm[Q_GATEM], 2, 3, dx, PH, IKH, A)
                         if rej_m:
                             n_rej_head += 1
                             if prm[Q_MLOCK] > 0.0 and n_rej_head >= prm[Q_MLOCK]:
@@ -405,8 +435,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                                 n_rej_head = 0
                         else:
                             n_rej_head = 0
-                            qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl = _inject(
-                                dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl)
+                            (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
+                             mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
+                                                            gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
                     else:
                         rej_m = True
                     have_mag = False
@@ -420,12 +451,21 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         Cphi[i, j] = 0.0
                     Fint[i] = 0.0
                     rot[i] = 0.0
-                T = tsat = tbad = 0.0
+                T = tsat = tbad = pmax = 0.0
                 cnt = 0
-        o_q[k, 0], o_q[k, 1], o_q[k, 2], o_q[k, 3] = qw, qx, qy, qz
+        # the airframe's attitude q exp(delta / 2) and A P A^T, A = [I, -C] (ahrs.ins.output_attitude)
+        a_, b_, c_, d_ = qexp(mi0, mi1, mi2)
+        t0, t1, t2, t3 = qmul(qw, qx, qy, qz, a_, b_, c_, d_)
+        o_q[k, 0], o_q[k, 1], o_q[k, 2], o_q[k, 3] = qnorm(t0, t1, t2, t3)
+        dcm_into(C, qw, qx, qy, qz)
         for i in range(3):
             for j in range(3):
-                o_P[k, i, j] = P[i, j]
+                s = P[i, j]
+                for l in range(3):
+                    s -= P[i, 19 + l] * C[j, l] + C[i, l] * P[19 + l, j]
+                    for m in range(3):
+                        s += C[i, l] * P[19 + l, 19 + m] * C[j, m]
+                o_P[k, i, j] = s
         o_b[k, 0], o_b[k, 1], o_b[k, 2] = b0, b1, b2
         o_sb[k, 0], o_sb[k, 1], o_sb[k, 2] = np.sqrt(P[7, 7]), np.sqrt(P[8, 8]), np.sqrt(P[9, 9])
         o_sf[k, 0], o_sf[k, 1], o_sf[k, 2] = s0, s1, s2
@@ -445,7 +485,8 @@ def ins_kernel_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, params: np.
           np.ascontiguousarray(inp.tas), np.ascontiguousarray(inp.alt), np.asarray(st0.q_nb, float).copy(),
           np.asarray(st0.v_n, float).copy(), float(st0.h), float(st0.lat), float(st0.lon),
           np.asarray(st0.bias_b, float).copy(), np.asarray(st0.sf_b, float).copy(), np.asarray(st0.w_n, float).copy(),
-          float(st0.h_lag), float(st0.V_lag),
+          float(st0.h_lag), float(st0.V_lag), np.asarray(st0.mis_b, float).copy(),
+          np.asarray(st0.accel_bias_b, float).copy(),
           np.asarray(st0.P, float).copy(),
           grid.lat0, grid.dlat, grid.lon0, grid.dlon, np.asarray(grid.alts, float), np.ascontiguousarray(grid.B),
           np.asarray(params, float), out.q_nb, out.P_att, out.bias, out.sigma_bias, out.sf, out.sigma_sf,

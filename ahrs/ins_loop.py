@@ -31,8 +31,9 @@ FLOW_MIN_TAS = 40.0  # m/s
 
 # index of each entry of the flat parameter vector (shared with ahrs.ins_kernel)
 (Q_DEC, Q_CON, Q_ROT, Q_MAGLAG, Q_MAGTS, Q_QARW, Q_QBRW, Q_QSF, Q_SF, Q_SFNL, Q_RANGE, Q_SFTAU, Q_SATR, Q_SATS,
- Q_RMAG, Q_RMAGT, Q_RHFL, Q_GATEM, Q_MTOL, Q_MLOCK, Q_TFLOOR, Q_HFLOOR, Q_KA, Q_KB, Q_A0, Q_TAUF, Q_RA, Q_RB,
- Q_FCORR, Q_RTAS, Q_TASLAG, Q_RALT, Q_ALTLAG, Q_QVEL, Q_BADA, Q_GATE, Q_FLOWMIN, Q_GVAR, Q_GTAU) = range(39)
+ Q_RMAG, Q_RMAGT, Q_RHFL, Q_GATEM, Q_MTOL, Q_MLOCK, Q_TFLOOR, Q_HFLOOR, Q_KA, Q_KB, Q_A0, Q_TAUF, Q_SA, Q_SB,
+ Q_FCORR, Q_RTAS, Q_TASLAG, Q_RALT, Q_ALTLAG, Q_QVEL, Q_BADA, Q_GATE, Q_FLOWMIN, Q_GVAR, Q_GTAU, Q_SAR, Q_SBR,
+ Q_PREF, Q_NCORR, Q_QBA) = range(44)
 
 
 def ins_params(model: InsModel, dec: int, raw: bool, mag_lag: int, imu_rate_hz: float) -> np.ndarray:
@@ -42,20 +43,22 @@ def ins_params(model: InsModel, dec: int, raw: bool, mag_lag: int, imu_rate_hz: 
         dec, 1.0 / 12.0 if raw else 0.0, 0.5 if raw else 0.0, mag_lag, 0.5 / imu_rate_hz, m.q_arw, m.q_bias_rw,
         m.q_sf_rw, m.sf, m.sf_nl, m.rate_range, m.sf_tau, m.sat_rate, m.sat_sigma, m.r_mag, m.r_mag_tilt,
         m.r_heading_floor, m.gate_mag, m.mag_norm_tol, m.mag_lockout_n, m.tilt_floor, m.heading_floor,
-        model.k_alpha, model.k_beta, model.alpha0, model.tau_flow, model.r_alpha, model.r_beta, model.flow_corr,
+        model.k_alpha, model.k_beta, model.alpha0, model.tau_flow, model.sig_alpha, model.sig_beta, model.flow_corr,
         model.r_tas, model.tas_lag, model.r_alt, model.alt_lag, model.q_vel, model.bad_accel_sigma, model.gate,
-        FLOW_MIN_TAS, model.gust_var, model.gust_tau,
+        FLOW_MIN_TAS, model.gust_var, model.gust_tau, model.sig_alpha_roll, model.sig_beta_roll,
+        model.flow_roll_rate, model.air_corrects, model.q_ba,
     ], float)
 
 
 def _new_acc() -> dict:
     return {"T": 0.0, "C_int": np.zeros((3, 3)), "C_phi": np.zeros((3, 3)), "F_int": np.zeros(3), "rot": np.zeros(3),
-            "sat": 0.0, "bad": 0.0, "n": 0}
+            "sat": 0.0, "bad": 0.0, "p": 0.0, "n": 0}
 
 
 def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsModel, params: np.ndarray) -> LoopOutputs:
     """The reference loop (module docstring); outputs as :func:`ahrs.run.numpy_loop` (no maneuver states:
-    ``accel`` zero, no accelerometer innovations; ``innov_heading`` the heading residuals)."""
+    ``accel`` zero, no accelerometer innovations; ``innov_heading`` the heading residuals); the attitude is
+    the airframe's (:func:`ahrs.ins.output_attitude`)."""
     n = inp.dt.shape[0]
     base = model.base
     dec, con, rot_c = int(params[Q_DEC]), params[Q_CON], params[Q_ROT]
@@ -104,6 +107,7 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
         acc["rot"] += ekf.sf_weighted_angle(phi, w, base)
         acc["sat"] += dt if sat else 0.0
         acc["bad"] += dt if bad_f else 0.0
+        acc["p"] = max(acc["p"], abs(float(w[0])))
         hist[k % HIST] = st.q_nb
         if np.all(np.isfinite(inp.mag[k])):
             pend_mag = dcm_from_quat(hist[(k - mag_lag) % HIST]) @ inp.mag[k]
@@ -123,7 +127,7 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
                 st = ins.update_tas(st, tas_r, model).state
                 tas_r = None
             if np.linalg.norm(ins.air_velocity_n(st)) > params[Q_FLOWMIN]:
-                _, ua = ins.update_flow(st, f_lp, T, model)
+                _, ua = ins.update_flow(st, f_lp, T, acc["p"], model)
                 st = ua.state
             if alt_r is not None:
                 st = ins.update_baro(st, alt_r, model).state
@@ -150,8 +154,7 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
 
 
 def _store(out: LoopOutputs, k: int, st: InsState, r_h, rej_m: bool, sat: bool) -> None:
-    out.q_nb[k] = st.q_nb
-    out.P_att[k] = st.P[:3, :3]
+    out.q_nb[k], out.P_att[k] = ins.output_attitude(st)
     out.bias[k] = st.bias_b
     out.sigma_bias[k] = np.sqrt(np.diag(st.P)[ins.I_BIAS])
     out.sf[k] = st.sf_b
@@ -180,8 +183,9 @@ def run_ins(log, meta, settings=None, mag_cal=None, backend: str = "numba", grid
     s = dataclasses.replace(settings, accel_bias_mg=accel_bias_sigma_mg(settings, log.temp_c), accel_bias_temp_mg=0.0)
     model = ins.make_ins_model(s, ins_settings)
     V0, _, h0, hdot0 = ctx.aid0[:4]
+    mis = np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))
     st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], float(V0), float(hdot0), float(h0), ctx.lat0,
-                            ctx.lon0, s, model)
+                            ctx.lon0, s, model, mis)
     dec = max(int(round(meta.imu_rate_hz / s.filter_rate_hz)), 1)
     params = ins_params(model, dec, increments_raw(s, meta), int(ctx.params[P_MAGLAG]), meta.imu_rate_hz)
     if backend == "numpy":
@@ -192,4 +196,4 @@ def run_ins(log, meta, settings=None, mag_cal=None, backend: str = "numba", grid
         out = ins_kernel_loop(ctx.inputs, st0, ctx.grid, params)
     else:
         raise ValueError(f"backend: {backend!r}; allowed: numba, numpy")
-    return to_estimate(log.t_s, out, "airdata_ins", np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0))))
+    return to_estimate(log.t_s, out, "airdata_ins")  # the harmonization residual is a state (ahrs.ins)
