@@ -11,9 +11,15 @@ Nominal state: ``q_nb``; the ground velocity ``v_n`` (NED, m/s, relative to the 
 (m, the pressure altitude of the ISA, which the altimeter measures); latitude and longitude (rad,
 dead-reckoned); the gyro bias ``b_b`` (rad/s) and scale factor ``s_b`` of :mod:`ahrs.ekf`.
 
-Error state (22), true minus estimate except the attitude::
+Error state (24), true minus estimate except the attitude::
 
-    dx = [eps_n (3), dv_n (3), dh, db_b (3), ds_b (3), dw_n (3), dba_b (3), ddelta_b (3)]
+    dx = [eps_n (3), dv_n (3), dh, db_b (3), ds_b (3), dw_n (3), dba_b (3), dc_alpha, dc_beta, ddelta_b (3)]
+
+``c_alpha``, ``c_beta`` (rad) are the errors of the airframe's flow-angle models (model minus truth): first-order
+Gauss-Markov states (``flow_bias_tau_s``) whose one-sigma follows the roll rate (:func:`flow_sigmas`).  The
+models' error holds through a turn or a roll; as white noise the filter would average it away over
+repeated updates and claim a tilt it does not have (measured on flight 1: the model alone, with error-free
+sensors, leaves 0.05 deg of tilt and 0.06 of heading error in the level turns).
 
 ``ba_b`` (m/s^2) is the accelerometer bias (random walk, ``f = f_meas - ba``).  Velocity aiding makes it
 observable as soon as the specific force turns relative to it; until then it is the tilt's equal
@@ -99,9 +105,10 @@ from ahrs.ekf import EkfSettings, Model
 from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_normalize, skew
 from ahrs.strapdown import isa_density
 
-N = 22
+N = 24
 I_EPS, I_VEL, I_ALT, I_BIAS, I_SF, I_GUST = slice(0, 3), slice(3, 6), 6, slice(7, 10), slice(10, 13), slice(13, 16)
-I_ABIAS, I_MIS = slice(16, 19), slice(19, 22)
+I_ABIAS, I_FLOW, I_MIS = slice(16, 19), slice(19, 21), slice(21, 24)
+I_CA, I_CB = 19, 20
 #: the states the heading update may correct (everything else is considered): eps_D
 HEADING_CORRECTS = (2,)
 
@@ -116,8 +123,11 @@ class InsSettings:
       lift follows the incidence, not the accelerometer pulse).
     * The one-sigma of the models' error grows with the roll rate ``p`` (interval maximum of ``|omega_x|``):
       ``sigma = sigma_0 + sigma_roll (1 - exp(-|p| / flow_roll_rate_deg_s))`` with ``alpha_sigma_deg`` 1.0
-      and ``alpha_sigma_roll_deg`` 2.5, ``beta_sigma_deg`` 0.1 and ``beta_sigma_roll_deg`` 0.9,
-      ``flow_roll_rate_deg_s`` 5; the error is correlated over ``flow_corr_s`` 1.0.  Measured on the JSBSim
+      and ``alpha_sigma_roll_deg`` 2.5, ``beta_sigma_deg`` 0.2 and ``beta_sigma_roll_deg`` 0.9,
+      ``flow_roll_rate_deg_s`` 5: the model-error states (module docstring), with a correlation time of
+      ``flow_bias_tau_s`` 10 (a turn, a roll sequence), their variance raised to at least ``sigma^2`` when
+      the roll rate rises; beyond them a white part, ``alpha_white_deg`` 0.2 and ``beta_white_deg`` 0.03,
+      correlated over ``flow_corr_s`` 1.0.  Measured on the JSBSim
       F-16 (flights 2 and 3, the models against the true flow angles): RMS sideslip / angle-of-attack error
       0.03-0.08 / 0.5-1.0 deg below 0.3 deg/s of roll rate, 0.25-0.38 / 1.5-1.7 at 1-5 deg/s, 0.4-0.8 /
       1.6-2.9 at 5-60 deg/s, 0.9-1.1 / 3.2-4.0 above (the lift model has no pitch-rate, flap or Mach term
@@ -126,13 +136,16 @@ class InsSettings:
     * ``gust_sigma_mps`` 1.0 and ``gust_tau_s`` 2.0: the gust states, a first-order Gauss-Markov process per
       NED axis.  Light turbulence (MIL-F-8785C) is about 1 m/s with a length scale of 533 m above 2000 ft:
       ``L / V`` is 2 s at 270 m/s.
-    * ``velocity_noise_mps2`` 0.1: white acceleration noise of the velocity prediction per axis (what the
-      velocity does that the strapdown does not model: accelerometer noise, scale factor, nonlinearity and
-      misalignment, sculling and lever-arm residuals).  No single sensor error dominates the filter's error
-      (flight 3, removing one group of errors at a time lowers the roll RMS by 0.02 deg each from 0.09), so
-      this is where their sum is carried.  Measured on flight 3, seeds 1000-1003: 0.03 gave a Monte Carlo
-      NEES inside its band 0.60 of the time (mean 5.4, too confident), 0.1 0.72, 0.3 0.90 but roll RMS 0.113
-      (0.099 at 0.1) and flight 1 0.70.
+    * ``velocity_noise_mps2`` 0.06 plus ``velocity_noise_rel`` 0.0025 per m/s^2 of ``| |f| - g |`` (the
+      interval's largest): the one-sigma of the white acceleration noise of the velocity prediction per axis,
+      what the velocity does that the strapdown does not model (accelerometer noise, scale factor,
+      nonlinearity and misalignment, sculling and lever-arm residuals), 0.06 in level flight, 0.085 in a 2 g
+      turn, 0.16 in a 5 g loop (NEES inside its band on flights 1 / 3: 0.86 / 0.93 at 0.002, 0.87 / 0.92 at
+      0.0025, 0.88 / 0.89 at 0.003).  No single sensor error dominates (flight 3: removing one group of errors at
+      a time lowers the roll RMS by 0.02 deg each), so this is where their sum is carried.  Measured (seeds
+      1000-1019, Monte Carlo NEES inside its band on flights 1 / 2 / 3) with a constant: 0.05 gave 0.79 /
+      0.92 / 0.38, 0.07 0.84 / 0.96 / 0.56, 0.1 0.84 / 0.88 / 0.86: the aerobatic sortie needs more than the
+      others.
     * ``start_velocity_sigma_mps`` 10: the start velocity comes from the air data (TAS along the aligned
       heading, the altitude rate), so that its error does not share the alignment's tilt error.
     * ``bad_accel_sigma_mps2`` 10: per axis, the acceleration uncertainty of a sample whose accelerometer
@@ -149,14 +162,18 @@ class InsSettings:
     flow_filter_s: float = 0.3
     alpha_sigma_deg: float = 1.0
     alpha_sigma_roll_deg: float = 2.5
-    beta_sigma_deg: float = 0.1
+    beta_sigma_deg: float = 0.2
     beta_sigma_roll_deg: float = 0.9
     flow_roll_rate_deg_s: float = 5.0
     flow_corr_s: float = 1.0
+    flow_bias_tau_s: float = 10.0
+    alpha_white_deg: float = 0.2
+    beta_white_deg: float = 0.03
     tas_sigma_mps: float = 1.0
     gust_sigma_mps: float = 1.0
     gust_tau_s: float = 2.0
-    velocity_noise_mps2: float = 0.1
+    velocity_noise_mps2: float = 0.06
+    velocity_noise_rel: float = 0.0025
     start_velocity_sigma_mps: float = 10.0
     bad_accel_sigma_mps2: float = 10.0
     mag_tilt_noise_rel: float | None = None
@@ -179,13 +196,17 @@ class InsModel:
     sig_beta_roll: float  # rad
     flow_roll_rate: float  # rad/s
     flow_corr: float  # s
+    flow_tau: float  # s
+    sig_alpha_white: float  # rad
+    sig_beta_white: float  # rad
     r_tas: float  # (m/s)^2
     gust_var: float  # (m/s)^2, stationary variance of each gust state
     gust_tau: float  # s
     tas_lag: float  # s
     r_alt: float  # m^2
     alt_lag: float  # s
-    q_vel: float  # (m/s^2)^2 s: PSD of w_v
+    sig_vel: float  # m/s^2: one-sigma of w_v in level flight
+    sig_vel_rel: float  # its growth per m/s^2 of | |f| - g |
     v0_sigma: float  # m/s
     bad_accel_sigma: float  # m/s^2
     gate: float  # chi-square gate of the scalar air-data updates (1 dof)
@@ -216,13 +237,17 @@ def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> Ins
         sig_beta_roll=np.radians(ins.beta_sigma_roll_deg),
         flow_roll_rate=np.radians(ins.flow_roll_rate_deg_s),
         flow_corr=ins.flow_corr_s,
+        flow_tau=ins.flow_bias_tau_s,
+        sig_alpha_white=np.radians(ins.alpha_white_deg),
+        sig_beta_white=np.radians(ins.beta_white_deg),
         r_tas=ins.tas_sigma_mps**2,
         gust_var=ins.gust_sigma_mps**2,
         gust_tau=ins.gust_tau_s,
         tas_lag=s.tas_lag_s,
         r_alt=s.alt_noise_m**2,
         alt_lag=s.alt_lag_s,
-        q_vel=ins.velocity_noise_mps2**2,
+        sig_vel=ins.velocity_noise_mps2,
+        sig_vel_rel=ins.velocity_noise_rel,
         v0_sigma=ins.start_velocity_sigma_mps,
         bad_accel_sigma=ins.bad_accel_sigma_mps2,
         gate=s.gate_tas_chi2,
@@ -233,7 +258,8 @@ def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> Ins
 
 
 class InsState(NamedTuple):
-    """Nominal state and the (22, 22) error covariance of ``[eps_n, dv_n, dh, db_b, ds_b, dw_n, dba_b, ddelta_b]``."""
+    """Nominal state and the (24, 24) error covariance of
+    ``[eps_n, dv_n, dh, db_b, ds_b, dw_n, dba_b, dc_alpha, dc_beta, ddelta_b]``."""
 
     q_nb: np.ndarray
     v_n: np.ndarray
@@ -247,6 +273,7 @@ class InsState(NamedTuple):
     h_lag: float = 0.0  # the altimeter's lag run on h, m
     V_lag: float = 0.0  # the air-data computer's lag run on |v_a|, m/s
     mis_b: np.ndarray = np.zeros(3)  # harmonization residual delta_b, rad
+    flow_err: np.ndarray = np.zeros(2)  # flow-angle model errors (c_alpha, c_beta), rad
     accel_bias_b: np.ndarray = np.zeros(3)  # accelerometer bias, m/s^2
 
 
@@ -254,7 +281,8 @@ class InsInterval(NamedTuple):
     """What the strapdown accumulated over one filter interval: ``T`` (s); ``C_int = int C_nb dt`` (s);
     ``C_phi = sum C_nb diag(phi_k)`` (rad); ``F_int = int f_n dt`` (m/s); ``omega_in_n`` (rad/s, the last);
     ``rot_sf_b`` the scale-factor-weighted signed angle (:func:`ahrs.ekf.sf_weighted_angle`); ``saturated_s``
-    the time a gyro axis was clipped; ``bad_accel_s`` the time the accelerometers were unusable."""
+    the time a gyro axis was clipped; ``bad_accel_s`` the time the accelerometers were unusable;
+    ``roll_rate`` the largest ``|omega_x|`` (rad/s); ``accel_load`` the largest ``| |f| - g0 |`` (m/s^2)."""
 
     T: float
     C_int: np.ndarray
@@ -264,6 +292,8 @@ class InsInterval(NamedTuple):
     rot_sf_b: np.ndarray
     saturated_s: float
     bad_accel_s: float
+    roll_rate: float = 0.0
+    accel_load: float = 0.0
 
 
 def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, h: float, lat: float, lon: float,
@@ -284,6 +314,7 @@ def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, 
     P[I_SF, I_SF] = np.eye(3) * model.base.sf_init**2
     P[I_GUST, I_GUST] = np.eye(3) * model.gust_var
     P[I_ABIAS, I_ABIAS] = np.eye(3) * model.ba_sigma**2
+    P[I_CA, I_CA], P[I_CB, I_CB] = (x**2 for x in flow_sigmas(0.0, model))
     P[I_MIS, I_MIS] = np.eye(3) * mis_sigma**2
     return InsState(quat_normalize(np.asarray(q_nb, float)), v_n, float(h), float(lat), float(lon), np.zeros(3),
                     np.zeros(3), P, np.zeros(3), float(h), float(np.linalg.norm(v_n)))
@@ -337,8 +368,8 @@ def advance_lags(state: InsState, dt: float, model: InsModel) -> InsState:
                           V_lag=lag_filter(state.V_lag, V, dt, model.tas_lag))
 
 
-def transition(iv: InsInterval, gust_tau: float) -> np.ndarray:
-    """Phi (22, 22) over one interval: ``I + F T`` with the interval integrals, plus the second-order terms
+def transition(iv: InsInterval, gust_tau: float, flow_tau: float) -> np.ndarray:
+    """Phi (24, 24) over one interval: ``I + F T`` with the interval integrals, plus the second-order terms
     of what the attitude error does to the velocity within the interval (``[F x] C_int db / 2``,
     ``[F x] C_phi ds / 2``, ``dh = -T/2 ([F x] eps)_D``: 2 % of the first-order change in a 4 g pull at
     25 Hz without them, ``tests/test_ins.py``); the gust's ``exp(-T / tau_g)``."""
@@ -353,33 +384,43 @@ def transition(iv: InsInterval, gust_tau: float) -> np.ndarray:
     Phi[I_ALT, I_EPS] = -0.5 * iv.T * Fx[2]
     Phi[I_ALT, 5] = -iv.T
     Phi[I_VEL, I_ABIAS] = -iv.C_int
+    Phi[I_FLOW, I_FLOW] = np.eye(2) * np.exp(-iv.T / flow_tau)
     Phi[I_ALT, I_ABIAS] = 0.5 * iv.T * iv.C_int[2]
     Phi[I_GUST, I_GUST] = np.eye(3) * np.exp(-iv.T / gust_tau)
     return Phi
 
 
 def process_noise(iv: InsInterval, C_nb: np.ndarray, rot_run_b: np.ndarray, model: InsModel) -> np.ndarray:
-    """Q (22, 22): the attitude terms of :func:`ahrs.ekf.process_noise` (ARW, the coherent scale-factor growth
-    ``C diag(max((2 R + theta) theta, 0)) C^T``, clipped rates), ``q_vel T`` plus
+    """Q (24, 24): the attitude terms of :func:`ahrs.ekf.process_noise` (ARW, the coherent scale-factor growth
+    ``C diag(max((2 R + theta) theta, 0)) C^T``, clipped rates), ``(sig_vel + rel a)^2 T`` (``a`` the largest
+    ``| |f| - g |``) plus
     ``(bad_accel_sigma bad_accel_s)^2`` on the velocity, the bias and scale-factor random walks, the gust's
     ``sigma_g^2 (1 - exp(-2 T / tau_g))``."""
     m = model.base
     Q = np.zeros((N, N))
     sf = np.maximum((2.0 * rot_run_b + iv.rot_sf_b) * iv.rot_sf_b, 0.0)
     Q[I_EPS, I_EPS] = np.eye(3) * (m.q_arw * iv.T + (m.sat_sigma * iv.saturated_s) ** 2) + C_nb @ np.diag(sf) @ C_nb.T
-    Q[I_VEL, I_VEL] = np.eye(3) * (model.q_vel * iv.T + (model.bad_accel_sigma * iv.bad_accel_s) ** 2)
+    q_vel = (model.sig_vel + model.sig_vel_rel * iv.accel_load) ** 2
+    Q[I_VEL, I_VEL] = np.eye(3) * (q_vel * iv.T + (model.bad_accel_sigma * iv.bad_accel_s) ** 2)
     Q[I_BIAS, I_BIAS] = np.eye(3) * m.q_bias_rw * iv.T
     Q[I_SF, I_SF] = np.eye(3) * m.q_sf_rw * iv.T
     Q[I_GUST, I_GUST] = np.eye(3) * model.gust_var * (1.0 - np.exp(-2.0 * iv.T / model.gust_tau))
     Q[I_ABIAS, I_ABIAS] = np.eye(3) * model.q_ba * iv.T
+    sig_flow = np.array(flow_sigmas(iv.roll_rate, model))
+    Q[I_FLOW, I_FLOW] = np.diag(sig_flow**2) * (1.0 - np.exp(-2.0 * iv.T / model.flow_tau))
     return Q
 
 
 def predict_covariance(state: InsState, iv: InsInterval, rot_run_b: np.ndarray, model: InsModel) -> InsState:
-    """``P <- Phi P Phi^T + Q`` (symmetrized); the gust estimate decays, ``w <- exp(-T / tau_g) w``."""
-    Phi = transition(iv, model.gust_tau)
+    """``P <- Phi P Phi^T + Q`` (symmetrized), the flow-model errors' variances raised to at least
+    :func:`flow_sigmas` squared (a positive semi-definite addition); the gust and flow-error estimates decay."""
+    Phi = transition(iv, model.gust_tau, model.flow_tau)
     P = Phi @ state.P @ Phi.T + process_noise(iv, dcm_from_quat(state.q_nb), rot_run_b, model)
-    return state._replace(P=0.5 * (P + P.T), w_n=state.w_n * np.exp(-iv.T / model.gust_tau))
+    P = 0.5 * (P + P.T)
+    for i, sig in zip((I_CA, I_CB), flow_sigmas(iv.roll_rate, model), strict=True):
+        P[i, i] += max(sig * sig - P[i, i], 0.0)
+    return state._replace(P=P, w_n=state.w_n * np.exp(-iv.T / model.gust_tau),
+                          flow_err=state.flow_err * np.exp(-iv.T / model.flow_tau))
 
 
 def air_velocity_n(state: InsState) -> np.ndarray:
@@ -394,7 +435,7 @@ def body_air_velocity(state: InsState) -> np.ndarray:
 
 
 def body_velocity_jacobian(q_nb: np.ndarray, v_a_n: np.ndarray, mis_b: np.ndarray) -> np.ndarray:
-    """``d v_body / d dx`` (3, 22) of ``v_body = (I - [delta x]) C_bn v_a``: ``M [-C_bn [v_a x], C_bn, 0, ...,
+    """``d v_body / d dx`` (3, 24) of ``v_body = (I - [delta x]) C_bn v_a``: ``M [-C_bn [v_a x], C_bn, 0, ...,
     -C_bn, 0, 0]`` with ``M = I - [delta x]``, and ``[v_imu x]`` on ``ddelta``."""
     C_bn = dcm_from_quat(q_nb).T
     M = np.eye(3) - skew(mis_b)
@@ -478,7 +519,8 @@ def apply_correction(state: InsState, dx: np.ndarray, P: np.ndarray) -> InsState
     return state._replace(q_nb=q, v_n=state.v_n + dx[I_VEL], h=state.h + float(dx[I_ALT]),
                           bias_b=state.bias_b + dx[I_BIAS], sf_b=state.sf_b + dx[I_SF], P=P,
                           w_n=state.w_n + dx[I_GUST], h_lag=state.h_lag + float(dx[I_ALT]), V_lag=state.V_lag + dV,
-                          mis_b=state.mis_b + dx[I_MIS], accel_bias_b=state.accel_bias_b + dx[I_ABIAS])
+                          mis_b=state.mis_b + dx[I_MIS], accel_bias_b=state.accel_bias_b + dx[I_ABIAS],
+                          flow_err=state.flow_err + dx[I_FLOW])
 
 
 def _air(model: InsModel) -> tuple[int, ...] | None:
@@ -512,21 +554,26 @@ def update_baro(state: InsState, r: float, model: InsModel) -> Update:
     return joseph_update(state, r, H, model.r_alt, model.gate, _air(model))
 
 
-def flow_variances(roll_rate: float, T: float, model: InsModel) -> tuple[float, float]:
-    """``(var_alpha, var_beta)`` (rad^2) of the flow-angle models at the roll rate ``|p|`` (rad/s, the
-    interval's largest; :class:`InsSettings`), as the white-noise equivalent of an error correlated over
-    ``flow_corr``: ``sigma^2 max(flow_corr / T, 1)``."""
+def flow_sigmas(roll_rate: float, model: InsModel) -> tuple[float, float]:
+    """``(sigma_alpha, sigma_beta)`` (rad) of the flow-angle models' error at the roll rate ``|p|`` (rad/s, the
+    interval's largest): ``sigma_0 + sigma_roll (1 - exp(-|p| / p_ref))`` (:class:`InsSettings`)."""
     g = 1.0 - np.exp(-abs(roll_rate) / model.flow_roll_rate)
+    return model.sig_alpha + model.sig_alpha_roll * g, model.sig_beta + model.sig_beta_roll * g
+
+
+def flow_variances(T: float, model: InsModel) -> tuple[float, float]:
+    """``(var_alpha, var_beta)`` (rad^2) of the white part of the flow-angle models' error beyond the
+    model-error states, as the white-noise equivalent of an error correlated over ``flow_corr``:
+    ``sigma_white^2 max(flow_corr / T, 1)``."""
     c = max(model.flow_corr / T, 1.0)
-    return ((model.sig_alpha + model.sig_alpha_roll * g) ** 2 * c,
-            (model.sig_beta + model.sig_beta_roll * g) ** 2 * c)
+    return model.sig_alpha_white**2 * c, model.sig_beta_white**2 * c
 
 
-def update_flow(state: InsState, f_lp_b: np.ndarray, T: float, roll_rate: float,
-                model: InsModel) -> tuple[Update, Update]:
-    """Sideslip then angle-of-attack pseudo-measurements against the airframe models (module docstring),
-    with the variances of :func:`flow_variances`."""
-    var_a, var_b = flow_variances(roll_rate, T, model)
+def update_flow(state: InsState, f_lp_b: np.ndarray, T: float, model: InsModel) -> tuple[Update, Update]:
+    """Sideslip then angle-of-attack pseudo-measurements against the airframe models (module docstring):
+    ``r = angle_model - (angle(v_body) + c)``, ``H = d angle / d v_body . d v_body / d dx + e_c``, with the
+    white variances of :func:`flow_variances`."""
+    var_a, var_b = flow_variances(T, model)
     out = []
     for axis in ("beta", "alpha"):
         v_a = air_velocity_n(state)
@@ -537,9 +584,13 @@ def update_flow(state: InsState, f_lp_b: np.ndarray, T: float, roll_rate: float,
         d_a, d_b = flow_angle_gradients(v_b)
         Hv = body_velocity_jacobian(state.q_nb, v_a, state.mis_b)
         if axis == "beta":
-            res = joseph_update(state, b_m - b_e, d_b @ Hv, var_b, model.gate, _air(model))
+            H = d_b @ Hv
+            H[I_CB] = 1.0
+            res = joseph_update(state, b_m - (b_e + state.flow_err[1]), H, var_b, model.gate, _air(model))
         else:
-            res = joseph_update(state, a_m - a_e, d_a @ Hv, var_a, model.gate, _air(model))
+            H = d_a @ Hv
+            H[I_CA] = 1.0
+            res = joseph_update(state, a_m - (a_e + state.flow_err[0]), H, var_a, model.gate, _air(model))
         state = res.state
         out.append(res)
     return out[0], out[1]

@@ -21,6 +21,7 @@ from ahrs.ins_loop import (
     Q_DEC,
     Q_FCORR,
     Q_FLOWMIN,
+    Q_FTAU,
     Q_GATE,
     Q_GATEM,
     Q_GTAU,
@@ -50,11 +51,14 @@ from ahrs.ins_loop import (
     Q_SAR,
     Q_SATR,
     Q_SATS,
+    Q_SAW,
     Q_SB,
     Q_SBR,
+    Q_SBW,
     Q_SF,
     Q_SFNL,
     Q_SFTAU,
+    Q_SVREL,
     Q_TASLAG,
     Q_TAUF,
     Q_TFLOOR,
@@ -63,8 +67,8 @@ from ahrs.kernel import _density, _field, _gravity
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
 from ahrs.scalar_ops import cross3, dcm_into, mtv, mv, qexp, qmul, qnorm
 
-_N = 22
-_A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
+_N = 24
+_A, _E2, _OM, _G0 = earth.A_M, earth.E2, earth.OMEGA_IE, earth.G0
 
 
 @numba.njit(cache=True)
@@ -112,7 +116,8 @@ def _update(P, H, r, R, gate, c_lo, c_hi, dx, PH, IKH, A):
 
 
 @numba.njit(cache=True, inline="always")
-def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g2, hl, Vl, m0, m1, m2, a0, a1, a2):
+def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g2, hl, Vl, m0, m1, m2, a0, a1, a2,
+            ca, cb):
     """:func:`ahrs.ins.apply_correction` on the kernel's scalars (the lagged altitude and airspeed included)."""
     a_, b_, c_, d_ = qexp(-dx[0], -dx[1], -dx[2])
     t0, t1, t2, t3 = qmul(a_, b_, c_, d_, qw, qx, qy, qz)
@@ -122,12 +127,12 @@ def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g
         va0 * va0 + va1 * va1 + va2 * va2)
     return (qw, qx, qy, qz, v0 + dx[3], v1 + dx[4], v2 + dx[5], h + dx[6], b0 + dx[7], b1 + dx[8], b2 + dx[9],
             s0 + dx[10], s1 + dx[11], s2 + dx[12], g0 + dx[13], g1 + dx[14], g2 + dx[15], hl + dx[6], Vl + dV,
-            m0 + dx[19], m1 + dx[20], m2 + dx[21], a0 + dx[16], a1 + dx[17], a2 + dx[18])
+            m0 + dx[21], m1 + dx[22], m2 + dx[23], a0 + dx[16], a1 + dx[17], a2 + dx[18], ca + dx[19], cb + dx[20])
 
 
 @numba.njit(cache=True)
 def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h, lat, lon, b_in, s_in, w_in, hl, Vl,
-          m_in, a_in, P,
+          m_in, a_in, c_in, P,
           g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm, o_q, o_P, o_b, o_sb, o_sf, o_ssf, o_rh, o_jm, o_sat):
     n = dts.shape[0]
     dec, con, rotc = int(prm[Q_DEC]), prm[Q_CON], prm[Q_ROT]
@@ -141,6 +146,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
     gu0, gu1, gu2 = w_in[0], w_in[1], w_in[2]
     mi0, mi1, mi2 = m_in[0], m_in[1], m_in[2]
     ab0, ab1, ab2 = a_in[0], a_in[1], a_in[2]
+    ca, cb = c_in[0], c_in[1]
     C = np.empty((3, 3))
     Cint = np.zeros((3, 3))
     Cphi = np.zeros((3, 3))
@@ -157,7 +163,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
     hist = np.empty((HIST, 4))
     for i in range(HIST):
         hist[i, 0], hist[i, 1], hist[i, 2], hist[i, 3] = qw, qx, qy, qz
-    T = tsat = tbad = pmax = 0.0
+    T = tsat = tbad = pmax = amax = 0.0
     cnt = 0
     pw0 = pw1 = pw2 = 0.0
     pd0 = pd1 = pd2 = 0.0
@@ -258,6 +264,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
             if bad_f:
                 tbad += dt
             pmax = max(pmax, abs(w0))
+            amax = max(amax, abs(np.sqrt(u0 * u0 + u1 * u1 + u2 * u2) / dt - _G0))
             hk = k % HIST
             hist[hk, 0], hist[hk, 1], hist[hk, 2], hist[hk, 3] = qw, qx, qy, qz
             if np.isfinite(mags[k, 0]) and np.isfinite(mags[k, 1]) and np.isfinite(mags[k, 2]):
@@ -302,6 +309,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     Phi[6, 16 + j] = 0.5 * T * Cint[2, j]
                 eg = np.exp(-T / prm[Q_GTAU])
                 Phi[13, 13] = Phi[14, 14] = Phi[15, 15] = eg
+                ef = np.exp(-T / prm[Q_FTAU])
+                Phi[19, 19] = Phi[20, 20] = ef
                 for i in range(_N):
                     for j in range(_N):
                         s = 0.0
@@ -323,14 +332,21 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     for j in range(3):
                         A[i, j] += C[i, 0] * sf0 * C[j, 0] + C[i, 1] * sf1 * C[j, 1] + C[i, 2] * sf2 * C[j, 2]
                     A[i, i] += q0
-                    A[3 + i, 3 + i] += prm[Q_QVEL] * T + (prm[Q_BADA] * tbad) ** 2
+                    A[3 + i, 3 + i] += (prm[Q_QVEL] + prm[Q_SVREL] * amax) ** 2 * T + (prm[Q_BADA] * tbad) ** 2
                     A[7 + i, 7 + i] += prm[Q_QBRW] * T
                     A[10 + i, 10 + i] += prm[Q_QSF] * T
                     A[13 + i, 13 + i] += prm[Q_GVAR] * (1.0 - np.exp(-2.0 * T / prm[Q_GTAU]))
                     A[16 + i, 16 + i] += prm[Q_QBA] * T
+                gr = 1.0 - np.exp(-pmax / prm[Q_PREF])  # ahrs.ins.flow_sigmas
+                sa, sb = prm[Q_SA] + prm[Q_SAR] * gr, prm[Q_SB] + prm[Q_SBR] * gr
+                A[19, 19] += sa * sa * (1.0 - ef * ef)
+                A[20, 20] += sb * sb * (1.0 - ef * ef)
                 for i in range(_N):
                     for j in range(_N):
                         P[i, j] = 0.5 * (A[i, j] + A[j, i])
+                P[19, 19] += max(sa * sa - P[19, 19], 0.0)
+                P[20, 20] += max(sb * sb - P[20, 20], 0.0)
+                ca, cb = ca * ef, cb * ef
                 gu0, gu1, gu2 = gu0 * eg, gu1 * eg, gu2 * eg
                 lk = np.exp(-T / prm[Q_SFTAU])
                 for i in range(3):
@@ -346,15 +362,16 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     nis, rej = _update(P, H, tas_r, prm[Q_RTAS], prm[Q_GATE], 0, nc, dx, PH, IKH, A)
                     if not rej:
                         (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
-                         mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
-                                                        gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
+                         mi2, ab0, ab1, ab2, ca, cb) = _inject(
+                            dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl,
+                            mi0, mi1, mi2,
+                            ab0, ab1, ab2, ca, cb)
                     have_tas = False
                 # ---- flow angles (ahrs.ins.update_flow): sideslip, then angle of attack
                 if np.sqrt((v0 - gu0) ** 2 + (v1 - gu1) ** 2 + (v2 - gu2) ** 2) > prm[Q_FLOWMIN]:
-                    gr = 1.0 - np.exp(-pmax / prm[Q_PREF])  # ahrs.ins.flow_variances
-                    cr = max(prm[Q_FCORR] / T, 1.0)
-                    var_a = (prm[Q_SA] + prm[Q_SAR] * gr) ** 2 * cr
-                    var_b = (prm[Q_SB] + prm[Q_SBR] * gr) ** 2 * cr
+                    cr = max(prm[Q_FCORR] / T, 1.0)  # ahrs.ins.flow_variances
+                    var_a = prm[Q_SAW] ** 2 * cr
+                    var_b = prm[Q_SBW] ** 2 * cr
                     for ax in range(2):
                         dcm_into(C, qw, qx, qy, qz)
                         va0, va1, va2 = v0 - gu0, v1 - gu1, v2 - gu2
@@ -368,7 +385,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         vxz2 = vb0 * vb0 + vb2 * vb2
                         if ax == 0:
                             ang = np.arcsin(min(max(vb1 / V, -1.0), 1.0))
-                            res = bm - ang
+                            res = bm - (ang + cb)
                             sq = np.sqrt(vxz2)
                             g0 = (0.0 - vb1 * vb0 / (V * V)) / sq
                             g1 = (1.0 - vb1 * vb1 / (V * V)) / sq
@@ -376,7 +393,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                             Rv = var_b
                         else:
                             ang = np.arctan2(vb2, vb0)
-                            res = am - ang
+                            res = am - (ang + ca)
                             g0, g1, g2 = -vb2 / vxz2, 0.0, vb0 / vxz2
                             Rv = var_a
                         # H = g^T C_bn [-[v_a x], I, -I]: velocity C g, attitude v_a x (C g), gust -C g
@@ -388,12 +405,15 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         H[0], H[1], H[2] = x0, x1, x2
                         H[3], H[4], H[5] = cg0, cg1, cg2
                         H[13], H[14], H[15] = -cg0, -cg1, -cg2
-                        H[19], H[20], H[21] = cross3(g0, g1, g2, vi0, vi1, vi2)  # g^T [v_imu x]
+                        H[21], H[22], H[23] = cross3(g0, g1, g2, vi0, vi1, vi2)  # g^T [v_imu x]
+                        H[20 if ax == 0 else 19] = 1.0  # the model-error state
                         nis, rej = _update(P, H, res, Rv, prm[Q_GATE], 0, nc, dx, PH, IKH, A)
                         if not rej:
                             (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
-                             mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
-                                                            gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
+                             mi2, ab0, ab1, ab2, ca, cb) = _inject(
+                                dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl,
+                                mi0, mi1, mi2,
+                                ab0, ab1, ab2, ca, cb)
                 # ---- altitude
                 if have_alt:
                     for j in range(_N):
@@ -402,8 +422,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     nis, rej = _update(P, H, alt_r, prm[Q_RALT], prm[Q_GATE], 0, nc, dx, PH, IKH, A)
                     if not rej:
                         (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
-                         mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
-                                                        gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
+                         mi2, ab0, ab1, ab2, ca, cb) = _inject(
+                            dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl,
+                            mi0, mi1, mi2,
+                            ab0, ab1, ab2, ca, cb)
                     have_alt = False
                 # ---- magnetic heading (consider: eps_D alone)
                 if have_mag:
@@ -424,7 +446,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         H[1] = -mn2 * mn1 / mh2
                         H[2] = 1.0
                         for j in range(3):  # the card's heading is the airframe's (its tilt the IMU's)
-                            H[19 + j] = -C[2, j]
+                            H[21 + j] = -C[2, j]
                         rv = prm[Q_RMAG] + prm[Q_RMAGT] * nn2 * 2.0 * (1.0 - C[2, 2])
                         Rh = rv / mh2 + prm[Q_RHFL] + (pend_w * mag_ts) ** 2
                         nis, rej_m = _update(P, H, rh, Rh, prm[Q_GATEM], 2, 3, dx, PH, IKH, A)
@@ -436,8 +458,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         else:
                             n_rej_head = 0
                             (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
-                             mi2, ab0, ab1, ab2) = _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2,
-                                                            gu0, gu1, gu2, hl, Vl, mi0, mi1, mi2, ab0, ab1, ab2)
+                             mi2, ab0, ab1, ab2, ca, cb) = _inject(
+                                dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl,
+                                mi0, mi1, mi2,
+                                ab0, ab1, ab2, ca, cb)
                     else:
                         rej_m = True
                     have_mag = False
@@ -451,7 +475,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         Cphi[i, j] = 0.0
                     Fint[i] = 0.0
                     rot[i] = 0.0
-                T = tsat = tbad = pmax = 0.0
+                T = tsat = tbad = pmax = amax = 0.0
                 cnt = 0
         # the airframe's attitude q exp(delta / 2) and A P A^T, A = [I, -C] (ahrs.ins.output_attitude)
         a_, b_, c_, d_ = qexp(mi0, mi1, mi2)
@@ -462,9 +486,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
             for j in range(3):
                 s = P[i, j]
                 for l in range(3):
-                    s -= P[i, 19 + l] * C[j, l] + C[i, l] * P[19 + l, j]
+                    s -= P[i, 21 + l] * C[j, l] + C[i, l] * P[21 + l, j]
                     for m in range(3):
-                        s += C[i, l] * P[19 + l, 19 + m] * C[j, m]
+                        s += C[i, l] * P[21 + l, 21 + m] * C[j, m]
                 o_P[k, i, j] = s
         o_b[k, 0], o_b[k, 1], o_b[k, 2] = b0, b1, b2
         o_sb[k, 0], o_sb[k, 1], o_sb[k, 2] = np.sqrt(P[7, 7]), np.sqrt(P[8, 8]), np.sqrt(P[9, 9])
@@ -486,7 +510,7 @@ def ins_kernel_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, params: np.
           np.asarray(st0.v_n, float).copy(), float(st0.h), float(st0.lat), float(st0.lon),
           np.asarray(st0.bias_b, float).copy(), np.asarray(st0.sf_b, float).copy(), np.asarray(st0.w_n, float).copy(),
           float(st0.h_lag), float(st0.V_lag), np.asarray(st0.mis_b, float).copy(),
-          np.asarray(st0.accel_bias_b, float).copy(),
+          np.asarray(st0.accel_bias_b, float).copy(), np.asarray(st0.flow_err, float).copy(),
           np.asarray(st0.P, float).copy(),
           grid.lat0, grid.dlat, grid.lon0, grid.dlon, np.asarray(grid.alts, float), np.ascontiguousarray(grid.B),
           np.asarray(params, float), out.q_nb, out.P_att, out.bias, out.sigma_bias, out.sf, out.sigma_sf,

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ahrs import ekf, ins
+from ahrs import earth, ekf, ins
 from ahrs.ins import InsInterval, InsModel, InsState
 from ahrs.rotations import dcm_from_quat
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs, field_at
@@ -33,7 +33,7 @@ FLOW_MIN_TAS = 40.0  # m/s
 (Q_DEC, Q_CON, Q_ROT, Q_MAGLAG, Q_MAGTS, Q_QARW, Q_QBRW, Q_QSF, Q_SF, Q_SFNL, Q_RANGE, Q_SFTAU, Q_SATR, Q_SATS,
  Q_RMAG, Q_RMAGT, Q_RHFL, Q_GATEM, Q_MTOL, Q_MLOCK, Q_TFLOOR, Q_HFLOOR, Q_KA, Q_KB, Q_A0, Q_TAUF, Q_SA, Q_SB,
  Q_FCORR, Q_RTAS, Q_TASLAG, Q_RALT, Q_ALTLAG, Q_QVEL, Q_BADA, Q_GATE, Q_FLOWMIN, Q_GVAR, Q_GTAU, Q_SAR, Q_SBR,
- Q_PREF, Q_NCORR, Q_QBA) = range(44)
+ Q_PREF, Q_NCORR, Q_QBA, Q_FTAU, Q_SAW, Q_SBW, Q_SVREL) = range(48)
 
 
 def ins_params(model: InsModel, dec: int, raw: bool, mag_lag: int, imu_rate_hz: float) -> np.ndarray:
@@ -44,15 +44,16 @@ def ins_params(model: InsModel, dec: int, raw: bool, mag_lag: int, imu_rate_hz: 
         m.q_sf_rw, m.sf, m.sf_nl, m.rate_range, m.sf_tau, m.sat_rate, m.sat_sigma, m.r_mag, m.r_mag_tilt,
         m.r_heading_floor, m.gate_mag, m.mag_norm_tol, m.mag_lockout_n, m.tilt_floor, m.heading_floor,
         model.k_alpha, model.k_beta, model.alpha0, model.tau_flow, model.sig_alpha, model.sig_beta, model.flow_corr,
-        model.r_tas, model.tas_lag, model.r_alt, model.alt_lag, model.q_vel, model.bad_accel_sigma, model.gate,
+        model.r_tas, model.tas_lag, model.r_alt, model.alt_lag, model.sig_vel, model.bad_accel_sigma, model.gate,
         FLOW_MIN_TAS, model.gust_var, model.gust_tau, model.sig_alpha_roll, model.sig_beta_roll,
-        model.flow_roll_rate, model.air_corrects, model.q_ba,
+        model.flow_roll_rate, model.air_corrects, model.q_ba, model.flow_tau, model.sig_alpha_white,
+        model.sig_beta_white, model.sig_vel_rel,
     ], float)
 
 
 def _new_acc() -> dict:
     return {"T": 0.0, "C_int": np.zeros((3, 3)), "C_phi": np.zeros((3, 3)), "F_int": np.zeros(3), "rot": np.zeros(3),
-            "sat": 0.0, "bad": 0.0, "p": 0.0, "n": 0}
+            "sat": 0.0, "bad": 0.0, "p": 0.0, "a": 0.0, "n": 0}
 
 
 def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsModel, params: np.ndarray) -> LoopOutputs:
@@ -108,6 +109,7 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
         acc["sat"] += dt if sat else 0.0
         acc["bad"] += dt if bad_f else 0.0
         acc["p"] = max(acc["p"], abs(float(w[0])))
+        acc["a"] = max(acc["a"], abs(float(np.linalg.norm(dv)) / dt - earth.G0))
         hist[k % HIST] = st.q_nb
         if np.all(np.isfinite(inp.mag[k])):
             pend_mag = dcm_from_quat(hist[(k - mag_lag) % HIST]) @ inp.mag[k]
@@ -120,14 +122,14 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
         if acc["n"] >= dec or k == n - 1:
             T = acc["T"]
             iv = InsInterval(T, acc["C_int"], acc["C_phi"], acc["F_int"], w_ie + w_en, acc["rot"], acc["sat"],
-                             acc["bad"])
+                             acc["bad"], acc["p"], acc["a"])
             st = ins.predict_covariance(st, iv, rot_run, model)
             rot_run = ekf.next_rot_run(rot_run, acc["rot"], T, base)
             if tas_r is not None:
                 st = ins.update_tas(st, tas_r, model).state
                 tas_r = None
             if np.linalg.norm(ins.air_velocity_n(st)) > params[Q_FLOWMIN]:
-                _, ua = ins.update_flow(st, f_lp, T, acc["p"], model)
+                _, ua = ins.update_flow(st, f_lp, T, model)
                 st = ua.state
             if alt_r is not None:
                 st = ins.update_baro(st, alt_r, model).state

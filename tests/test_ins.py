@@ -27,7 +27,8 @@ def _state(rng) -> ins.InsState:
     v = np.array([180.0, -90.0, 12.0]) + rng.normal(0, 5, 3)
     P = np.eye(ins.N) * 1e-4
     return ins.InsState(q, v, 4000.0, 0.8, 0.14, rng.normal(0, 1e-5, 3), rng.normal(0, 1e-4, 3), P,
-                        rng.normal(0, 1.0, 3), mis_b=rng.normal(0, 5e-4, 3), accel_bias_b=rng.normal(0, 5e-3, 3))
+                        rng.normal(0, 1.0, 3), mis_b=rng.normal(0, 5e-4, 3), accel_bias_b=rng.normal(0, 5e-3, 3),
+                        flow_err=rng.normal(0, 5e-3, 2))
 
 
 def _error(true: ins.InsState, est: ins.InsState) -> np.ndarray:
@@ -36,13 +37,15 @@ def _error(true: ins.InsState, est: ins.InsState) -> np.ndarray:
     eps = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
     return np.concatenate([eps, true.v_n - est.v_n, [true.h - est.h], true.bias_b - est.bias_b,
                            true.sf_b - est.sf_b, true.w_n - est.w_n, true.accel_bias_b - est.accel_bias_b,
-                           true.mis_b - est.mis_b])
+                           true.flow_err - est.flow_err, true.mis_b - est.mis_b])
 
 
 def _measurements(st: ins.InsState) -> np.ndarray:
-    """The measured quantities as functions of the state: |v_a|, beta, alpha, lagged altitude, heading."""
+    """The measured quantities as functions of the state: |v_a|, the flow angles with the models' errors
+    (what the models give: ``beta + c_beta``, ``alpha + c_alpha``), the altitude, the body field."""
     v_a = ins.air_velocity_n(st)
     alpha, beta = ins.flow_angles_of(ins.body_air_velocity(st))
+    alpha, beta = alpha + st.flow_err[0], beta + st.flow_err[1]
     m_n = np.array([20e-6, 1e-6, 43e-6])
     m_b = dcm_from_quat(st.q_nb).T @ m_n  # the true field seen with this attitude
     return np.array([np.linalg.norm(v_a), beta, alpha, st.h]), m_b
@@ -55,7 +58,7 @@ def test_measurement_jacobians_against_finite_differences():
     for _ in range(5):
         est = _state(rng)
         dx = rng.normal(0, 1, ins.N) * np.r_[[1e-4] * 3, [1e-3] * 3, 1e-3, [1e-8] * 3, [1e-7] * 3, [1e-3] * 3,
-                                             [1e-4] * 3, [1e-4] * 3]
+                                             [1e-4] * 3, [1e-4] * 2, [1e-4] * 3]
         true = ins.apply_correction(est, dx, est.P)
         np.testing.assert_allclose(_error(true, est), dx, rtol=1e-6, atol=1e-12)
         z_t, m_b = _measurements(true)
@@ -68,7 +71,9 @@ def test_measurement_jacobians_against_finite_differences():
         H_tas[ins.I_GUST] = -H_tas[ins.I_VEL]
         H_alt = np.zeros(ins.N)
         H_alt[ins.I_ALT] = 1.0
-        H = np.stack([H_tas, d_b @ Hv, d_a @ Hv, H_alt])
+        H_b, H_a = d_b @ Hv, d_a @ Hv
+        H_b[ins.I_CB], H_a[ins.I_CA] = 1.0, 1.0
+        H = np.stack([H_tas, H_b, H_a, H_alt])
         lin = H @ dx
         np.testing.assert_allclose(z_t - z_e, lin, rtol=2e-3, atol=1e-3 * np.abs(lin).max())
         # body velocity, all three rows
@@ -96,7 +101,7 @@ def test_transition_against_finite_differences():
     est = _state(rng)
     est = est._replace(sf_b=np.zeros(3))
     dx = rng.normal(0, 1, ins.N) * np.r_[[2e-4] * 3, [2e-2] * 3, 0.05, [2e-6] * 3, [1e-4] * 3, [0.1] * 3,
-                                         [5e-3] * 3, [1e-4] * 3]
+                                         [5e-3] * 3, [1e-3] * 2, [1e-4] * 3]
     true = ins.apply_correction(est, dx, est.P)
     dt, n = 0.005, 8
     w_b = np.array([0.8, -0.3, 0.4])  # rad/s: a rolling pull
@@ -114,9 +119,10 @@ def test_transition_against_finite_differences():
         F_int += f_n * dt
         T += dt
     iv = InsInterval(T, C_int, C_phi, F_int, w_ie + w_en, np.zeros(3), 0.0, 0.0)
-    Phi = ins.transition(iv, MODEL.gust_tau)
-    est = est._replace(w_n=est.w_n * np.exp(-T / MODEL.gust_tau))  # the gust decays in the prediction
-    true = true._replace(w_n=true.w_n * np.exp(-T / MODEL.gust_tau))
+    Phi = ins.transition(iv, MODEL.gust_tau, MODEL.flow_tau)
+    decay = {"w_n": np.exp(-T / MODEL.gust_tau), "flow_err": np.exp(-T / MODEL.flow_tau)}  # in the prediction
+    est = est._replace(**{k: getattr(est, k) * v for k, v in decay.items()})
+    true = true._replace(**{k: getattr(true, k) * v for k, v in decay.items()})
     got, want = _error(true, est), Phi @ dx
     change, err = want - dx, got - want
     tol = 0.02 * np.abs(change) + 1e-12
