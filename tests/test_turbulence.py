@@ -83,3 +83,11 @@ def test_airdata_ins_meets_the_papers_figures_in_light_turbulence():
     3-5 deg out in gusts and the INS takes a minute to converge on this 4.5-minute sortie)."""
     p95 = np.percentile(runs(True, "airdata_ins")[:, :2], 95, axis=0)
     assert p95[0] <= PAPER_LIMIT_DEG["tilt"] and p95[1] <= PAPER_LIMIT_DEG["heading_eps"], p95
+
+
+@pytest.mark.slow
+def test_airdata_ins_in_calm_air_keeps_the_default_filters_accuracy():
+    """The same INS on the calm demo, sensor seeds 500-503: p95 tilt / eps_D RMS 0.139 / 0.086 deg measured
+    (paper9_sf 0.15 / 0.09); bounds 0.2 / 0.15, against the paper's 0.8 / 1.0."""
+    p95 = np.percentile(runs(False, "airdata_ins")[:, :2], 95, axis=0)
+    assert p95[0] <= 0.2 and p95[1] <= 0.15, p95
