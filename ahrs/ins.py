@@ -16,10 +16,13 @@ Error state (24), true minus estimate except the attitude::
     dx = [eps_n (3), dv_n (3), dh, db_b (3), ds_b (3), dw_n (3), dba_b (3), dc_alpha, dc_beta, ddelta_b (3)]
 
 ``c_alpha``, ``c_beta`` (rad) are the errors of the airframe's flow-angle models (model minus truth): first-order
-Gauss-Markov states (``flow_bias_tau_s``) whose one-sigma follows the roll rate (:func:`flow_sigmas`).  The
-models' error holds through a turn or a roll; as white noise the filter would average it away over
-repeated updates and claim a tilt it does not have (measured on flight 1: the model alone, with error-free
-sensors, leaves 0.05 deg of tilt and 0.06 of heading error in the level turns).
+Gauss-Markov states (``flow_bias_tau_s``) whose variance is held at least at the square of a one-sigma that
+follows the roll rate (:func:`flow_sigmas`, :func:`predict_covariance`).  The models' error is large where the
+airframe rolls and turns (with error-free sensors the models alone left 0.05 deg of tilt and 0.06 of heading
+error in flight 1's level turns); as states with that floor they cut flight 1's error common to all seeds
+from 0.031 / 0.034 / 0.032 to 0.021 / 0.022 / 0.012 deg.  Letting the variance fall below the floor after a
+roll (adding only its rise) brought that error back and took the Monte Carlo NEES inside its band on
+flights 1 / 3 from 0.87 / 0.92 to 0.70 / 0.66 (seeds 1000-1019).
 
 ``ba_b`` (m/s^2) is the accelerometer bias (random walk, ``f = f_meas - ba``).  Velocity aiding makes it
 observable as soon as the specific force turns relative to it; until then it is the tilt's equal
@@ -35,23 +38,23 @@ with ``C_nb_est = exp([eps_n x]) C_nb_true`` as in :mod:`ahrs.ekf` (reset ``q_nb
 
 ``delta_b`` (rad) is the harmonization residual: the rotation of the airframe's axes from the IMU's after the
 measured boresight, ``C_n,body = C_n,imu (I + [delta x])``, a constant drawn at installation (one-sigma
-``imu_boresight_sigma_deg`` of the metadata, 0.03 deg on the F-16).  The strapdown, the accelerometers and the
-compass (calibrated on gyro-propagated headings) live in the IMU's axes; the flow angles are the airframe's,
-so they see it: ``v_body = v_imu + [v_imu x] delta``.  Flying inverted turns it into twice its heading
+``imu_boresight_sigma_deg`` of the metadata, 0.03 deg on the F-16).  The strapdown and the accelerometers live
+in the IMU's axes; the flow angles are the airframe's, so they see it, ``v_body = v_imu + [v_imu x] delta``;
+the compass sees its heading part (:func:`heading_residual`).  Flying inverted turns it into twice its heading
 component (on flight 3 the heading error jumped by 0.04-0.15 deg at every entry into inverted flight before
 it was a state).  The output is the airframe's attitude ``q_nb exp(delta / 2)``, its error
 ``eps_out = eps - C_nb ddelta`` (:func:`output_attitude`).  By default ``delta`` is a consider state
 (``InsSettings.misalignment_estimated`` False): no update corrects it, but every update and the output
 covariance account for it.  The flow-angle models' errors (0.1-1 deg, correlated over whole turns) are
-larger than ``delta`` (0.03 deg) and an estimated ``delta`` takes them in: measured (seeds 1000-1019, p95 of
-RMS roll / pitch / heading), flight 2 went from 0.086 / 0.070 / 0.065 to 0.107 / 0.127 / 0.153 deg with
-its Monte Carlo NEES inside its band 0.09 of the time, while flight 3, with its inverted passes, gained
-(heading 0.114 to 0.110, NEES 0.61 to 0.70).
+larger than ``delta`` (0.03 deg) and an estimated ``delta`` takes them in: measured before the flow-error
+and accelerometer-bias states (seeds 1000-1019, p95 of RMS roll / pitch / heading), flight 2 went from 0.086
+/ 0.070 / 0.065 to 0.107 / 0.127 / 0.153 deg with its Monte Carlo NEES inside its band 0.09 of the time,
+while flight 3, with its inverted passes, gained (heading 0.114 to 0.110, NEES 0.61 to 0.70).
 
 Strapdown, per IMU sample (increments over ``dt``)::
 
     phi_b = (dtheta - b dt) / (1 + s) + coning          q_nb <- exp(-omega_in_n dt) q_nb exp(phi_b)
-    v_n  <- v_n + (C_nb (dv + rot phi x dv) / dt + g_n - (2 omega_ie_n + omega_en_n) x v_n) dt,  dv - ba dt
+    v_n  <- v_n + (C_nb (dv + rot dtheta x dv) / dt + g_n - (2 omega_ie_n + omega_en_n) x v_n) dt,  dv - ba dt
     h    <- h - v_D dt,   lat, lon dead-reckoned with v_n
 
 (``C_nb`` at the start of the sample; ``rot`` 1/2 for raw increments, the first-order rotation correction).
@@ -59,7 +62,7 @@ Strapdown, per IMU sample (increments over ``dt``)::
 Continuous error dynamics::
 
     eps'  = -omega_in_n x eps + C_nb db + C_nb diag(omega_ib_b) ds + w_g
-    dv'   = [f_n x] eps - C_nb dba + w_v      (f_n = C_nb f_b, the specific force in n)
+    dv'   = [f_n x] eps - (2 omega_ie_n + omega_en_n) x dv - C_nb dba + w_v      (f_n = C_nb f_b)
     dh'   = -dv_D
     db'   = w_b,   ds' = w_s,   dba' = w_ba
     dw'   = -dw / tau_g + w_w           (a first-order Gauss-Markov gust, one-sigma sigma_g)
@@ -71,8 +74,8 @@ Measurements, of the air velocity ``v_a = v_n - w_n``:
 
 * true airspeed, the air-data computer's first-order lag of ``|v_a|`` (``tas_lag_s``): residual
   ``TAS - V_lag`` formed at the sample's time, with ``V_lag`` the same lag run on the nominal ``|v_a|`` at the
-  IMU rate, ``H = [0, u_n^T, 0, ..., -u_n^T]`` (``u_n = v_a / |v_a|``; the norm does not depend on the
-  attitude);
+  IMU rate, ``H``: ``u_n^T`` on the velocity, ``-u_n^T`` on the gust (``u_n = v_a / |v_a|``; the norm does
+  not depend on the attitude);
 * sideslip ``beta = asin(v_y / |v_b|)`` and angle of attack ``alpha = atan2(v_z, v_x)`` of the body air velocity
   ``v_b = C_bn v_a`` against the airframe's side-force and lift models
   (``beta_m = (W/S)/CY_beta f_y / q``, ``alpha_m = alpha0 + (W/S)/CL_alpha (-f_z) / q``, ``q = rho V^2 / 2``,
@@ -111,6 +114,7 @@ I_ABIAS, I_FLOW, I_MIS = slice(16, 19), slice(19, 21), slice(21, 24)
 I_CA, I_CB = 19, 20
 #: the states the heading update may correct (everything else is considered): eps_D
 HEADING_CORRECTS = (2,)
+MIN_TAS_UPDATE = 1.0  # m/s: below it the TAS update is skipped (its direction is not defined at rest)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,9 +129,9 @@ class InsSettings:
       ``sigma = sigma_0 + sigma_roll (1 - exp(-|p| / flow_roll_rate_deg_s))`` with ``alpha_sigma_deg`` 1.0
       and ``alpha_sigma_roll_deg`` 2.5, ``beta_sigma_deg`` 0.2 and ``beta_sigma_roll_deg`` 0.9,
       ``flow_roll_rate_deg_s`` 5: the model-error states (module docstring), with a correlation time of
-      ``flow_bias_tau_s`` 10 (a turn, a roll sequence), their variance raised to at least ``sigma^2`` when
-      the roll rate rises; beyond them a white part, ``alpha_white_deg`` 0.2 and ``beta_white_deg`` 0.03,
-      correlated over ``flow_corr_s`` 1.0.  Measured on the JSBSim
+      ``flow_bias_tau_s`` 10, their variance raised to at least ``sigma^2`` after every prediction; beyond
+      them a white part, ``alpha_white_deg`` 0.2 and ``beta_white_deg`` 0.03, correlated over
+      ``flow_corr_s`` 1.0.  Measured on the JSBSim
       F-16 (flights 2 and 3, the models against the true flow angles): RMS sideslip / angle-of-attack error
       0.03-0.08 / 0.5-1.0 deg below 0.3 deg/s of roll rate, 0.25-0.38 / 1.5-1.7 at 1-5 deg/s, 0.4-0.8 /
       1.6-2.9 at 5-60 deg/s, 0.9-1.1 / 3.2-4.0 above (the lift model has no pitch-rate, flap or Mach term
@@ -219,6 +223,9 @@ def make_ins_model(settings: EkfSettings, ins: InsSettings | None = None) -> Ins
     """Convert settings to SI; the scale factor is a state (``gyro_sf_init_ppm`` > 0), the heading form of the
     magnetometer update is used (the vector form would correct the tilt with the iron)."""
     s, ins = settings, InsSettings() if ins is None else ins
+    for name in ("flow_filter_s", "gust_tau_s", "flow_bias_tau_s", "flow_roll_rate_deg_s"):
+        if not getattr(ins, name) > 0.0:
+            raise ValueError(f"InsSettings.{name}: {getattr(ins, name)!r}; allowed: > 0")
     base = ekf.make_model(dataclasses.replace(s, mag_measurement="heading"), use_maneuver=False,
                           use_airdata_mean=False, use_air_states=False)
     base = dataclasses.replace(base, tilt_floor=0.0)  # the accelerometer bias is a state, not a floor
@@ -282,7 +289,8 @@ class InsInterval(NamedTuple):
     ``C_phi = sum C_nb diag(phi_k)`` (rad); ``F_int = int f_n dt`` (m/s); ``omega_in_n`` (rad/s, the last);
     ``rot_sf_b`` the scale-factor-weighted signed angle (:func:`ahrs.ekf.sf_weighted_angle`); ``saturated_s``
     the time a gyro axis was clipped; ``bad_accel_s`` the time the accelerometers were unusable;
-    ``roll_rate`` the largest ``|omega_x|`` (rad/s); ``accel_load`` the largest ``| |f| - g0 |`` (m/s^2)."""
+    ``roll_rate`` the largest ``|omega_x|`` (rad/s); ``accel_load`` the largest ``| |f| - g0 |`` (m/s^2);
+    ``omega_ie_n`` the Earth rate (rad/s, for the Coriolis term ``2 omega_ie + omega_en = omega_in + omega_ie``)."""
 
     T: float
     C_int: np.ndarray
@@ -294,6 +302,7 @@ class InsInterval(NamedTuple):
     bad_accel_s: float
     roll_rate: float = 0.0
     accel_load: float = 0.0
+    omega_ie_n: np.ndarray = np.zeros(3)
 
 
 def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, h: float, lat: float, lon: float,
@@ -314,7 +323,7 @@ def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, 
     P[I_SF, I_SF] = np.eye(3) * model.base.sf_init**2
     P[I_GUST, I_GUST] = np.eye(3) * model.gust_var
     P[I_ABIAS, I_ABIAS] = np.eye(3) * model.ba_sigma**2
-    P[I_CA, I_CA], P[I_CB, I_CB] = (x**2 for x in flow_sigmas(0.0, model))
+    P[I_CA, I_CA], P[I_CB, I_CB] = np.square(flow_sigmas(0.0, model))
     P[I_MIS, I_MIS] = np.eye(3) * mis_sigma**2
     return InsState(quat_normalize(np.asarray(q_nb, float)), v_n, float(h), float(lat), float(lon), np.zeros(3),
                     np.zeros(3), P, np.zeros(3), float(h), float(np.linalg.norm(v_n)))
@@ -379,6 +388,7 @@ def transition(iv: InsInterval, gust_tau: float, flow_tau: float) -> np.ndarray:
     Phi[I_EPS, I_BIAS] = iv.C_int
     Phi[I_EPS, I_SF] = iv.C_phi
     Phi[I_VEL, I_EPS] = Fx
+    Phi[I_VEL, I_VEL] -= skew(iv.omega_in_n + iv.omega_ie_n) * iv.T  # Coriolis: dv' = -(2 w_ie + w_en) x dv
     Phi[I_VEL, I_BIAS] = 0.5 * Fx @ iv.C_int
     Phi[I_VEL, I_SF] = 0.5 * Fx @ iv.C_phi
     Phi[I_ALT, I_EPS] = -0.5 * iv.T * Fx[2]
@@ -412,8 +422,13 @@ def process_noise(iv: InsInterval, C_nb: np.ndarray, rot_run_b: np.ndarray, mode
 
 
 def predict_covariance(state: InsState, iv: InsInterval, rot_run_b: np.ndarray, model: InsModel) -> InsState:
-    """``P <- Phi P Phi^T + Q`` (symmetrized), the flow-model errors' variances raised to at least
-    :func:`flow_sigmas` squared (a positive semi-definite addition); the gust and flow-error estimates decay."""
+    """``P <- Phi P Phi^T + Q`` (symmetrized), then the flow models' error variances raised to at least
+    :func:`flow_sigmas` squared (a positive semi-definite addition), as the current-statistical model raises
+    its maneuver variance (:func:`ahrs.ekf.predict_covariance`): the filter never takes its estimate of the
+    models' error for better than the present roll rate allows.  The consequence is that the
+    pseudo-measurements weigh about like white noise of that sigma per interval: the estimate of ``c`` is
+    renewed, not remembered (:class:`InsSettings` has the measurements); the gust and flow-error estimates
+    decay."""
     Phi = transition(iv, model.gust_tau, model.flow_tau)
     P = Phi @ state.P @ Phi.T + process_noise(iv, dcm_from_quat(state.q_nb), rot_run_b, model)
     P = 0.5 * (P + P.T)
@@ -515,7 +530,8 @@ def apply_correction(state: InsState, dx: np.ndarray, P: np.ndarray) -> InsState
     lagged altitude and airspeed move with them (``h_lag += dh``, ``V_lag += u . (dv - dw)``)."""
     q = quat_normalize(quat_mul(quat_from_rotvec(-dx[I_EPS]), state.q_nb))
     v_a = air_velocity_n(state)
-    dV = float(v_a @ (dx[I_VEL] - dx[I_GUST])) / float(np.linalg.norm(v_a))
+    nv = float(np.linalg.norm(v_a))
+    dV = float(v_a @ (dx[I_VEL] - dx[I_GUST])) / nv if nv > 0.0 else 0.0
     return state._replace(q_nb=q, v_n=state.v_n + dx[I_VEL], h=state.h + float(dx[I_ALT]),
                           bias_b=state.bias_b + dx[I_BIAS], sf_b=state.sf_b + dx[I_SF], P=P,
                           w_n=state.w_n + dx[I_GUST], h_lag=state.h_lag + float(dx[I_ALT]), V_lag=state.V_lag + dV,
@@ -533,13 +549,21 @@ def tas_residual(state: InsState, tas: float) -> float:
     return float(tas - state.V_lag)
 
 
-def update_tas(state: InsState, r: float, model: InsModel) -> Update:
-    """TAS update with the residual of :func:`tas_residual`: ``H = [0, u_n^T, 0, ..., -u_n^T]``."""
+def tas_jacobian(state: InsState) -> np.ndarray:
+    """``d |v_a| / d dx``: ``u_n^T`` on the velocity, ``-u_n^T`` on the gust (``u_n = v_a / |v_a|``)."""
     v_a = air_velocity_n(state)
     H = np.zeros(N)
     H[I_VEL] = v_a / np.linalg.norm(v_a)
     H[I_GUST] = -H[I_VEL]
-    return joseph_update(state, r, H, model.r_tas, model.gate, _air(model))
+    return H
+
+
+def update_tas(state: InsState, r: float, model: InsModel) -> Update:
+    """TAS update with the residual of :func:`tas_residual` and :func:`tas_jacobian`; none below
+    ``MIN_TAS_UPDATE`` of estimated airspeed (the direction ``u_n`` is not defined at rest)."""
+    if not np.linalg.norm(air_velocity_n(state)) > MIN_TAS_UPDATE:
+        return Update(state, r, float("nan"), True)
+    return joseph_update(state, r, tas_jacobian(state), model.r_tas, model.gate, _air(model))
 
 
 def baro_residual(state: InsState, alt: float) -> float:
@@ -547,11 +571,16 @@ def baro_residual(state: InsState, alt: float) -> float:
     return float(alt - state.h_lag)
 
 
-def update_baro(state: InsState, r: float, model: InsModel) -> Update:
-    """Altitude update: ``H = [0, 0, 0, 0, 0, 0, 1, 0...]``."""
+def baro_jacobian() -> np.ndarray:
+    """``d h_lag / d dx = e_h`` (a correction moves ``h_lag`` with ``h``, :func:`apply_correction`)."""
     H = np.zeros(N)
     H[I_ALT] = 1.0
-    return joseph_update(state, r, H, model.r_alt, model.gate, _air(model))
+    return H
+
+
+def update_baro(state: InsState, r: float, model: InsModel) -> Update:
+    """Altitude update with the residual of :func:`baro_residual` and :func:`baro_jacobian`."""
+    return joseph_update(state, r, baro_jacobian(), model.r_alt, model.gate, _air(model))
 
 
 def flow_sigmas(roll_rate: float, model: InsModel) -> tuple[float, float]:
@@ -576,34 +605,55 @@ def update_flow(state: InsState, f_lp_b: np.ndarray, T: float, model: InsModel) 
     var_a, var_b = flow_variances(T, model)
     out = []
     for axis in ("beta", "alpha"):
-        v_a = air_velocity_n(state)
         v_b = body_air_velocity(state)
-        V = float(np.linalg.norm(v_b))
-        a_m, b_m = model_flow_angles(f_lp_b, V, state.h, model)
+        a_m, b_m = model_flow_angles(f_lp_b, float(np.linalg.norm(v_b)), state.h, model)
         a_e, b_e = flow_angles_of(v_b)
-        d_a, d_b = flow_angle_gradients(v_b)
-        Hv = body_velocity_jacobian(state.q_nb, v_a, state.mis_b)
+        H_a, H_b = flow_jacobians(state)
         if axis == "beta":
-            H = d_b @ Hv
-            H[I_CB] = 1.0
-            res = joseph_update(state, b_m - (b_e + state.flow_err[1]), H, var_b, model.gate, _air(model))
+            res = joseph_update(state, b_m - (b_e + state.flow_err[1]), H_b, var_b, model.gate, _air(model))
         else:
-            H = d_a @ Hv
-            H[I_CA] = 1.0
-            res = joseph_update(state, a_m - (a_e + state.flow_err[0]), H, var_a, model.gate, _air(model))
+            res = joseph_update(state, a_m - (a_e + state.flow_err[0]), H_a, var_a, model.gate, _air(model))
         state = res.state
         out.append(res)
     return out[0], out[1]
 
 
+def flow_jacobians(state: InsState) -> tuple[np.ndarray, np.ndarray]:
+    """``(H_alpha, H_beta)``: ``d (angle(v_body) + c) / d dx`` (:func:`flow_angle_gradients` times
+    :func:`body_velocity_jacobian`, plus 1 on the angle's model-error state)."""
+    d_a, d_b = flow_angle_gradients(body_air_velocity(state))
+    Hv = body_velocity_jacobian(state.q_nb, air_velocity_n(state), state.mis_b)
+    H_a, H_b = d_a @ Hv, d_b @ Hv
+    H_a[I_CA] = 1.0
+    H_b[I_CB] = 1.0
+    return H_a, H_b
+
+
 def update_heading(state: InsState, m_meas_b: np.ndarray, m_n: np.ndarray, model: InsModel,
                    timing_var: float = 0.0) -> Update:
-    """Magnetic-heading consider update of :func:`ahrs.ekf.update_mag_heading`, correcting ``eps_D`` alone."""
+    """Magnetic-heading consider update of :func:`ahrs.ekf.update_mag_heading`, correcting ``eps_D`` alone,
+    with :func:`heading_residual` and :func:`heading_jacobian`."""
     m = model.base
-    r = ekf.heading_residual(state.q_nb, m_meas_b, m_n)
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
+    R = ekf.mag_variance(state.q_nb, m_n, m) / mh2 + m.r_heading_floor + timing_var
+    return joseph_update(state, heading_residual(state, m_meas_b, m_n), heading_jacobian(state, m_n), R,
+                         m.gate_mag, corrects=HEADING_CORRECTS)
+
+
+def heading_residual(state: InsState, m_meas_b: np.ndarray, m_n: np.ndarray) -> float:
+    """The calibrated compass's heading against the model's, ``psi(C_nb m_b) - psi(m_n) + (C_nb delta)_D``.
+
+    The deviation card's heading is the airframe's (the swing's reference is the surveyed heading of the
+    airframe, turned with the gyros), its tilt the IMU's (the swing levels with the accelerometers): the
+    compass sees the heading part of the harmonization residual, ``(C_nb delta)_D``, and nothing else of it.
+    """
+    return ekf.heading_residual(state.q_nb, m_meas_b, m_n) + float(dcm_from_quat(state.q_nb)[2] @ state.mis_b)
+
+
+def heading_jacobian(state: InsState, m_n: np.ndarray) -> np.ndarray:
+    """``d r / d dx`` of :func:`heading_residual`: :func:`ahrs.ekf.heading_jacobian` on the attitude and
+    ``-(C_nb)_D`` on the harmonization residual."""
     H = np.zeros(N)
     H[:3] = ekf.heading_jacobian(m_n)[0, :3]
-    H[I_MIS] = -dcm_from_quat(state.q_nb)[2]  # the card's heading is the airframe's (its tilt the IMU's)
-    R = ekf.mag_variance(state.q_nb, m_n, m) / mh2 + m.r_heading_floor + timing_var
-    return joseph_update(state, r, H, R, m.gate_mag, corrects=HEADING_CORRECTS)
+    H[I_MIS] = -dcm_from_quat(state.q_nb)[2]
+    return H

@@ -12,7 +12,7 @@ import numba
 import numpy as np
 
 from ahrs import earth
-from ahrs.ins import InsState
+from ahrs.ins import MIN_TAS_UPDATE, InsState
 from ahrs.ins_loop import (
     Q_A0,
     Q_ALTLAG,
@@ -62,6 +62,7 @@ from ahrs.ins_loop import (
     Q_TASLAG,
     Q_TAUF,
     Q_TFLOOR,
+    first_good_accel_row,
 )
 from ahrs.kernel import _density, _field, _gravity
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
@@ -69,12 +70,18 @@ from ahrs.scalar_ops import cross3, dcm_into, mtv, mv, qexp, qmul, qnorm
 
 _N = 24
 _A, _E2, _OM, _G0 = earth.A_M, earth.E2, earth.OMEGA_IE, earth.G0
+_MIN_TAS = MIN_TAS_UPDATE
 
 
 @numba.njit(cache=True)
 def _update(P, H, r, R, gate, c_lo, c_hi, dx, PH, IKH, A):
     """Scalar gated Joseph update of ``P`` in place (:func:`ahrs.ins.joseph_update`); it corrects the states
-    ``[c_lo, c_hi)``, the others are considered.  Writes ``dx``; returns (nis, rejected)."""
+    ``[c_lo, c_hi)``, the others are considered.  Writes ``dx``; returns (nis, rejected).
+
+    The Joseph form ``(I - K H) P (I - K H)^T + K R K^T`` expanded for a scalar measurement with ``h = P H^T``
+    and ``S = H P H^T + R``: ``P - K h^T - h K^T + S K K^T``, the same expression for any gain (the consider
+    update's masked one included), in O(n^2) instead of the matrix products' O(n^3).  ``IKH`` and ``A`` are
+    unused (kept for the signature)."""
     for i in range(_N):
         s = 0.0
         for j in range(_N):
@@ -92,24 +99,10 @@ def _update(P, H, r, R, gate, c_lo, c_hi, dx, PH, IKH, A):
     for i in range(_N):
         dx[i] = PH[i] / S if c_lo <= i < c_hi else 0.0  # the gain, then the correction
     for i in range(_N):
-        for j in range(_N):
-            IKH[i, j] = (1.0 if i == j else 0.0) - dx[i] * H[j]
-    for i in range(_N):
-        for j in range(_N):
-            s = 0.0
-            for l in range(_N):
-                s += IKH[i, l] * P[l, j]
-            A[i, j] = s
-    for i in range(_N):
         for j in range(i + 1):
-            s = 0.0
-            for l in range(_N):
-                s += A[i, l] * IKH[j, l]
+            s = P[i, j] - dx[i] * PH[j] - PH[i] * dx[j] + S * dx[i] * dx[j]
             P[i, j] = s
             P[j, i] = s
-    for i in range(_N):
-        for j in range(_N):
-            P[i, j] += dx[i] * dx[j] * R
     for i in range(_N):
         dx[i] *= r
     return nis, False
@@ -123,8 +116,8 @@ def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g
     t0, t1, t2, t3 = qmul(a_, b_, c_, d_, qw, qx, qy, qz)
     qw, qx, qy, qz = qnorm(t0, t1, t2, t3)
     va0, va1, va2 = v0 - g0, v1 - g1, v2 - g2
-    dV = (va0 * (dx[3] - dx[13]) + va1 * (dx[4] - dx[14]) + va2 * (dx[5] - dx[15])) / np.sqrt(
-        va0 * va0 + va1 * va1 + va2 * va2)
+    nv = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+    dV = (va0 * (dx[3] - dx[13]) + va1 * (dx[4] - dx[14]) + va2 * (dx[5] - dx[15])) / nv if nv > 0.0 else 0.0
     return (qw, qx, qy, qz, v0 + dx[3], v1 + dx[4], v2 + dx[5], h + dx[6], b0 + dx[7], b1 + dx[8], b2 + dx[9],
             s0 + dx[10], s1 + dx[11], s2 + dx[12], g0 + dx[13], g1 + dx[14], g2 + dx[15], hl + dx[6], Vl + dV,
             m0 + dx[21], m1 + dx[22], m2 + dx[23], a0 + dx[16], a1 + dx[17], a2 + dx[18], ca + dx[19], cb + dx[20])
@@ -132,7 +125,7 @@ def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g
 
 @numba.njit(cache=True)
 def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h, lat, lon, b_in, s_in, w_in, hl, Vl,
-          m_in, a_in, c_in, P,
+          m_in, a_in, c_in, k1, P,
           g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm, o_q, o_P, o_b, o_sb, o_sf, o_ssf, o_rh, o_jm, o_sat):
     n = dts.shape[0]
     dec, con, rotc = int(prm[Q_DEC]), prm[Q_CON], prm[Q_ROT]
@@ -167,7 +160,6 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
     cnt = 0
     pw0 = pw1 = pw2 = 0.0
     pd0 = pd1 = pd2 = 0.0
-    k1 = min(1, n - 1)
     fp0, fp1, fp2 = dvs[k1, 0] / dts[k1], dvs[k1, 1] / dts[k1], dvs[k1, 2] / dts[k1]
     fl0, fl1, fl2 = fp0, fp1, fp2
     have_tas = have_alt = have_mag = False
@@ -290,6 +282,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     for j in range(3):
                         Phi[i, 7 + j] = Cint[i, j]
                         Phi[i, 10 + j] = Cphi[i, j]
+                # Coriolis on the velocity error: -[(2 w_ie + w_en) x] T (ahrs.ins.transition)
+                Phi[3, 4], Phi[3, 5] = (wi2 + we2) * T, -wi1 * T
+                Phi[4, 3], Phi[4, 5] = -(wi2 + we2) * T, (wi0 + we0) * T
+                Phi[5, 3], Phi[5, 4] = wi1 * T, -(wi0 + we0) * T
                 Phi[3, 1], Phi[3, 2] = -Fint[2], Fint[1]
                 Phi[4, 0], Phi[4, 2] = Fint[2], -Fint[0]
                 Phi[5, 0], Phi[5, 1] = -Fint[1], Fint[0]
@@ -352,9 +348,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                 for i in range(3):
                     run[i] = (run[i] + rot[i]) * lk
                 # ---- TAS
-                if have_tas:
-                    va0, va1, va2 = v0 - gu0, v1 - gu1, v2 - gu2
-                    V = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+                va0, va1, va2 = v0 - gu0, v1 - gu1, v2 - gu2
+                V = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
+                if have_tas and V > _MIN_TAS:
                     for j in range(_N):
                         H[j] = 0.0
                     H[3], H[4], H[5] = va0 / V, va1 / V, va2 / V
@@ -366,7 +362,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                             dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl,
                             mi0, mi1, mi2,
                             ab0, ab1, ab2, ca, cb)
-                    have_tas = False
+                have_tas = False
                 # ---- flow angles (ahrs.ins.update_flow): sideslip, then angle of attack
                 if np.sqrt((v0 - gu0) ** 2 + (v1 - gu1) ** 2 + (v2 - gu2) ** 2) > prm[Q_FLOWMIN]:
                     cr = max(prm[Q_FCORR] / T, 1.0)  # ahrs.ins.flow_variances
@@ -438,7 +434,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     if abs(nm - nn) <= prm[Q_MTOL] * nn:
                         mm0, mm1, mm2 = mv(C, mb0, mb1, mb2)
                         dpsi = np.arctan2(mm1, mm0) - np.arctan2(mn1, mn0)
-                        rh = np.arctan2(np.sin(dpsi), np.cos(dpsi))
+                        rh = np.arctan2(np.sin(dpsi), np.cos(dpsi)) + C[2, 0] * mi0 + C[2, 1] * mi1 + C[2, 2] * mi2
                         mh2 = mn0 * mn0 + mn1 * mn1
                         for j in range(_N):
                             H[j] = 0.0
@@ -511,6 +507,7 @@ def ins_kernel_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, params: np.
           np.asarray(st0.bias_b, float).copy(), np.asarray(st0.sf_b, float).copy(), np.asarray(st0.w_n, float).copy(),
           float(st0.h_lag), float(st0.V_lag), np.asarray(st0.mis_b, float).copy(),
           np.asarray(st0.accel_bias_b, float).copy(), np.asarray(st0.flow_err, float).copy(),
+          first_good_accel_row(inp),
           np.asarray(st0.P, float).copy(),
           grid.lat0, grid.dlat, grid.lon0, grid.dlon, np.asarray(grid.alts, float), np.ascontiguousarray(grid.B),
           np.asarray(params, float), out.q_nb, out.P_att, out.bias, out.sigma_bias, out.sf, out.sigma_sf,

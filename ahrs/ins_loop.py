@@ -68,7 +68,7 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
     st = st0
     prev_dth = np.zeros(3)
     prev_w = np.zeros(3)
-    k1 = min(1, n - 1)
+    k1 = first_good_accel_row(inp)
     f_prev = inp.dv[k1] / inp.dt[k1]
     f_lp = f_prev.copy()
     hist = np.tile(st.q_nb, (HIST, 1))
@@ -122,7 +122,7 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
         if acc["n"] >= dec or k == n - 1:
             T = acc["T"]
             iv = InsInterval(T, acc["C_int"], acc["C_phi"], acc["F_int"], w_ie + w_en, acc["rot"], acc["sat"],
-                             acc["bad"], acc["p"], acc["a"])
+                             acc["bad"], acc["p"], acc["a"], w_ie)
             st = ins.predict_covariance(st, iv, rot_run, model)
             rot_run = ekf.next_rot_run(rot_run, acc["rot"], T, base)
             if tas_r is not None:
@@ -155,6 +155,13 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
     return out
 
 
+def first_good_accel_row(inp: LoopInputs) -> int:
+    """The first row after the start whose accelerometer reading is usable (the specific force a bad row
+    holds until then); row 1 when there is none."""
+    good = np.flatnonzero(~np.asarray(inp.bad_accel[1:], bool))
+    return int(good[0]) + 1 if good.size else min(1, inp.dt.shape[0] - 1)
+
+
 def _store(out: LoopOutputs, k: int, st: InsState, r_h, rej_m: bool, sat: bool) -> None:
     out.q_nb[k], out.P_att[k] = ins.output_attitude(st)
     out.bias[k] = st.bias_b
@@ -167,35 +174,45 @@ def _store(out: LoopOutputs, k: int, st: InsState, r_h, rej_m: bool, sat: bool) 
     out.saturated[k] = sat
 
 
-def run_ins(log, meta, settings=None, mag_cal=None, backend: str = "numba", grid: FieldGrid | None = None,
-            ins_settings: ins.InsSettings | None = None):
-    """The ``airdata_ins`` variant over a log: :func:`ahrs.run.run_ahrs`'s pre-processing and in-flight
-    alignment, the INS start (:func:`ahrs.ins.initial_state`), then the numba kernel
-    (:mod:`ahrs.ins_kernel`) or the numpy reference loop.  ValueError for a log without true airspeed."""
+def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None = None,
+                ins_settings: ins.InsSettings | None = None,
+                ) -> tuple[LoopInputs, InsState, FieldGrid, InsModel, np.ndarray]:
+    """What both loops take: :func:`ahrs.run.prepare`'s pre-processing and in-flight alignment, the INS model
+    and start (:func:`ahrs.ins.initial_state`) and the parameter vector.  ValueError for a log without true
+    airspeed."""
     import dataclasses
 
     from ahrs.ekf import EkfSettings, accel_bias_sigma_mg
-    from ahrs.run import P_MAGLAG, increments_raw, prepare, to_estimate
+    from ahrs.run import P_MAGLAG, increments_raw, prepare
 
     settings = EkfSettings() if settings is None else settings
-    if not np.any(np.isfinite(np.asarray(log.tas, float))):
+    if log.tas is None or not np.any(np.isfinite(np.asarray(log.tas, float))):
         raise ValueError("tas: the airdata_ins variant needs true airspeed and this log has none; "
                          "allowed: a variant of the acceleration model (paper9_sf, ...)")
     ctx = prepare(log, meta, settings, "paper9_sf", mag_cal, grid)
     s = dataclasses.replace(settings, accel_bias_mg=accel_bias_sigma_mg(settings, log.temp_c), accel_bias_temp_mg=0.0)
     model = ins.make_ins_model(s, ins_settings)
-    V0, _, h0, hdot0 = ctx.aid0[:4]
+    V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])
     mis = np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))
-    st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], float(V0), float(hdot0), float(h0), ctx.lat0,
-                            ctx.lon0, s, model, mis)
+    st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], V0, hdot0, h0, ctx.lat0, ctx.lon0, s, model, mis)
     dec = max(int(round(meta.imu_rate_hz / s.filter_rate_hz)), 1)
     params = ins_params(model, dec, increments_raw(s, meta), int(ctx.params[P_MAGLAG]), meta.imu_rate_hz)
+    return ctx.inputs, st0, ctx.grid, model, params
+
+
+def run_ins(log, meta, settings=None, mag_cal=None, backend: str = "numba", grid: FieldGrid | None = None,
+            ins_settings: ins.InsSettings | None = None):
+    """The ``airdata_ins`` variant over a log (:func:`prepare_ins`), with the numba kernel
+    (:mod:`ahrs.ins_kernel`) or the numpy reference loop; returns the :class:`ahrs.estimate.Estimate`."""
+    from ahrs.run import to_estimate
+
+    inputs, st0, grid, model, params = prepare_ins(log, meta, settings, mag_cal, grid, ins_settings)
     if backend == "numpy":
-        out = numpy_ins_loop(ctx.inputs, st0, ctx.grid, model, params)
+        out = numpy_ins_loop(inputs, st0, grid, model, params)
     elif backend == "numba":
         from ahrs.ins_kernel import ins_kernel_loop
 
-        out = ins_kernel_loop(ctx.inputs, st0, ctx.grid, params)
+        out = ins_kernel_loop(inputs, st0, grid, params)
     else:
         raise ValueError(f"backend: {backend!r}; allowed: numba, numpy")
     return to_estimate(log.t_s, out, "airdata_ins")  # the harmonization residual is a state (ahrs.ins)

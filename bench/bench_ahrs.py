@@ -51,19 +51,11 @@ def main() -> None:
 
 
 def _ins_args(r) -> tuple:
-    """The INS loop's inputs (:func:`ahrs.ins_loop.run_ins` without the timing of its preparation)."""
-    from ahrs import ins
-    from ahrs.ekf import EkfSettings
-    from ahrs.ins_loop import ins_params
-    from ahrs.run import prepare
+    """The INS loop's inputs as :func:`ahrs.ins_loop.run_ins` prepares them (their preparation is not timed)."""
+    from ahrs.ins_loop import prepare_ins
 
-    ctx = prepare(r.log, r.meta, grid=r.grid)
-    settings = EkfSettings()
-    model = ins.make_ins_model(settings)
-    V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])
-    st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], V0, hdot0, h0, ctx.lat0, ctx.lon0, settings, model)
-    dec = int(round(r.meta.imu_rate_hz / settings.filter_rate_hz))
-    return ctx.inputs, st0, ctx.grid, ins_params(model, dec, True, 0, r.meta.imu_rate_hz)
+    inputs, st0, grid, _, params = prepare_ins(r.log, r.meta, grid=r.grid)
+    return inputs, st0, grid, params
 
 
 def _timed(fn) -> float:

@@ -10,8 +10,9 @@ from ahrs_synth import TABLE12, attitude_errors_deg, synth
 from ahrs import ins
 from ahrs.ekf import EkfSettings
 from ahrs.ins import InsInterval, InsSettings
-from ahrs.ins_loop import run_ins
-from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_normalize
+from ahrs.ins_kernel import ins_kernel_loop
+from ahrs.ins_loop import first_good_accel_row, numpy_ins_loop, prepare_ins, run_ins
+from ahrs.rotations import dcm_from_quat, dcm_from_rotvec, quat_from_rotvec, quat_mul, quat_normalize, skew
 from ahrs.run import run_ahrs
 
 # the synthetic airframe of tests/ahrs_synth.py: alpha = 0.03 rad per g at 220 m/s and 5000 m, no sideslip.
@@ -42,70 +43,59 @@ def _error(true: ins.InsState, est: ins.InsState) -> np.ndarray:
 
 def _measurements(st: ins.InsState) -> np.ndarray:
     """The measured quantities as functions of the state: |v_a|, the flow angles with the models' errors
-    (what the models give: ``beta + c_beta``, ``alpha + c_alpha``), the altitude, the body field."""
-    v_a = ins.air_velocity_n(st)
+    (what the models give: ``beta + c_beta``, ``alpha + c_alpha``), the lagged altitude."""
     alpha, beta = ins.flow_angles_of(ins.body_air_velocity(st))
-    alpha, beta = alpha + st.flow_err[0], beta + st.flow_err[1]
-    m_n = np.array([20e-6, 1e-6, 43e-6])
-    m_b = dcm_from_quat(st.q_nb).T @ m_n  # the true field seen with this attitude
-    return np.array([np.linalg.norm(v_a), beta, alpha, st.h]), m_b
+    return np.array([np.linalg.norm(ins.air_velocity_n(st)), beta + st.flow_err[1], alpha + st.flow_err[0],
+                     st.h_lag])
+
+
+def _compass(st: ins.InsState, m_n: np.ndarray) -> np.ndarray:
+    """What the calibrated compass reads in state ``st``: the field in the IMU's axes turned about the vertical
+    by the heading part of the harmonization residual (the deviation card's heading is the airframe's)."""
+    C = dcm_from_quat(st.q_nb)
+    return C.T @ dcm_from_rotvec(np.array([0.0, 0.0, -float(C[2] @ st.mis_b)])) @ m_n
 
 
 def test_measurement_jacobians_against_finite_differences():
-    """For each measurement ``z = h(x)``: ``h(x + dx) - h(x) = H dx`` to first order (``apply_correction`` is
-    how an error is added).  The heading residual of a field measured at the true attitude is ``H dx``."""
+    """For each measurement ``z = h(x)``: ``h(x + dx) - h(x) = H dx`` to first order, with the Jacobians the
+    updates use (``apply_correction`` is how an error is added); the compass residual of what the true state
+    reads is ``H dx``; the airframe's attitude error is ``eps - C_nb ddelta``."""
     rng = np.random.default_rng(1)
+    m_n = np.array([20e-6, 1e-6, 43e-6])
     for _ in range(5):
         est = _state(rng)
         dx = rng.normal(0, 1, ins.N) * np.r_[[1e-4] * 3, [1e-3] * 3, 1e-3, [1e-8] * 3, [1e-7] * 3, [1e-3] * 3,
                                              [1e-4] * 3, [1e-4] * 2, [1e-4] * 3]
         true = ins.apply_correction(est, dx, est.P)
         np.testing.assert_allclose(_error(true, est), dx, rtol=1e-6, atol=1e-12)
-        z_t, m_b = _measurements(true)
-        z_e, _ = _measurements(est)
-        v_a = ins.air_velocity_n(est)
-        d_a, d_b = ins.flow_angle_gradients(ins.body_air_velocity(est))
-        Hv = ins.body_velocity_jacobian(est.q_nb, v_a, est.mis_b)
-        H_tas = np.zeros(ins.N)
-        H_tas[ins.I_VEL] = v_a / np.linalg.norm(v_a)
-        H_tas[ins.I_GUST] = -H_tas[ins.I_VEL]
-        H_alt = np.zeros(ins.N)
-        H_alt[ins.I_ALT] = 1.0
-        H_b, H_a = d_b @ Hv, d_a @ Hv
-        H_b[ins.I_CB], H_a[ins.I_CA] = 1.0, 1.0
-        H = np.stack([H_tas, H_b, H_a, H_alt])
+        H_a, H_b = ins.flow_jacobians(est)
+        H = np.stack([ins.tas_jacobian(est), H_b, H_a, ins.baro_jacobian()])
         lin = H @ dx
-        np.testing.assert_allclose(z_t - z_e, lin, rtol=2e-3, atol=1e-3 * np.abs(lin).max())
-        # body velocity, all three rows
-        vb_t, vb_e = ins.body_air_velocity(true), ins.body_air_velocity(est)
-        np.testing.assert_allclose(vb_t - vb_e, Hv @ dx, rtol=2e-3, atol=1e-5)
-        # the airframe's attitude: its error is eps - C_nb ddelta
+        np.testing.assert_allclose(_measurements(true) - _measurements(est), lin, rtol=2e-3,
+                                   atol=1e-3 * np.abs(lin).max())
+        Hv = ins.body_velocity_jacobian(est.q_nb, ins.air_velocity_n(est), est.mis_b)
+        np.testing.assert_allclose(ins.body_air_velocity(true) - ins.body_air_velocity(est), Hv @ dx, rtol=2e-3,
+                                   atol=1e-3 * np.abs(Hv @ dx).max())
         q_t, _ = ins.output_attitude(true)
         q_e, _ = ins.output_attitude(est)
         E = dcm_from_quat(q_e) @ dcm_from_quat(q_t).T
         eps_out = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
         want = dx[ins.I_EPS] - dcm_from_quat(est.q_nb) @ dx[ins.I_MIS]
         np.testing.assert_allclose(eps_out, want, rtol=1e-3, atol=1e-3 * np.abs(want).max())
-        # heading: the field the true attitude sees, predicted with the estimate
-        m_n = np.array([20e-6, 1e-6, 43e-6])
-        r = ins.ekf.heading_residual(est.q_nb, m_b, m_n)
-        H_h = np.zeros(ins.N)
-        H_h[:3] = ins.ekf.heading_jacobian(m_n)[0, :3]
+        r = ins.heading_residual(est, _compass(true, m_n), m_n)
+        H_h = ins.heading_jacobian(est, m_n)
         assert r == pytest.approx(float(H_h @ dx), rel=5e-3, abs=1e-9)
+        assert abs(float(H_h[ins.I_MIS] @ dx[ins.I_MIS])) > 1e-6  # the residual's part in the test
+        assert ins.heading_residual(true, _compass(true, m_n), m_n) == pytest.approx(0.0, abs=1e-12)
 
 
-def test_transition_against_finite_differences():
-    """Two nominal states a small error apart, propagated with the same increments over one interval: their
-    error after it is ``Phi dx`` to first order (eq. of :mod:`ahrs.ins`)."""
-    rng = np.random.default_rng(2)
-    est = _state(rng)
-    est = est._replace(sf_b=np.zeros(3))
-    dx = rng.normal(0, 1, ins.N) * np.r_[[2e-4] * 3, [2e-2] * 3, 0.05, [2e-6] * 3, [1e-4] * 3, [0.1] * 3,
-                                         [5e-3] * 3, [1e-3] * 2, [1e-4] * 3]
+def _propagated_error(est: ins.InsState, dx: np.ndarray):
+    """Propagate ``est`` and ``est + dx`` with the same increments of a rolling 4 g pull over one 25 Hz
+    interval; returns ``(error after, Phi)``."""
     true = ins.apply_correction(est, dx, est.P)
     dt, n = 0.005, 8
-    w_b = np.array([0.8, -0.3, 0.4])  # rad/s: a rolling pull
-    f_b = np.array([2.0, 1.0, -40.0])  # m/s^2: a 4 g pull
+    w_b = np.array([0.8, -0.3, 0.4])  # rad/s
+    f_b = np.array([2.0, 1.0, -40.0])  # m/s^2
     C_int, C_phi, F_int, T = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3), 0.0
     prev_e, prev_t = w_b * dt, w_b * dt
     for _ in range(n):
@@ -118,41 +108,85 @@ def test_transition_against_finite_differences():
         C_phi += C0 * phi[None, :]
         F_int += f_n * dt
         T += dt
-    iv = InsInterval(T, C_int, C_phi, F_int, w_ie + w_en, np.zeros(3), 0.0, 0.0)
+    iv = InsInterval(T, C_int, C_phi, F_int, w_ie + w_en, np.zeros(3), 0.0, 0.0, omega_ie_n=w_ie)
     Phi = ins.transition(iv, MODEL.gust_tau, MODEL.flow_tau)
     decay = {"w_n": np.exp(-T / MODEL.gust_tau), "flow_err": np.exp(-T / MODEL.flow_tau)}  # in the prediction
     est = est._replace(**{k: getattr(est, k) * v for k, v in decay.items()})
     true = true._replace(**{k: getattr(true, k) * v for k, v in decay.items()})
-    got, want = _error(true, est), Phi @ dx
+    return _error(true, est), Phi, iv
+
+
+# error-state blocks, the size of their test error, and the rows each must move (beyond its own)
+BLOCKS = {"eps": (ins.I_EPS, 2e-5, (ins.I_VEL, ins.I_ALT)), "vel": (ins.I_VEL, 2e-2, (ins.I_ALT,)),
+          "gyro bias": (ins.I_BIAS, 2e-6, (ins.I_EPS, ins.I_VEL)), "gyro sf": (ins.I_SF, 1e-4, (ins.I_EPS, ins.I_VEL)),
+          "accel bias": (ins.I_ABIAS, 5e-3, (ins.I_VEL, ins.I_ALT)), "gust": (ins.I_GUST, 0.1, ()),
+          "flow": (ins.I_FLOW, 1e-3, ()), "misalignment": (ins.I_MIS, 1e-4, ())}
+
+
+@pytest.mark.parametrize("block", BLOCKS)
+def test_transition_against_finite_differences(block):
+    """An error in one block at a time, propagated through the nonlinear strapdown: the error after one
+    interval is ``Phi dx`` to 7 % of what the interval changed, row by row (``Phi``'s integrals take each
+    sample's attitude at its start: up to 6 % in this 0.8 rad/s roll, measured), and the rows the block must
+    reach do change, far above the tolerance's floor, so a wrong sign or a missing term fails.  The altitude
+    row gets 15 %: it integrates the velocity of each sample's start, ``-(T - dt)/2 [F x] eps`` against
+    ``Phi``'s ``-T/2``.  The Earth and transport rate terms (1e-12 rad and 1e-7 m/s here) are checked as
+    they are written."""
+    sl, size, reached = BLOCKS[block]
+    rng = np.random.default_rng(2)
+    est = _state(rng)._replace(sf_b=np.zeros(3))
+    dx = np.zeros(ins.N)
+    dx[sl] = rng.normal(0, 1, len(range(ins.N)[sl])) * size
+    got, Phi, iv = _propagated_error(est, dx)
+    want = Phi @ dx
     change, err = want - dx, got - want
-    tol = 0.02 * np.abs(change) + 1e-12
-    tol[ins.I_ALT] = 0.15 * abs(change[ins.I_ALT])  # the altitude integrates the velocity of the sample's start:
-    assert np.all(np.abs(err) <= tol)  # -(T - dt)/2 [F x] eps against Phi's -T/2, 1/8 less at 8 samples
-    assert np.linalg.norm(change[ins.I_VEL]) > 1e-4  # the pull moved the velocity error: the test has teeth
+    # what Phi leaves out by design (the transport rate's dependence on v, third-order terms): < 0.4 % measured
+    floor = 5e-3 * np.abs(change).max() + 1e-15
+    tol = 0.07 * np.abs(change) + floor
+    tol[ins.I_ALT] = 0.15 * abs(change[ins.I_ALT]) + floor
+    assert np.all(np.abs(err) <= tol), (err, change)
+    for rows in reached:
+        assert np.max(np.abs(change[rows])) > floor, rows  # then a wrong sign (error 2 x change) fails
+    np.testing.assert_allclose(Phi[ins.I_EPS, ins.I_EPS], np.eye(3) - skew(iv.omega_in_n) * iv.T, rtol=0, atol=1e-18)
+    np.testing.assert_allclose(Phi[ins.I_VEL, ins.I_VEL], np.eye(3) - skew(iv.omega_in_n + iv.omega_ie_n) * iv.T,
+                               rtol=0, atol=1e-18)
 
 
 @pytest.mark.parametrize("misalignment_estimated", [False, True])
 def test_kernel_equals_numpy_reference(misalignment_estimated):
-    """Table 1/2 errors, a magnetometer outage, an unusable gyro row and an unusable accelerometer row; the
-    harmonization residual a consider state (the default) or estimated."""
+    """Table 1/2 errors, a magnetometer outage, an unusable gyro row and an unusable first accelerometer row;
+    the harmonization residual a consider state (the default) or estimated.  Every output of the two loops,
+    the heading innovations and rejections included."""
     profile = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
     r = synth(profile=profile, errors=TABLE12, seed=3)
     log = r.log
     log.mag_b[3000:3500] = np.nan
     log.dtheta_b[1500] = np.nan
+    log.dv_b[1] = np.nan
     log.dv_b[2500] = np.nan
     settings = dataclasses.replace(EkfSettings(), lever_arm_m=(4.0, 0.1, 0.3), tas_lag_s=0.1, alt_lag_s=0.3)
     meta = dataclasses.replace(r.meta, imu_boresight_sigma_deg=0.03)
     airframe = dataclasses.replace(SYNTH_AIRFRAME, misalignment_estimated=misalignment_estimated)
-    a = run_ins(log, meta, settings, None, "numpy", r.grid, airframe)
-    b = run_ins(log, meta, settings, None, "numba", r.grid, airframe)
-    for name in ("q_nb", "P_att_n", "gyro_bias_b", "sigma_gyro_bias_b", "gyro_sf_b", "sigma_gyro_sf_b"):
+    inputs, st0, grid, model, params = prepare_ins(log, meta, settings, None, r.grid, airframe)
+    assert first_good_accel_row(inputs) == 2  # row 1 is unusable: the held specific force starts at row 2
+    a = numpy_ins_loop(inputs, st0, grid, model, params)
+    b = ins_kernel_loop(inputs, st0, grid, params)
+    for name in a._fields:
         x, y = getattr(a, name), getattr(b, name)
-        scale = float(np.max(np.abs(x))) or 1.0
-        np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9 * scale, err_msg=name)
-    np.testing.assert_array_equal(a.rejected_mag, b.rejected_mag)
-    np.testing.assert_array_equal(np.isnan(a.innov_mag_b), np.isnan(b.innov_mag_b))
-    assert np.all(np.isfinite(a.q_nb)) and np.all(np.isfinite(a.P_att_n))
+        if x.dtype == bool:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+        else:
+            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
+            scale = float(np.nanmax(np.abs(x))) if np.any(np.isfinite(x)) else 1.0
+            np.testing.assert_allclose(np.nan_to_num(x), np.nan_to_num(y), rtol=1e-9, atol=1e-9 * (scale or 1.0),
+                                       err_msg=name)
+    assert np.isfinite(a.innov_heading).sum() > 100 and np.isnan(a.innov_heading[3010:3500]).all()
+    assert np.all(np.isfinite(a.q_nb)) and np.all(np.isfinite(a.P_att))
+
+
+def test_settings_out_of_range_are_refused():
+    with pytest.raises(ValueError, match="^InsSettings.gust_tau_s: 0.0; allowed: > 0$"):
+        ins.make_ins_model(EkfSettings(), InsSettings(gust_tau_s=0.0))
 
 
 def test_noiseless_sortie_near_zero_error():

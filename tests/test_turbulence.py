@@ -78,16 +78,17 @@ def test_light_turbulence_meets_the_papers_figures():
 @pytest.mark.slow
 def test_airdata_ins_meets_the_papers_figures_in_light_turbulence():
     """The same 8 turbulent runs with the air-data INS: a gust moves its velocity by the gust's metre per second
-    instead of its acceleration model by ``V`` times the airframe's oscillation rate.  Measured: per-run roll /
-    pitch / heading RMS 0.35-0.47 / 0.09-0.15 / 0.48-0.62 deg, most of it the start (the 3-s alignment is
-    3-5 deg out in gusts and the INS takes a minute to converge on this 4.5-minute sortie)."""
+    instead of its acceleration model by ``V`` times the airframe's oscillation rate.  Measured: p95 tilt /
+    eps_D RMS 0.49 / 0.66 deg (paper9_sf 4.4 / 6.2), most of it the start (the 3-s alignment is 3-5 deg out
+    in gusts and the INS takes a minute to converge on this 4.5-minute sortie)."""
     p95 = np.percentile(runs(True, "airdata_ins")[:, :2], 95, axis=0)
     assert p95[0] <= PAPER_LIMIT_DEG["tilt"] and p95[1] <= PAPER_LIMIT_DEG["heading_eps"], p95
 
 
 @pytest.mark.slow
 def test_airdata_ins_in_calm_air_keeps_the_default_filters_accuracy():
-    """The same INS on the calm demo, sensor seeds 500-503: p95 tilt / eps_D RMS 0.139 / 0.086 deg measured
-    (paper9_sf 0.15 / 0.09); bounds 0.2 / 0.15, against the paper's 0.8 / 1.0."""
-    p95 = np.percentile(runs(False, "airdata_ins")[:, :2], 95, axis=0)
-    assert p95[0] <= 0.2 and p95[1] <= 0.15, p95
+    """The same INS on the calm demo, sensor seeds 500-503, against paper9_sf on the same logs: p95 tilt /
+    eps_D RMS 0.139 / 0.086 deg measured (paper9_sf 0.15 / 0.09); it may be at most 10 % worse per axis."""
+    ins_p95 = np.percentile(runs(False, "airdata_ins")[:, :2], 95, axis=0)
+    base_p95 = np.percentile(runs(False)[:, :2], 95, axis=0)
+    assert np.all(ins_p95 <= 1.1 * base_p95), (ins_p95, base_p95)
