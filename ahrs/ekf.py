@@ -697,6 +697,17 @@ def release_heading_lockout(P: np.ndarray, r_heading: float, n_rejected: int, mo
     return P, 0
 
 
+def track_heading_lockout(res, r_heading: float, n_rejected: int, model: Model):
+    """A heading update's result with :func:`release_heading_lockout` applied: after a rejection the
+    (possibly raised) covariance replaces the state's, after an acceptance the count restarts.  ``res`` is any
+    update result with ``state`` (carrying ``P``) and ``rejected`` (:class:`UpdateResult`, :class:`ahrs.ins.Update`);
+    returns ``(res, n_rejected)``."""
+    if not res.rejected:
+        return res, 0
+    P, n = release_heading_lockout(res.state.P, r_heading, n_rejected, model)
+    return res._replace(state=res.state._replace(P=P)), n
+
+
 def mag_plausible(m_meas_b: np.ndarray, m_n: np.ndarray, model: Model) -> bool:
     """False for a missing sample or one whose magnitude departs from the model's by more than the tolerance."""
     if not np.all(np.isfinite(m_meas_b)):

@@ -154,6 +154,10 @@ class InsSettings:
       heading, the altitude rate), so that its error does not share the alignment's tilt error.
     * ``bad_accel_sigma_mps2`` 10: per axis, the acceleration uncertainty of a sample whose accelerometer
       reading is unusable (the previous specific force is held).
+    * ``mag_tilt_noise_rel`` None: the compass's tilt-dependent variance of ``EkfSettings.mag_tilt_noise_rel``
+      unless given (0.06-0.1 moved flight 1 / 2's NEES by under 0.02; kept for such ablations).
+    * ``misalignment_estimated`` False: the harmonization residual a consider state (module docstring); True
+      lets the air-data updates correct it.
     * ``accel_bias_rw_mg_rthr`` 0.1: the accelerometer bias states' random walk (mg per sqrt(h)): the bias
       follows the unit's temperature over a sortie; their initial one-sigma is ``EkfSettings.accel_bias_mg``
       with its temperature term (:func:`ahrs.ekf.accel_bias_sigma_mg`).

@@ -39,7 +39,6 @@ from ahrs.ins_loop import (
     Q_QBA,
     Q_QBRW,
     Q_QSF,
-    Q_QVEL,
     Q_RALT,
     Q_RANGE,
     Q_RHFL,
@@ -58,6 +57,7 @@ from ahrs.ins_loop import (
     Q_SF,
     Q_SFNL,
     Q_SFTAU,
+    Q_SVEL,
     Q_SVREL,
     Q_TASLAG,
     Q_TAUF,
@@ -66,7 +66,7 @@ from ahrs.ins_loop import (
 )
 from ahrs.kernel import _density, _field, _gravity
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
-from ahrs.scalar_ops import cross3, dcm_into, mtv, mv, qexp, qmul, qnorm
+from ahrs.scalar_ops import attitude_reset, attitude_step, cross3, dcm_into, mtv, mv, qexp, qmul, qnorm
 
 _N = 24
 _A, _E2, _OM, _G0 = earth.A_M, earth.E2, earth.OMEGA_IE, earth.G0
@@ -112,9 +112,7 @@ def _update(P, H, r, R, gate, c_lo, c_hi, dx, PH, IKH, A):
 def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g2, hl, Vl, m0, m1, m2, a0, a1, a2,
             ca, cb):
     """:func:`ahrs.ins.apply_correction` on the kernel's scalars (the lagged altitude and airspeed included)."""
-    a_, b_, c_, d_ = qexp(-dx[0], -dx[1], -dx[2])
-    t0, t1, t2, t3 = qmul(a_, b_, c_, d_, qw, qx, qy, qz)
-    qw, qx, qy, qz = qnorm(t0, t1, t2, t3)
+    qw, qx, qy, qz = attitude_reset(qw, qx, qy, qz, dx[0], dx[1], dx[2])
     va0, va1, va2 = v0 - g0, v1 - g1, v2 - g2
     nv = np.sqrt(va0 * va0 + va1 * va1 + va2 * va2)
     dV = (va0 * (dx[3] - dx[13]) + va1 * (dx[4] - dx[14]) + va2 * (dx[5] - dx[15])) / nv if nv > 0.0 else 0.0
@@ -209,11 +207,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
             h = ho - vo2 * dt
             lat = lat + vo0 / (r_n + ho) * dt
             lon = lon + vo1 / ((r_e + ho) * np.cos(lat)) * dt
-            a_, b_, c_, d_ = qexp(ph0, ph1, ph2)
-            t0, t1, t2, t3 = qmul(qw, qx, qy, qz, a_, b_, c_, d_)
-            a_, b_, c_, d_ = qexp(-wi0 * dt, -wi1 * dt, -wi2 * dt)
-            t0, t1, t2, t3 = qmul(a_, b_, c_, d_, t0, t1, t2, t3)
-            qw, qx, qy, qz = qnorm(t0, t1, t2, t3)
+            qw, qx, qy, qz = attitude_step(qw, qx, qy, qz, ph0, ph1, ph2, wi0 * dt, wi1 * dt, wi2 * dt)
             w0, w1, w2 = e0 / dt, e1 / dt, e2 / dt
             if k == 1:
                 pw0, pw1, pw2 = w0, w1, w2
@@ -328,7 +322,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     for j in range(3):
                         A[i, j] += C[i, 0] * sf0 * C[j, 0] + C[i, 1] * sf1 * C[j, 1] + C[i, 2] * sf2 * C[j, 2]
                     A[i, i] += q0
-                    A[3 + i, 3 + i] += (prm[Q_QVEL] + prm[Q_SVREL] * amax) ** 2 * T + (prm[Q_BADA] * tbad) ** 2
+                    A[3 + i, 3 + i] += (prm[Q_SVEL] + prm[Q_SVREL] * amax) ** 2 * T + (prm[Q_BADA] * tbad) ** 2
                     A[7 + i, 7 + i] += prm[Q_QBRW] * T
                     A[10 + i, 10 + i] += prm[Q_QSF] * T
                     A[13 + i, 13 + i] += prm[Q_GVAR] * (1.0 - np.exp(-2.0 * T / prm[Q_GTAU]))

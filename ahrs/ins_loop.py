@@ -32,7 +32,7 @@ FLOW_MIN_TAS = 40.0  # m/s
 # index of each entry of the flat parameter vector (shared with ahrs.ins_kernel)
 (Q_DEC, Q_CON, Q_ROT, Q_MAGLAG, Q_MAGTS, Q_QARW, Q_QBRW, Q_QSF, Q_SF, Q_SFNL, Q_RANGE, Q_SFTAU, Q_SATR, Q_SATS,
  Q_RMAG, Q_RMAGT, Q_RHFL, Q_GATEM, Q_MTOL, Q_MLOCK, Q_TFLOOR, Q_HFLOOR, Q_KA, Q_KB, Q_A0, Q_TAUF, Q_SA, Q_SB,
- Q_FCORR, Q_RTAS, Q_TASLAG, Q_RALT, Q_ALTLAG, Q_QVEL, Q_BADA, Q_GATE, Q_FLOWMIN, Q_GVAR, Q_GTAU, Q_SAR, Q_SBR,
+ Q_FCORR, Q_RTAS, Q_TASLAG, Q_RALT, Q_ALTLAG, Q_SVEL, Q_BADA, Q_GATE, Q_FLOWMIN, Q_GVAR, Q_GTAU, Q_SAR, Q_SBR,
  Q_PREF, Q_NCORR, Q_QBA, Q_FTAU, Q_SAW, Q_SBW, Q_SVREL) = range(48)
 
 
@@ -140,11 +140,7 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
                 if ekf.mag_plausible(m_b, m_n, base):
                     res = ins.update_heading(st, m_b, m_n, model, (pend_w * mag_ts) ** 2)
                     r_h = res.innovation
-                    if res.rejected:
-                        P_rel, n_rej_head = ekf.release_heading_lockout(res.state.P, r_h, n_rej_head, base)
-                        res = res._replace(state=res.state._replace(P=P_rel))
-                    else:
-                        n_rej_head = 0
+                    res, n_rej_head = ekf.track_heading_lockout(res, r_h, n_rej_head, base)
                     st, rej_m = res.state, res.rejected
                 else:
                     rej_m = True

@@ -19,13 +19,12 @@ import numpy as np
 from ahrs import earth
 from ahrs.ekf import EkfState
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
+from ahrs.scalar_ops import attitude_reset as _attitude_reset
+from ahrs.scalar_ops import attitude_step as _attitude_step
 from ahrs.scalar_ops import cross3 as _cross
 from ahrs.scalar_ops import dcm_into as _dcm_into
 from ahrs.scalar_ops import mtv as _mtv
 from ahrs.scalar_ops import mv as _mv
-from ahrs.scalar_ops import qexp as _qexp
-from ahrs.scalar_ops import qmul as _qmul
-from ahrs.scalar_ops import qnorm as _qnorm
 
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
@@ -177,9 +176,7 @@ def _joseph(P, H, R, r, m, gate, dx, W, frozen):
 def _inject(dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs):
     """:func:`ahrs.ekf.apply_correction` on the kernel's scalars: ``q <- exp(-eps/2) q``, the other states
     plus their corrections (the airspeed states only when they are states: else V, Vdot are the tracker's)."""
-    a_, b_, c_, d_ = _qexp(-dx[0], -dx[1], -dx[2])
-    t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, qw, qx, qy, qz)
-    qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
+    qw, qx, qy, qz = _attitude_reset(qw, qx, qy, qz, dx[0], dx[1], dx[2])
     if use_airs:
         V, Vdot = V + dx[12], Vdot + dx[13]
     return (qw, qx, qy, qz, b0 + dx[3], b1 + dx[4], b2 + dx[5], c0 + dx[6], c1 + dx[7], c2 + dx[8],
@@ -320,11 +317,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
         e0, e1, e2 = (w0 - b0 * dt) / (1.0 + s0), (w1 - b1 * dt) / (1.0 + s1), (w2 - b2 * dt) / (1.0 + s2)  # dth
         x0, x1, x2 = _cross(pd0, pd1, pd2, e0, e1, e2)
         f0, f1, f2 = e0 + con * x0, e1 + con * x1, e2 + con * x2  # phi
-        a_, b_, c_, d_ = _qexp(f0, f1, f2)
-        t0, t1, t2, t3 = _qmul(qw, qx, qy, qz, a_, b_, c_, d_)
-        a_, b_, c_, d_ = _qexp(-wi0 * dt, -wi1 * dt, -wi2 * dt)
-        t0, t1, t2, t3 = _qmul(a_, b_, c_, d_, t0, t1, t2, t3)
-        qw, qx, qy, qz = _qnorm(t0, t1, t2, t3)
+        qw, qx, qy, qz = _attitude_step(qw, qx, qy, qz, f0, f1, f2, wi0 * dt, wi1 * dt, wi2 * dt)
         om0, om1, om2 = e0 / dt, e1 / dt, e2 / dt
         if k == 1:
             pw0, pw1, pw2 = om0, om1, om2

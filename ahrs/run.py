@@ -337,11 +337,7 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
                     else:
                         res = ekf.update_mag_heading(st, m_b, m_n, model, timing)
                         r_h = float(res.innovation[0])
-                        if res.rejected:
-                            P_rel, n_rej_head = ekf.release_heading_lockout(res.state.P, r_h, n_rej_head, model)
-                            res = res._replace(state=res.state._replace(P=P_rel))
-                        else:
-                            n_rej_head = 0
+                        res, n_rej_head = ekf.track_heading_lockout(res, r_h, n_rej_head, model)
                     st, rej_m = res.state, res.rejected
                 else:
                     rej_m = True

@@ -3,7 +3,9 @@
 They work on scalars and return tuples (kept in registers) so that the hot loops allocate nothing; each
 repeats the formula of its readable numpy twin in :mod:`ahrs.rotations` (``qmul`` = ``quat_mul``, ``qexp``
 = ``quat_from_rotvec``, ``qnorm`` = ``quat_normalize`` with a non-negative scalar part, ``dcm_into`` =
-``dcm_from_quat``).  Shared by :mod:`ahrs.kernel`, :mod:`ahrs.alignment` and :mod:`runner.scoring`.
+``dcm_from_quat``; ``attitude_step`` and ``attitude_reset`` are the strapdown step and the error-state reset
+of both filter kernels).  Shared by :mod:`ahrs.kernel`, :mod:`ahrs.ins_kernel`, :mod:`ahrs.alignment` and
+:mod:`runner.scoring`.
 """
 
 from __future__ import annotations
@@ -65,3 +67,24 @@ def mtv(C, x0, x1, x2):
     return (C[0, 0] * x0 + C[1, 0] * x1 + C[2, 0] * x2,
             C[0, 1] * x0 + C[1, 1] * x1 + C[2, 1] * x2,
             C[0, 2] * x0 + C[1, 2] * x1 + C[2, 2] * x2)
+
+
+@numba.njit(cache=True, inline="always")
+def attitude_step(qw, qx, qy, qz, p0, p1, p2, r0, r1, r2):
+    """The strapdown attitude step of :func:`ahrs.strapdown.attitude_update` on scalars:
+    ``q <- normalize(exp(-r) q exp(phi))`` with the body rotation ``phi`` and the n-frame rotation
+    ``r = omega_in_n dt`` (rad)."""
+    a_, b_, c_, d_ = qexp(p0, p1, p2)
+    t0, t1, t2, t3 = qmul(qw, qx, qy, qz, a_, b_, c_, d_)
+    a_, b_, c_, d_ = qexp(-r0, -r1, -r2)
+    t0, t1, t2, t3 = qmul(a_, b_, c_, d_, t0, t1, t2, t3)
+    return qnorm(t0, t1, t2, t3)
+
+
+@numba.njit(cache=True, inline="always")
+def attitude_reset(qw, qx, qy, qz, e0, e1, e2):
+    """The error-state reset of :func:`ahrs.ekf.apply_correction` on scalars: ``q <- normalize(exp(-eps) q)``
+    for the attitude error ``eps`` (rad, NED)."""
+    a_, b_, c_, d_ = qexp(-e0, -e1, -e2)
+    t0, t1, t2, t3 = qmul(a_, b_, c_, d_, qw, qx, qy, qz)
+    return qnorm(t0, t1, t2, t3)

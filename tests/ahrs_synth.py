@@ -299,3 +299,16 @@ def attitude_errors_deg(q_est: np.ndarray, q_true: np.ndarray) -> dict:
 
 
 __all__ = ["TABLE12", "SensorErrors", "SynthRun", "attitude_errors_deg", "earth", "fighter_profile", "synth"]
+
+
+def assert_loop_outputs_equal(a, b, atol_of) -> None:
+    """Two loops' outputs (``LoopOutputs``) field by field: booleans equal, NaN in the same places, values to
+    ``rtol`` 1e-9 and ``atol_of(name, values)``."""
+    for name in a._fields:
+        x, y = getattr(a, name), getattr(b, name)
+        if x.dtype == bool:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+        else:
+            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
+            np.testing.assert_allclose(np.nan_to_num(x), np.nan_to_num(y), rtol=1e-9, atol=atol_of(name, x),
+                                       err_msg=name)

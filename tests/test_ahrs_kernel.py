@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from ahrs_synth import TABLE12, synth
+from ahrs_synth import TABLE12, assert_loop_outputs_equal, synth
 
 from ahrs.ekf import EkfSettings
 from ahrs.kernel import kernel_loop
@@ -32,11 +32,5 @@ def test_kernel_equals_numpy_reference(variant, mag, tas):
     ctx = prepare(log, r.meta, settings, variant, grid=r.grid)
     a = numpy_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.model, ctx.params)
     b = kernel_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
-    for name in a._fields:
-        x, y = getattr(a, name), getattr(b, name)
-        if x.dtype == bool:
-            np.testing.assert_array_equal(x, y, err_msg=name)
-        else:
-            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
-            scale = {"P_att": 1e-6, "sigma_bias": 1e-9, "bias": 1e-9, "innov_mag": 1e-9}.get(name, 1.0)
-            np.testing.assert_allclose(np.nan_to_num(x), np.nan_to_num(y), rtol=1e-9, atol=1e-9 * scale, err_msg=name)
+    scales = {"P_att": 1e-6, "sigma_bias": 1e-9, "bias": 1e-9, "innov_mag": 1e-9}
+    assert_loop_outputs_equal(a, b, lambda name, x: 1e-9 * scales.get(name, 1.0))

@@ -5,7 +5,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from ahrs_synth import TABLE12, attitude_errors_deg, synth
+from ahrs_synth import TABLE12, assert_loop_outputs_equal, attitude_errors_deg, synth
 
 from ahrs import ins
 from ahrs.ekf import EkfSettings
@@ -171,15 +171,11 @@ def test_kernel_equals_numpy_reference(misalignment_estimated):
     assert first_good_accel_row(inputs) == 2  # row 1 is unusable: the held specific force starts at row 2
     a = numpy_ins_loop(inputs, st0, grid, model, params)
     b = ins_kernel_loop(inputs, st0, grid, params)
-    for name in a._fields:
-        x, y = getattr(a, name), getattr(b, name)
-        if x.dtype == bool:
-            np.testing.assert_array_equal(x, y, err_msg=name)
-        else:
-            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
-            scale = float(np.nanmax(np.abs(x))) if np.any(np.isfinite(x)) else 1.0
-            np.testing.assert_allclose(np.nan_to_num(x), np.nan_to_num(y), rtol=1e-9, atol=1e-9 * (scale or 1.0),
-                                       err_msg=name)
+    def atol(name, x):  # relative to the field's own size
+        scale = float(np.nanmax(np.abs(x))) if np.any(np.isfinite(x)) else 1.0
+        return 1e-9 * (scale or 1.0)
+
+    assert_loop_outputs_equal(a, b, atol)
     assert np.isfinite(a.innov_heading).sum() > 100 and np.isnan(a.innov_heading[3010:3500]).all()
     assert np.all(np.isfinite(a.q_nb)) and np.all(np.isfinite(a.P_att))
 
