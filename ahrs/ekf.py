@@ -172,6 +172,18 @@ class EkfSettings:
       flight 3's pitch was 0.157; keeping the ``vdot_rel`` term gave flight 3 0.126 / 0.141 / 0.175 but flight 2
       0.161 / 0.157 / 0.239.
 
+    * ``align_duration_s`` 3 and ``align_accel_sigma_mps2`` 0.015: the in-flight alignment's window and the
+      floor of what the air-data mean acceleration misses over it in steady flight, per axis
+      (:mod:`ahrs.alignment`).  Measured on flights 1-3 (seeds 1000-1019), the start's error about the roll
+      axis, where neither the TAS rate nor a turn acts, is 0.08 deg RMS (0.013 m/s^2), 0.06 of it common to
+      every seed; the maneuver model's ``maneuver_sigma_base_mps2`` (0.03), used before, claimed 0.18 deg.
+      ``align_window_scatter`` False: the window's own scatter (:mod:`ahrs.alignment`) is left out of the
+      acceleration-model filters' start.  With it the start covers a 3-s alignment made in gusts (2.6-10 deg
+      claimed, 0.4-5 deg out), but the wide tilt variance lets those filters take gust-corrupted accelerometer
+      updates: on the demo in light turbulence paper9_sf's p95 tilt / heading RMS went from 4.4 / 6.2 to 15.6
+      / 28.5 deg.  The air-data INS, which does not level on the accelerometers, starts with it
+      (:class:`ahrs.ins.InsSettings`).
+
     Air-data mean acceleration (eq. 3).  The air velocity in body axes is
     ``V_b = V (cos a cos b, sin b, sin a cos b)`` with the angle of attack ``a`` and the sideslip ``b`` from
     the lift and side-force equations of the airframe, ``a = a0 + (W/S)/CL_a * (-f_z) / q``,
@@ -242,6 +254,8 @@ class EkfSettings:
     airspeed_jerk_rel: float = 1.0  # times g |omega_nb|: the gravity along a turning flight path
     gate_tas_chi2: float = 10.83  # 1 dof, 99.9 %
     align_duration_s: float = 3.0
+    align_accel_sigma_mps2: float = 0.015  # the alignment's steady-flight floor (see the docstring)
+    align_window_scatter: bool = False  # add the window's scatter to the alignment covariance (docstring)
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # IMU position from the CG, body FRD
     gyro_bias_tc_deg_hr_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)  # temperature compensation
     accel_bias_tc_mg_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)

@@ -161,6 +161,8 @@ class InsSettings:
     * ``accel_bias_rw_mg_rthr`` 0.1: the accelerometer bias states' random walk (mg per sqrt(h)): the bias
       follows the unit's temperature over a sortie; their initial one-sigma is ``EkfSettings.accel_bias_mg``
       with its temperature term (:func:`ahrs.ekf.accel_bias_sigma_mg`).
+    * ``align_window_scatter`` True: the start's covariance includes the alignment window's scatter
+      (:mod:`ahrs.alignment`; ``EkfSettings.align_window_scatter`` says why the other variants leave it out).
     """
 
     wing_loading_kg_m2: float = 416.0
@@ -187,6 +189,7 @@ class InsSettings:
     mag_tilt_noise_rel: float | None = None
     misalignment_estimated: bool = False
     accel_bias_rw_mg_rthr: float = 0.1
+    align_window_scatter: bool = True
 
 
 @dataclasses.dataclass(frozen=True)

@@ -185,7 +185,9 @@ def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None =
     if log.tas is None or not np.any(np.isfinite(np.asarray(log.tas, float))):
         raise ValueError("tas: the airdata_ins variant needs true airspeed and this log has none; "
                          "allowed: a variant of the acceleration model (paper9_sf, ...)")
-    ctx = prepare(log, meta, settings, "paper9_sf", mag_cal, grid)
+    ins_s = ins.InsSettings() if ins_settings is None else ins_settings
+    align_s = dataclasses.replace(settings, align_window_scatter=ins_s.align_window_scatter)
+    ctx = prepare(log, meta, align_s, "paper9_sf", mag_cal, grid)
     s = dataclasses.replace(settings, accel_bias_mg=accel_bias_sigma_mg(settings, log.temp_c), accel_bias_temp_mg=0.0)
     model = ins.make_ins_model(s, ins_settings)
     V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])

@@ -479,15 +479,21 @@ def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, 
     else:
         h0, hdot = (float(alt[oka][0]) if oka.any() else meta.alt_m), 0.0
     w = inp.dtheta[:n_al] / inp.dt[:n_al, None]
-    if model.use_airdata_mean:
-        f_mean = np.sum(inp.dv[1:n_al], axis=0) / max(float(np.sum(inp.dt[1:n_al])), 1e-9)
-        al_, be_ = flow_angles(f_mean, float(V0), float(h0), model.k_alpha, model.k_beta, model.alpha0)
-        u = flow_direction(al_, be_)
-        a_bar = Vdot * u[None, :] + np.cross(w, V[:, None] * u[None, :])
-    else:
-        a_bar = np.zeros((n_al, 3))
+    f_mean = np.sum(inp.dv[1:n_al], axis=0) / max(float(np.sum(inp.dt[1:n_al])), 1e-9)
+    al_, be_ = flow_angles(f_mean, float(V0), float(h0), model.k_alpha, model.k_beta, model.alpha0)
+    u = flow_direction(al_, be_)
+    a_model = Vdot * u[None, :] + np.cross(w, V[:, None] * u[None, :])
     cent = np.mean(np.linalg.norm(w, axis=1) * V)
-    sigma_abar = float(np.hypot(model.sigma_man_base + model.sigma_man_rel * cent, se_vdot))
+    # what the window's mean air-data acceleration may be wrong by (ahrs.alignment.align adds the window's
+    # own scatter, the accelerometer bias and the noise): a steady-flight floor and a share of the turn's
+    # centripetal term about every axis, the TAS rate's fit error along the flow
+    sig_iso = settings.align_accel_sigma_mps2 + model.sigma_man_rel * cent
+    abar_cov = sig_iso**2 * np.eye(3) + se_vdot**2 * np.outer(u, u)
+    if model.use_airdata_mean:
+        a_bar = a_model
+    else:  # the variant levels on the raw specific force: the whole mean acceleration is its error
+        a_bar = np.zeros((n_al, 3))
+        abar_cov = abar_cov + np.outer(a_model.mean(axis=0), a_model.mean(axis=0))
     lat = np.radians(meta.lat_deg)
     w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
     al = None
@@ -498,7 +504,7 @@ def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, 
             v_n = C @ (u * V0)
             cor = C.T @ np.cross(w_ie, v_n)
         al = align(inp.dtheta[:n_al], inp.dv[:n_al], inp.dt[:n_al], inp.mag[:n_al], a_bar + cor, m_n, g,
-                   settings, sigma_abar, meta.start_heading_deg)
+                   settings, abar_cov, meta.start_heading_deg)
     return al, np.array([V0 + Vdot * t[0], Vdot, h0 + hdot * t[0], hdot, var_v, var_vd])
 
 

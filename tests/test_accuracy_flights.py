@@ -74,21 +74,22 @@ def _gate(name, axis, reason=None):
     return pytest.param(name, axis, marks=marks, id=f"{name}-{axis}")
 
 
-# measured on seeds 1000-1019 with `.venv/bin/python -m pytest -s tests/test_accuracy_flights.py` (2026-12-13)
+# measured on seeds 1000-1019 with `.venv/bin/python -m pytest -s tests/test_accuracy_flights.py` (2026-12-21)
 ACCURACY_CASES = [_gate(name, axis) for name in ("flight1", "flight2", "flight3")
                   for axis in ("roll", "pitch", "heading")]
 _NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the N/E/D error variance is common "
          "to all seeds (docs/consistency.md)")
 NEES_CASES = [
     pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.726, "0.21/0.25/0.17 (+-0.07; 0.05/0.05/0.19 and NEES 0.841 on seeds 2000-2019)") + " (mean 3.52; "
+                 0.729, "0.21/0.25/0.17 (+-0.07; 0.05/0.05/0.19 and NEES 0.841 on seeds 2000-2019, measured "
+                 "before the 2026-12-21 alignment)") + " (mean 3.52; "
                  "above the band 0.25 of the time: the north tilt in level turns is 1.55 times its variance, from the "
                  "accelerometer bias the tilt floor cannot describe)")),
     pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.893, "0.35/0.35/0.47 (+-0.08, the trajectory's)") + " (mean 2.67; "
+                 0.899, "0.35/0.35/0.46 (+-0.08, the trajectory's)") + " (mean 2.68; "
                  "below the band 0.09 of the time: the heading variance in long banked turns)")),
     pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.681, "0.42/0.26/0.54 (+-0.09, the trajectory's)") + " (mean 3.34; "
+                 0.689, "0.42/0.27/0.54 (+-0.10, the trajectory's)") + " (mean 3.34; "
                  "above the band 0.22 of the time: the pitch error of loops, common to every seed)")),
 ]
 

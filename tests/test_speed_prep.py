@@ -111,14 +111,19 @@ def test_alignment_window_sums_numba_equals_reference():
     mag = r.log.mag_b[:n].copy()
     mag[100:300] = np.nan
     a_bar = rng.normal(0.0, 2.0, (n, 3))
-    ref = A.window_sums_reference(dth, dv, dt_s, mag, a_bar)
-    got = A._window_sums(dth, dv, dt_s, mag, a_bar)
-    np.testing.assert_allclose(got[0], ref[0], rtol=1e-13)
-    np.testing.assert_allclose(got[1], ref[1], rtol=1e-13)
-    assert got[2] == ref[2] > 0
-    assert got[3] == pytest.approx(ref[3], rel=1e-15)
+    for n_blocks in (1, A.ALIGN_BLOCKS):
+        ref = A.window_sums_reference(dth, dv, dt_s, mag, a_bar, n_blocks)
+        got = A._window_sums(dth, dv, dt_s, mag, a_bar, n_blocks)
+        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12)
+        np.testing.assert_allclose(got[1], ref[1], rtol=1e-13)
+        assert got[2] == ref[2] > 0
+        np.testing.assert_allclose(got[3], ref[3], rtol=1e-15)
+        # rows 1..n-1 in consecutive blocks of (nearly) equal length
+        np.testing.assert_allclose(got[3], (n - 1) / n_blocks * dt_s[0], rtol=2 * n_blocks / n)
+    one = A._window_sums(dth, dv, dt_s, mag, a_bar, 1)
+    np.testing.assert_allclose(got[0].sum(axis=0), one[0][0], rtol=1e-12)
     # no magnetometer sample in the window
-    got = A._window_sums(dth[:50], dv[:50], dt_s[:50], np.full((50, 3), np.nan), a_bar[:50])
+    got = A._window_sums(dth[:50], dv[:50], dt_s[:50], np.full((50, 3), np.nan), a_bar[:50], A.ALIGN_BLOCKS)
     assert got[2] == 0 and np.all(got[1] == 0.0)
 
 

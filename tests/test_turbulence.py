@@ -67,8 +67,8 @@ def test_self_check_flags_turbulence_and_not_calm_air():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "light turbulence: p95 of per-run tilt / eps_D RMS 4.4 / 6.2 deg over these 8 runs (calm air 0.15 / 0.09), "
-    "against the paper's 0.8 / 1.0; 75-79 % of the accelerometer updates are gated out (calm 19 %): the "
+    "light turbulence: p95 of per-run tilt / eps_D RMS 3.8 / 4.5 deg over these 8 runs (calm air 0.16 / 0.09), "
+    "against the paper's 0.8 / 1.0; 75-77 % of the accelerometer updates are gated out (calm 19 %): the "
     "body-rate model of the flight path's rotation does not hold (docs/turbulence.md)"))
 def test_light_turbulence_meets_the_papers_figures():
     p95 = np.percentile(runs(True)[:, :2], 95, axis=0)
@@ -79,8 +79,8 @@ def test_light_turbulence_meets_the_papers_figures():
 def test_airdata_ins_meets_the_papers_figures_in_light_turbulence():
     """The same 8 turbulent runs with the air-data INS: a gust moves its velocity by the gust's metre per second
     instead of its acceleration model by ``V`` times the airframe's oscillation rate.  Measured: p95 tilt /
-    eps_D RMS 0.49 / 0.66 deg (paper9_sf 4.4 / 6.2), most of it the start (the 3-s alignment is 3-5 deg out
-    in gusts and the INS takes a minute to converge on this 4.5-minute sortie)."""
+    eps_D RMS 0.50 / 0.62 deg (paper9_sf 3.8 / 4.5), most of it the start (the 3-s alignment is 3-5 deg out
+    in gusts, its covariance now says so, and the INS takes a minute to converge on this 4.5-minute sortie)."""
     p95 = np.percentile(runs(True, "airdata_ins")[:, :2], 95, axis=0)
     assert p95[0] <= PAPER_LIMIT_DEG["tilt"] and p95[1] <= PAPER_LIMIT_DEG["heading_eps"], p95
 
@@ -88,7 +88,7 @@ def test_airdata_ins_meets_the_papers_figures_in_light_turbulence():
 @pytest.mark.slow
 def test_airdata_ins_in_calm_air_keeps_the_default_filters_accuracy():
     """The same INS on the calm demo, sensor seeds 500-503, against paper9_sf on the same logs: p95 tilt /
-    eps_D RMS 0.139 / 0.086 deg measured (paper9_sf 0.15 / 0.09); it may be at most 10 % worse per axis."""
+    eps_D RMS 0.140 / 0.085 deg measured (paper9_sf 0.16 / 0.09); it may be at most 10 % worse per axis."""
     ins_p95 = np.percentile(runs(False, "airdata_ins")[:, :2], 95, axis=0)
     base_p95 = np.percentile(runs(False)[:, :2], 95, axis=0)
     assert np.all(ins_p95 <= 1.1 * base_p95), (ins_p95, base_p95)
