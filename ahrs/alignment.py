@@ -9,27 +9,27 @@ levelled, ``m_l = Ry(pitch) Rx(roll) m_b0``, has horizontal direction ``atan2(m_
 ``m_n = Rz(psi) m_l`` the true heading is ``psi = atan2(m_nE, m_nN) - atan2(m_lE, m_lN)`` with ``m_n`` from
 the WMM (the declination is thereby included).
 
-Covariance (``eps_n`` of :mod:`ahrs.ekf`).  Tilt: the mean specific force is wrong by ``df_b`` with
-covariance ``Sigma = Sigma_abar + (b_a^2 + sigma_f^2 / n) I + S``: what the caller's air-data mean may miss
-(:func:`ahrs.run.initial_alignment`: a steady-flight floor and a share of the centripetal term about every
-axis, the TAS-rate fit error along the flow), the accelerometer bias, the averaged noise, and ``S``, the
-scatter of the window's ``ALIGN_BLOCKS`` block means about their mean (what the acceleration did that the air
-data do not describe: a gust's, correlated over the window, so ``S`` is not divided by the block count; only
-with ``EkfSettings.align_window_scatter``, which the air-data INS sets and the acceleration-model filters do
-not, see there).  A
-horizontal ``df_n = C_nb df_b`` tilts the level by ``(eps_N, eps_E) = (df_E, -df_N) / g``
-(:func:`tilt_covariance`).  So an error of the TAS rate tilts about the pitch axis alone, a gust's lateral
-push about the roll axis.  Measured on flights 1-3 (seeds 1000-1019, the error at the start against its
-one-sigma, deg): about the roll axis 0.08 / 0.15, the pitch axis 0.27 / 0.32; the former isotropic
-``sigma_t`` claimed 0.36 about both; in light turbulence the error is 0.4-5 deg, against 2.6-10 claimed
-(0.36 before).
+Covariance (``eps_n`` of :mod:`ahrs.ekf`).  Tilt: the mean specific force is wrong by ``df_b`` with covariance
+``Sigma = Sigma_abar + (b_a^2 + sigma_f^2 / n) I + S``: what the caller's air-data mean may miss
+(:func:`ahrs.run.initial_alignment`: a floor for steady flight and the ground, and a share of the centripetal
+term about every axis, the TAS-rate fit error along the flow), the accelerometer bias, the noise averaged over
+the window's filter intervals, and ``S``, the scatter of the window's ``ALIGN_BLOCKS`` block means about their
+mean (what the acceleration did that the air data do not describe: a gust's, correlated over the window, so
+``S`` is not divided by the block count; only with ``EkfSettings.align_window_scatter``, which the air-data
+INS sets and the acceleration-model filters do not, see there).  A horizontal ``df_n = C_nb df_b`` tilts the
+level by ``(eps_N, eps_E) = (df_E, -df_N) / g`` (:func:`tilt_covariance`).  So an error of the TAS rate tilts
+about the pitch axis alone, a gust's lateral push about the roll axis.  Measured on flights 1-3 (seeds
+1000-1019, the error at the start against its one-sigma, deg): about the roll axis 0.08 / 0.15, the pitch axis
+0.27 / 0.32; the former isotropic ``sigma_t`` claimed 0.36 about both; in light turbulence the error is 0.4-5
+deg, against 2.6-10 claimed (0.36 before).
+
 Heading: the alignment nulls the heading residual ``eps_D + H_N eps_N + H_E eps_E + v = 0`` of
-:func:`ahrs.ekf.heading_jacobian`, so ``eps = J (eps_N, eps_E, -v)`` with
-``J = [[1,0,0],[0,1,0],[-H_N,-H_E,1]]`` and ``P = J blkdiag(P_tilt, sigma_v^2) J^T``: the tilt error leaks
-into heading through the dip of the field, and the two are correlated.  ``sigma_v^2`` is the filter's
-white-equivalent variance of one level heading update (:func:`ahrs.ekf.update_mag_heading`) over the window's
-``m`` samples, plus the swing's residual (``heading_floor_deg``), which no averaging removes: the same
-information the filter's own updates would take from the window.  The former single-update variance claimed
+:func:`ahrs.ekf.heading_jacobian`, so ``eps = J (eps_N, eps_E, -v)`` with ``J=[[1,0,0],[0,1,0],[-H_N,-H_E,1]]``
+and ``P = J blkdiag(P_tilt, sigma_v^2) J^T``: the tilt error leaks into heading through the dip of the field,
+and the two are correlated.  ``sigma_v^2`` is the filter's white-equivalent variance of one level heading update
+(:func:`ahrs.ekf.update_mag_heading`) over the updates the filter would make in the window (its samples, at most
+one per filter interval), plus the swing's residual (``heading_floor_deg``), which no averaging removes: the
+same information the filter's own updates would take from the window.  The former single-update variance claimed
 1.1-1.2 deg against errors of 0.07-0.45 deg (mean NEES at the start 0.6, now 1.3-1.7; 3 is consistent).
 
 The window sums run compiled (:func:`_window_sums`, numba); :func:`window_sums_reference` is the readable
@@ -199,9 +199,11 @@ def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.nd
         heading = mag_heading(m_sum / m_count, roll, pitch, m_n)
         mh2 = m_n[0] ** 2 + m_n[1] ** 2
         # the white-equivalent variance of one level heading update (ahrs.ekf.update_mag_heading) over the
-        # window's samples, and the deviation the swing left, which no averaging removes
+        # updates the filter would make in the window (one per filter interval at most), and the deviation
+        # the swing left, which no averaging removes
+        n_upd = max(min(float(m_count), t_sum * settings.filter_rate_hz), 1.0)
         r_heading = (settings.mag_noise_nT * 1e-9) ** 2 / mh2 + (settings.mag_heading_floor_deg * DEG) ** 2
-        sigma_h = np.sqrt(r_heading / m_count + (settings.heading_floor_deg * DEG) ** 2)
+        sigma_h = np.sqrt(r_heading / n_upd + (settings.heading_floor_deg * DEG) ** 2)
         from_mag = True
     else:
         heading = np.radians(start_heading_deg) if start_heading_deg is not None else 0.0
@@ -209,7 +211,10 @@ def align(dtheta_b: np.ndarray, dv_b: np.ndarray, dt_s: np.ndarray, mag_b: np.nd
         from_mag = False
     e = Euler(roll, pitch, float(np.mod(heading, 2 * np.pi)))
     q = quat_from_euler(e)
-    P = alignment_covariance(tilt_covariance(dcm_from_quat(q), cov_b, g), sigma_h, m_n)
+    P_tilt = tilt_covariance(dcm_from_quat(q), cov_b, g)
+    if sigma_h >= np.pi:  # no heading at all: the tilt's axes in n are unknown, so round it (its larger axis)
+        P_tilt = np.max(np.linalg.eigvalsh(P_tilt)) * np.eye(2)
+    P = alignment_covariance(P_tilt, sigma_h, m_n)
     return Alignment(q, P, e, from_mag)
 
 

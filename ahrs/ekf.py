@@ -173,7 +173,7 @@ class EkfSettings:
       0.161 / 0.157 / 0.239.
 
     * ``align_duration_s`` 3 and ``align_accel_sigma_mps2`` 0.015: the in-flight alignment's window and the
-      floor of what the air-data mean acceleration misses over it in steady flight, per axis
+      floor of what the air-data mean acceleration misses over it in steady flight (and on the ground), per axis
       (:mod:`ahrs.alignment`).  Measured on flights 1-3 (seeds 1000-1019), the start's error about the roll
       axis, where neither the TAS rate nor a turn acts, is 0.08 deg RMS (0.013 m/s^2), 0.06 of it common to
       every seed; the maneuver model's ``maneuver_sigma_base_mps2`` (0.03), used before, claimed 0.18 deg.

@@ -12,6 +12,13 @@ import numpy as np
 #: turbulence 0.93 / 0.87 / 0.81 and the demo 0.75-0.79 (docs/turbulence.md).
 ACCEL_REJECTED_WARN = 0.5
 
+#: the air-data INS's counterpart: the share of one air-data channel's updates (TAS, sideslip, angle of
+#: attack) the gate rejected.  Measured (flights 1 and 3, seeds 1000-1001): calm air and light turbulence
+#: 0.0000-0.0001; a TAS 15 m/s high, or 20 % low, over the second half of flight 1: 0.39 / 0.50 of the TAS
+#: updates.  An airframe model off by 30 % (wing loading, lift slope) rejects none: the flow-model error
+#: states take it, and the attitude stays within 0.01 deg of the right model's.
+AIR_REJECTED_WARN = 0.05
+
 
 def model_warning(accel_rejected_frac: float) -> str | None:
     """The one-line warning for a run whose accelerometer updates the gate mostly rejected, else None."""
@@ -23,12 +30,29 @@ def model_warning(accel_rejected_frac: float) -> str | None:
             "(docs/turbulence.md)")
 
 
-def campaign_warning(accel_rejected_fracs, fallback: float) -> str | None:
-    """:func:`model_warning` for the median over a campaign's runs (NaN entries, e.g. rows of a campaign
-    resumed from an older code, left out); ``fallback`` (the representative run's own share) when none
-    has it."""
-    fracs = [float(f) for f in accel_rejected_fracs if not np.isnan(f)]
-    return model_warning(float(np.median(fracs)) if fracs else float(fallback))
+def airdata_warning(air_rejected_frac: float) -> str | None:
+    """The one-line warning for an air-data INS run whose gate rejected many of one air-data channel's
+    updates (:meth:`Estimate.air_rejected_fraction`), else None."""
+    if not air_rejected_frac > AIR_REJECTED_WARN:  # NaN (no update) gives no warning
+        return None
+    return (f"the innovation gate rejected {100.0 * air_rejected_frac:.0f} % of one air-data channel's updates (the "
+            "shipped sorties, calm or in light turbulence, reject under 0.1 %): the air data disagree with the "
+            "inertial velocity (a pitot or air-data fault?) and the attitude rests on the rest")
+
+
+def campaign_warning(accel_rejected_fracs, fallback: float, air_rejected_fracs=(),
+                     air_fallback: float = float("nan")) -> str | None:
+    """:func:`model_warning` (or, for the air-data INS, :func:`airdata_warning`) for the median over a
+    campaign's runs (NaN entries, e.g. rows of a campaign resumed from an older code, left out); ``fallback``
+    (the representative run's own share) when none has it."""
+    def median_or(values, default):
+        v = [float(f) for f in values if not np.isnan(f)]
+        return float(np.median(v)) if v else float(default)
+
+    air = median_or(air_rejected_fracs, air_fallback)
+    if not np.isnan(air):
+        return airdata_warning(air)
+    return model_warning(median_or(accel_rejected_fracs, fallback))
 
 
 @dataclasses.dataclass
@@ -49,6 +73,9 @@ class Estimate:
         variant: the filter variant that produced this estimate.
         gyro_sf_b: estimated gyro scale-factor error per body axis, dimensionless, (N, 3) (None: not estimated).
         sigma_gyro_sf_b: its one-sigma, (N, 3) (zero for a variant without the scale-factor states).
+        nis_air: normalized innovation squared ``r^2 / S`` of the air-data INS's TAS, sideslip and
+            angle-of-attack updates, (N, 3); NaN where none (every other variant).
+        rejected_air: True where the gate rejected that update, (N, 3).
     """
 
     t_s: np.ndarray
@@ -65,6 +92,8 @@ class Estimate:
     variant: str = "paper9_sf"
     gyro_sf_b: np.ndarray | None = None
     sigma_gyro_sf_b: np.ndarray | None = None
+    nis_air: np.ndarray | None = None
+    rejected_air: np.ndarray | None = None
 
     def accel_rejected_fraction(self) -> float:
         """Share of the accelerometer updates (rows with an innovation) that the innovation gate rejected; NaN
@@ -73,6 +102,28 @@ class Estimate:
         upd = np.isfinite(self.innov_accel_b[:, 0])
         n = int(upd.sum())
         return float(np.count_nonzero(self.rejected_accel[upd]) / n) if n else float("nan")
+
+    def air_rejected_fraction(self) -> float:
+        """The air-data INS's check of its air data, needing no truth (:data:`AIR_REJECTED_WARN`): the share of
+        updates the innovation gate rejected, for the channel (TAS, sideslip, angle of attack) it rejected most;
+        NaN without any update (every other variant)."""
+        if self.nis_air is None:
+            return float("nan")
+        shares = [np.count_nonzero(self.rejected_air[upd, j]) / upd.sum()
+                  for j, upd in enumerate(np.isfinite(self.nis_air).T) if upd.any()]
+        return float(max(shares)) if shares else float("nan")
+
+    def air_nis_mean(self) -> np.ndarray:
+        """Mean NIS of the accepted TAS / sideslip / angle-of-attack updates, (3,) (1 where the innovations
+        are as large as their variance says; NaN without updates)."""
+        out = np.full(3, np.nan)
+        if self.nis_air is None:
+            return out
+        for j in range(3):
+            ok = np.isfinite(self.nis_air[:, j]) & ~self.rejected_air[:, j]
+            if ok.any():
+                out[j] = float(np.mean(self.nis_air[ok, j]))
+        return out
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])

@@ -124,7 +124,8 @@ def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g
 @numba.njit(cache=True)
 def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h, lat, lon, b_in, s_in, w_in, hl, Vl,
           m_in, a_in, c_in, k1, P,
-          g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm, o_q, o_P, o_b, o_sb, o_sf, o_ssf, o_rh, o_jm, o_sat):
+          g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm, o_q, o_P, o_b, o_sb, o_sf, o_ssf, o_rh, o_jm, o_sat,
+          o_nis, o_jair):
     n = dts.shape[0]
     dec, con, rotc = int(prm[Q_DEC]), prm[Q_CON], prm[Q_ROT]
     mag_lag, mag_ts = int(prm[Q_MAGLAG]), prm[Q_MAGTS]
@@ -350,6 +351,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     H[3], H[4], H[5] = va0 / V, va1 / V, va2 / V
                     H[13], H[14], H[15] = -H[3], -H[4], -H[5]
                     nis, rej = _update(P, H, tas_r, prm[Q_RTAS], prm[Q_GATE], 0, nc, dx, PH, IKH, A)
+                    o_nis[k, 0], o_jair[k, 0] = nis, rej
                     if not rej:
                         (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
                          mi2, ab0, ab1, ab2, ca, cb) = _inject(
@@ -398,6 +400,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         H[21], H[22], H[23] = cross3(g0, g1, g2, vi0, vi1, vi2)  # g^T [v_imu x]
                         H[20 if ax == 0 else 19] = 1.0  # the model-error state
                         nis, rej = _update(P, H, res, Rv, prm[Q_GATE], 0, nc, dx, PH, IKH, A)
+                        o_nis[k, 1 + ax], o_jair[k, 1 + ax] = nis, rej
                         if not rej:
                             (qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, gu0, gu1, gu2, hl, Vl, mi0, mi1,
                              mi2, ab0, ab1, ab2, ca, cb) = _inject(
@@ -505,5 +508,5 @@ def ins_kernel_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, params: np.
           np.asarray(st0.P, float).copy(),
           grid.lat0, grid.dlat, grid.lon0, grid.dlon, np.asarray(grid.alts, float), np.ascontiguousarray(grid.B),
           np.asarray(params, float), out.q_nb, out.P_att, out.bias, out.sigma_bias, out.sf, out.sigma_sf,
-          out.innov_heading, out.rejected_mag, out.saturated)
+          out.innov_heading, out.rejected_mag, out.saturated, out.nis_air, out.rejected_air)
     return out

@@ -126,11 +126,16 @@ def numpy_ins_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, model: InsMo
             st = ins.predict_covariance(st, iv, rot_run, model)
             rot_run = ekf.next_rot_run(rot_run, acc["rot"], T, base)
             if tas_r is not None:
-                st = ins.update_tas(st, tas_r, model).state
+                u = ins.update_tas(st, tas_r, model)
+                st = u.state
+                if np.isfinite(u.nis):  # made (none below MIN_TAS_UPDATE)
+                    out.nis_air[k, 0], out.rejected_air[k, 0] = u.nis, u.rejected
                 tas_r = None
             if np.linalg.norm(ins.air_velocity_n(st)) > params[Q_FLOWMIN]:
-                _, ua = ins.update_flow(st, f_lp, T, model)
+                ub, ua = ins.update_flow(st, f_lp, T, model)
                 st = ua.state
+                out.nis_air[k, 1:] = ub.nis, ua.nis
+                out.rejected_air[k, 1:] = ub.rejected, ua.rejected
             if alt_r is not None:
                 st = ins.update_baro(st, alt_r, model).state
                 alt_r = None

@@ -140,6 +140,8 @@ class LoopOutputs(NamedTuple):
     saturated: np.ndarray
     sf: np.ndarray  # (N, 3) gyro scale-factor estimate, dimensionless
     sigma_sf: np.ndarray  # (N, 3) its one-sigma
+    nis_air: np.ndarray  # (N, 3) NIS of the air-data INS's TAS / sideslip / angle-of-attack updates, NaN: none
+    rejected_air: np.ndarray  # (N, 3) True where the gate rejected that update
 
 
 def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
@@ -360,7 +362,7 @@ def _alloc_outputs(n: int) -> LoopOutputs:
     nan3 = np.full((n, 3), np.nan)
     return LoopOutputs(np.zeros((n, 4)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
                        nan3.copy(), nan3.copy(), np.full(n, np.nan), np.zeros(n, bool), np.zeros(n, bool),
-                       np.zeros(n, bool), np.zeros((n, 3)), np.zeros((n, 3)))
+                       np.zeros(n, bool), np.zeros((n, 3)), np.zeros((n, 3)), nan3.copy(), np.zeros((n, 3), bool))
 
 
 def _store(out: LoopOutputs, k: int, st: EkfState, r_f, r_m, r_h, rej_f, rej_m, sat) -> None:
@@ -487,13 +489,17 @@ def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, 
     # what the window's mean air-data acceleration may be wrong by (ahrs.alignment.align adds the window's
     # own scatter, the accelerometer bias and the noise): a steady-flight floor and a share of the turn's
     # centripetal term about every axis, the TAS rate's fit error along the flow
-    sig_iso = settings.align_accel_sigma_mps2 + model.sigma_man_rel * cent
-    abar_cov = sig_iso**2 * np.eye(3) + se_vdot**2 * np.outer(u, u)
+    # (steady flight and the ground alike); without the air-data mean (no TAS, or the ablation) nothing says
+    # the flight is steady, and the maneuver model's base stands in for the floor
     if model.use_airdata_mean:
         a_bar = a_model
-    else:  # the variant levels on the raw specific force: the whole mean acceleration is its error
+        sig_iso = settings.align_accel_sigma_mps2 + model.sigma_man_rel * cent
+        abar_cov = sig_iso**2 * np.eye(3) + se_vdot**2 * np.outer(u, u)
+    else:  # levels on the raw specific force: the variant's maneuver share (sigma_man_rel 1) takes the
+        # centripetal term, the speed change is the rest of its error
         a_bar = np.zeros((n_al, 3))
-        abar_cov = abar_cov + np.outer(a_model.mean(axis=0), a_model.mean(axis=0))
+        sig_iso = model.sigma_man_base + model.sigma_man_rel * cent
+        abar_cov = sig_iso**2 * np.eye(3) + (Vdot**2 + se_vdot**2) * np.outer(u, u)
     lat = np.radians(meta.lat_deg)
     w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
     al = None
@@ -603,5 +609,6 @@ def to_estimate(t_s: np.ndarray, out: LoopOutputs, variant: str, boresight_sigma
         t_s=np.asarray(t_s, float), q_nb=out.q_nb, sigma_att_n=sig, P_att_n=P, gyro_bias_b=out.bias,
         sigma_gyro_bias_b=out.sigma_bias, accel_maneuver_b=out.accel, innov_accel_b=out.innov_accel,
         innov_mag_b=out.innov_mag, rejected_accel=out.rejected_accel, rejected_mag=out.rejected_mag,
-        variant=variant, gyro_sf_b=out.sf, sigma_gyro_sf_b=out.sigma_sf,
+        variant=variant, gyro_sf_b=out.sf, sigma_gyro_sf_b=out.sigma_sf, nis_air=out.nis_air,
+        rejected_air=out.rejected_air,
     )

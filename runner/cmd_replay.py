@@ -18,7 +18,7 @@ import yaml
 
 from ahrs.compass_cal import MagCal
 from ahrs.ekf import EkfSettings
-from ahrs.estimate import model_warning
+from ahrs.estimate import airdata_warning, model_warning
 from ahrs.rotations import euler_from_quat
 from ahrs.variants import DEFAULT_VARIANT, VARIANTS
 from runner import log_import
@@ -31,7 +31,15 @@ class ReplayError(Exception):
 
 def print_model_check(est) -> None:
     """Print the share of rejected accelerometer updates, and the warning of
-    :func:`ahrs.estimate.model_warning` on stderr when the filter's acceleration model did not hold."""
+    :func:`ahrs.estimate.model_warning` on stderr when the filter's acceleration model did not hold; for the
+    air-data INS the share of its air-data updates (:func:`ahrs.estimate.airdata_warning`)."""
+    air = est.air_rejected_fraction()
+    if not np.isnan(air):
+        print(f"replay: air-data updates rejected by the gate (the channel most rejected): {100.0 * air:.1f} %")
+        warn = airdata_warning(air)
+        if warn:
+            print(f"replay: warning: {warn}", file=sys.stderr)
+        return
     frac = est.accel_rejected_fraction()
     if np.isnan(frac):
         print("replay: no accelerometer updates (this variant or log has none)")

@@ -55,6 +55,7 @@ TABLE_COLUMNS = (
     ("heading_max_deg", "hdg max"),
     ("nees_mean", "NEES"),
     ("accel_rejected_frac", "acc rej"),
+    ("air_rejected_frac", "air rej"),
     ("swing_max_relative_deg", "swing"),
 )
 DERIVED = ("runs.parquet", "metrics.json", "report.html", "recording.rrd")
@@ -157,7 +158,8 @@ def _metric_names(with_swing: bool) -> list[str]:
     from runner.scoring import AXES
 
     names = [f"{ax}_{s}_deg" for ax in AXES for s in ("rms", "max", "p95", "mean", "std")]
-    names += ["nees_mean", "nees_frac_inside", "recover_tilt_max_s", "recover_heading_max_s", "accel_rejected_frac"]
+    names += ["nees_mean", "nees_frac_inside", "recover_tilt_max_s", "recover_heading_max_s", "accel_rejected_frac",
+              "air_rejected_frac"]
     names += [f"paper_{ax}_{s}_deg" for ax in ("roll", "pitch", "heading") for s in ("rms", "max")]
     if with_swing:
         names += ["swing_fixed_offset_deg", "swing_max_relative_deg"]
@@ -546,7 +548,9 @@ def _model_warning(rows, rep) -> str | None:
     from ahrs.estimate import campaign_warning
 
     return campaign_warning([r["metrics"].get("accel_rejected_frac", math.nan) for r in rows],
-                            rep.score.accel_rejected_frac)
+                            rep.score.accel_rejected_frac,
+                            [r["metrics"].get("air_rejected_frac", math.nan) for r in rows],
+                            rep.score.air_rejected_frac)
 
 
 def _write_seed_outputs(path: Path, rep, bar) -> None:

@@ -558,6 +558,8 @@ def render_html(
         "estimate samples": str(score.n_samples),
         "accelerometer updates gated out": "none made" if np.isnan(score.accel_rejected_frac)
         else f"{100.0 * score.accel_rejected_frac:.1f} %",
+        **({} if np.isnan(score.air_rejected_frac) else
+           {"air-data updates gated out (most of one channel)": f"{100.0 * score.air_rejected_frac:.1f} %"}),
         "generated": gen,
     }
     meta_items.update({str(k): str(v) for k, v in (meta or {}).items()})
@@ -645,13 +647,15 @@ def render_html(
 
 #: per-run metrics summarized over the runs in the Monte Carlo section (when the runs carry them)
 RUNS_TABLE_METRICS = ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "roll_max_deg", "pitch_max_deg",
-                      "heading_max_deg", "nees_mean", "nees_frac_inside", "accel_rejected_frac")
+                      "heading_max_deg", "nees_mean", "nees_frac_inside", "accel_rejected_frac",
+                      "air_rejected_frac")
 
 
 def _model_warning(score: RunScore, rows: Sequence[Mapping[str, float]] | None) -> str | None:
     """The AHRS's self-check (:func:`ahrs.estimate.campaign_warning`): over the runs' median when there are
-    runs, else the run's own share of rejected accelerometer updates."""
-    return campaign_warning([r.get("accel_rejected_frac", np.nan) for r in rows or ()], score.accel_rejected_frac)
+    runs, else the run's own share of rejected accelerometer (or, for the air-data INS, air-data) updates."""
+    return campaign_warning([r.get("accel_rejected_frac", np.nan) for r in rows or ()], score.accel_rejected_frac,
+                            [r.get("air_rejected_frac", np.nan) for r in rows or ()], score.air_rejected_frac)
 
 
 def _runs_table(rows: Sequence[Mapping[str, float]]) -> str:

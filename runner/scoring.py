@@ -949,6 +949,7 @@ class RunScore:
     paper_recorder: PaperRecorderScore | None
     config: ScoreConfig
     accel_rejected_frac: float = float("nan")  # Estimate.accel_rejected_fraction (the filter's self-check)
+    air_rejected_frac: float = float("nan")  # Estimate.air_rejected_fraction (the air-data INS's)
 
     def to_dict(self) -> dict[str, Any]:
         d = to_jsonable(self)
@@ -970,6 +971,7 @@ class RunScore:
         out["nees_mean"] = self.nees.mean_nees
         out["nees_frac_inside"] = self.nees.frac_inside
         out["accel_rejected_frac"] = self.accel_rejected_frac
+        out["air_rejected_frac"] = self.air_rejected_frac
         rec_t = [r.tilt_s for r in self.recovery]
         rec_h = [r.heading_s for r in self.recovery]
         out["recover_tilt_max_s"] = _nanmax_or_inf(rec_t)
@@ -1023,6 +1025,7 @@ def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = Non
         paper_recorder=rec,
         config=cfg,
         accel_rejected_frac=estimate.accel_rejected_fraction(),
+        air_rejected_frac=estimate.air_rejected_fraction(),
     )
     return score, err
 

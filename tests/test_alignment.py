@@ -5,7 +5,9 @@ has (issue 4, item 2).
 * what the window's block means scatter by, beyond the air-data mean, widens the tilt it levels (where the
   settings ask for it: the air-data INS's start);
 * Monte Carlo over seeds on a synthetic cruise with noisy TAS: the TAS-rate fit error tilts about the pitch
-  axis only, and the error variance about each horizontal axis matches what the covariance claims there.
+  axis only, and the error variance about it and in heading matches what the covariance claims (two-sided);
+  about the roll axis, where only the steady-flight floor acts, the covariance covers the error (one-sided:
+  the floor is there for what the synthetic flight does not have).
 """
 
 import numpy as np
@@ -98,10 +100,11 @@ def test_alignment_tas_rate_error_tilts_about_the_pitch_axis_as_claimed(cruise_a
     assert err2["roll"] / var["roll"] < hi, (err2, var)  # the steady-flight floor covers the roll axis
 
 
-def test_alignment_nees_is_not_far_below_its_band(cruise_alignments):
-    """The former isotropic covariance gave a mean NEES of 0.6 on flights 1-3 (expected 3): heading sigma
-    1.1-1.2 deg against errors of 0.07-0.45 deg.  The heading variance is now that of the window's samples."""
+def test_alignment_heading_variance_is_the_windows(cruise_alignments):
+    """The heading error (mostly the pitch axis's tilt through the dip here) against its variance, two-sided.
+    The former single-update heading variance (1.07 deg of compass noise equivalent alone) claimed 1.1-1.2
+    deg on flights 1-3 against errors of 0.07-0.45 deg, and fails the lower bound here."""
     E, P = cruise_alignments
-    nees = np.einsum("mi,mi->m", E, np.linalg.solve(P, E[..., None])[..., 0])
-    lo, hi = chi2.ppf([0.005, 0.995], 3 * len(E)) / len(E)
-    assert 1.0 < nees.mean() < hi, nees.mean()
+    lo, hi = chi2.ppf([0.005, 0.995], len(E)) / len(E)
+    ratio = np.mean(E[:, 2] ** 2) / np.mean(P[:, 2, 2])
+    assert lo < ratio < hi, ratio

@@ -156,7 +156,7 @@ def test_transition_against_finite_differences(block):
 def test_kernel_equals_numpy_reference(misalignment_estimated):
     """Table 1/2 errors, a magnetometer outage, an unusable gyro row and an unusable first accelerometer row;
     the harmonization residual a consider state (the default) or estimated.  Every output of the two loops,
-    the heading innovations and rejections included."""
+    the heading innovations, the air-data NIS and the rejections included."""
     profile = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
     r = synth(profile=profile, errors=TABLE12, seed=3)
     log = r.log
@@ -177,6 +177,7 @@ def test_kernel_equals_numpy_reference(misalignment_estimated):
 
     assert_loop_outputs_equal(a, b, atol)
     assert np.isfinite(a.innov_heading).sum() > 100 and np.isnan(a.innov_heading[3010:3500]).all()
+    assert np.isfinite(a.nis_air).sum(axis=0).min() > 100  # every air-data channel's NIS compared
     assert np.all(np.isfinite(a.q_nb)) and np.all(np.isfinite(a.P_att))
 
 

@@ -6,15 +6,18 @@ filter is not tuned to these logs), estimate - autopilot after the 3 s alignment
 =====================  ================  =====  =====  =======
 log                    variant           roll   pitch  heading
 =====================  ================  =====  =====  =======
-ArduCopter .bin (ATT)  paper9(_sf)       2.5    3.1    6.5
-ArduCopter .bin (ATT)  no_maneuver_st.   2.6    3.6    5.4
-ArduCopter .bin (ATT)  no_airdata_mean   2.5    3.1    6.5
-PX4 .ulg               paper9(_sf)       1.5    2.2    3.3
+ArduCopter .bin (ATT)  paper9(_sf)       2.6    3.8    7.8
+ArduCopter .bin (ATT)  no_maneuver_st.   2.7    3.2    5.8
+ArduCopter .bin (ATT)  no_airdata_mean   2.6    3.8    7.8
+PX4 .ulg               paper9(_sf)       1.5    2.3    3.3
 PX4 .ulg               no_maneuver_st.   0.2    0.3    1.7
 
 Without airspeed every variant runs the no-air-data maneuver sigma (:func:`ahrs.variants.without_airdata`),
 so paper9 equals no_airdata_mean here; the ``mems`` class has no scale-factor states, so paper9_sf equals
-paper9.
+paper9.  Since the alignment's heading variance became that of the window's compass updates (2026-12-21,
+:mod:`ahrs.alignment`) the ArduCopter rows moved from 2.5 / 3.1 / 6.5 (paper9) and 2.6 / 3.6 / 5.4
+(no_maneuver_states): the class's 1 deg compass floor is then about the start's heading sigma, and this log's
+compass is worse than that; the PX4 rows moved by under 0.1.
 =====================  ================  =====  =====  =======
 
 The gates below sit about 1.5x above these figures: they catch a broken import (axis, unit, sign or time

@@ -120,6 +120,12 @@ def test_alignment_window_sums_numba_equals_reference():
         np.testing.assert_allclose(got[3], ref[3], rtol=1e-15)
         # rows 1..n-1 in consecutive blocks of (nearly) equal length
         np.testing.assert_allclose(got[3], (n - 1) / n_blocks * dt_s[0], rtol=2 * n_blocks / n)
+    for m in (2, 3, 7):  # windows shorter than the block count: some blocks stay empty
+        ref_m = A.window_sums_reference(dth[:m], dv[:m], dt_s[:m], mag[:m], a_bar[:m], A.ALIGN_BLOCKS)
+        got_m = A._window_sums(dth[:m], dv[:m], dt_s[:m], mag[:m], a_bar[:m], A.ALIGN_BLOCKS)
+        np.testing.assert_allclose(got_m[0], ref_m[0], rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(got_m[3], ref_m[3], rtol=1e-15)
+        assert np.count_nonzero(got_m[3]) == m - 1
     one = A._window_sums(dth, dv, dt_s, mag, a_bar, 1)
     np.testing.assert_allclose(got[0].sum(axis=0), one[0][0], rtol=1e-12)
     # no magnetometer sample in the window
