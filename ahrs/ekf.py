@@ -83,7 +83,13 @@ class EkfSettings:
     Physical grounds of the noise parameters:
 
     * ``gyro_arw_deg_rthr`` 0.02 deg/sqrt(h): a 0.5 deg/h class closed-loop FOG (table 1 implies it).
-    * ``gyro_bias_init_deg_hr`` 1.2: one-sigma of the turn-on bias over the full temperature range (table 1).
+    * ``gyro_bias_init_deg_hr`` 0.71 and ``gyro_bias_temp_deg_hr`` 1.09: one-sigma of the turn-on bias, the
+      accelerometer's rule (``accel_bias_mg`` below): the room-temperature bias 0.5 and the repeatability 0.5
+      deg/h (table 1) in quadrature, and the residual of the temperature compensation, 1.09 deg/h at the ends
+      of the range (``sqrt(1.2^2 - 0.5^2)``: the full-range figure 1.2 includes the room bias), taken as
+      growing linearly with the log's largest departure from ``temp_ref_c`` (:func:`gyro_bias_sigma_deg_hr`):
+      0.78 deg/h for a sortie that warms the unit from 20 to 45 degC, 1.30 without temperatures.  The former
+      1.2 throughout claimed a start 2.4 times the injected bias variance.
     * ``gyro_bias_rw_deg_hr_rthr`` 0.3: the residual of the temperature compensation follows the warm-up of
       the block (up to ~1 deg/h over the first tens of minutes) plus bias instability and rate random walk;
       a random walk of 0.3 deg/h/sqrt(h) lets the bias move by that much in a sortie.
@@ -208,7 +214,8 @@ class EkfSettings:
 
     filter_rate_hz: float = 25.0  # covariance propagation / accelerometer update rate
     gyro_arw_deg_rthr: float = 0.02
-    gyro_bias_init_deg_hr: float = 1.2
+    gyro_bias_init_deg_hr: float = 0.71
+    gyro_bias_temp_deg_hr: float = 1.09
     gyro_bias_rw_deg_hr_rthr: float = 0.3
     gyro_scale_factor_ppm: float = 100.0
     gyro_sf_nonlinearity_ppm: float = 200.0  # at full scale (gyro_range_deg_s), see above
@@ -315,18 +322,40 @@ class Model:
     r_mag_tilt: float = 0.0  # (mag_tilt_noise_rel)^2: per-axis variance per |m|^2 per 2 (1 - cos tilt)
 
 
-def accel_bias_sigma_mg(settings: EkfSettings, temp_c: np.ndarray | None = None) -> float:
-    """One-sigma accelerometer bias (mg) a log of sensor temperatures ``temp_c`` (degC, NaN where absent) can
-    have: ``hypot(accel_bias_mg, accel_bias_temp_mg min(max |T - temp_ref_c| / temp_span_c, 1))``, the whole
-    temperature term without a finite temperature (:class:`EkfSettings`)."""
+def temperature_fraction(settings: EkfSettings, temp_c: np.ndarray | None = None) -> float:
+    """``min(max |T - temp_ref_c| / temp_span_c, 1)`` over a log of sensor temperatures ``temp_c`` (degC, NaN
+    where absent): how far into its temperature range the unit went; 1 without a finite temperature."""
     s = settings
-    frac = 1.0
     if temp_c is not None:
         t = np.asarray(temp_c, float)
         t = t[np.isfinite(t)]
         if t.size and s.temp_span_c > 0.0:
-            frac = min(float(np.max(np.abs(t - s.temp_ref_c))) / s.temp_span_c, 1.0)
-    return float(np.hypot(s.accel_bias_mg, s.accel_bias_temp_mg * frac))
+            return min(float(np.max(np.abs(t - s.temp_ref_c))) / s.temp_span_c, 1.0)
+    return 1.0
+
+
+def accel_bias_sigma_mg(settings: EkfSettings, temp_c: np.ndarray | None = None) -> float:
+    """One-sigma accelerometer bias (mg) a log of sensor temperatures ``temp_c`` can have:
+    ``hypot(accel_bias_mg, accel_bias_temp_mg * frac)`` with :func:`temperature_fraction` (the whole
+    temperature term without a finite temperature; :class:`EkfSettings`)."""
+    frac = temperature_fraction(settings, temp_c)
+    return float(np.hypot(settings.accel_bias_mg, settings.accel_bias_temp_mg * frac))
+
+
+def gyro_bias_sigma_deg_hr(settings: EkfSettings, temp_c: np.ndarray | None = None) -> float:
+    """One-sigma turn-on gyro bias (deg/h) a log of sensor temperatures ``temp_c`` can have:
+    ``hypot(gyro_bias_init_deg_hr, gyro_bias_temp_deg_hr * frac)`` (:func:`temperature_fraction`), the
+    accelerometer's rule (:func:`accel_bias_sigma_mg`) for the gyro."""
+    frac = temperature_fraction(settings, temp_c)
+    return float(np.hypot(settings.gyro_bias_init_deg_hr, settings.gyro_bias_temp_deg_hr * frac))
+
+
+def with_log_temperatures(settings: EkfSettings, temp_c: np.ndarray | None) -> EkfSettings:
+    """The settings with the accelerometer and gyro bias priors a log of temperatures allows folded in
+    (their temperature terms then zero): what the model, the alignment and the start take."""
+    return dataclasses.replace(settings, accel_bias_mg=accel_bias_sigma_mg(settings, temp_c), accel_bias_temp_mg=0.0,
+                               gyro_bias_init_deg_hr=gyro_bias_sigma_deg_hr(settings, temp_c),
+                               gyro_bias_temp_deg_hr=0.0)
 
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,

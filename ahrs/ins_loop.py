@@ -183,7 +183,7 @@ def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None =
     airspeed."""
     import dataclasses
 
-    from ahrs.ekf import EkfSettings, accel_bias_sigma_mg
+    from ahrs.ekf import EkfSettings, with_log_temperatures
     from ahrs.run import P_MAGLAG, increments_raw, prepare
 
     settings = EkfSettings() if settings is None else settings
@@ -193,7 +193,7 @@ def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None =
     ins_s = ins.InsSettings() if ins_settings is None else ins_settings
     align_s = dataclasses.replace(settings, align_window_scatter=ins_s.align_window_scatter)
     ctx = prepare(log, meta, align_s, "paper9_sf", mag_cal, grid)
-    s = dataclasses.replace(settings, accel_bias_mg=accel_bias_sigma_mg(settings, log.temp_c), accel_bias_temp_mg=0.0)
+    s = with_log_temperatures(settings, log.temp_c)
     model = ins.make_ins_model(s, ins_settings)
     V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])
     mis = np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))

@@ -550,9 +550,8 @@ def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = Non
             mag_cal: MagCal | None = None, grid: FieldGrid | None = None) -> RunContext:
     """Pre-processing (:func:`prepare_inputs`), WMM grid and alignment: the loop's inputs."""
     settings = EkfSettings() if settings is None else settings
-    # the accelerometer bias this log's temperatures allow (ekf.accel_bias_sigma_mg), for the model and alignment
-    settings = dataclasses.replace(settings, accel_bias_mg=ekf.accel_bias_sigma_mg(settings, log.temp_c),
-                                   accel_bias_temp_mg=0.0)
+    # the accelerometer and gyro biases this log's temperatures allow, for the model, alignment and start
+    settings = ekf.with_log_temperatures(settings, log.temp_c)
     model = model_for(variant, settings)
     inp = prepare_inputs(log, meta, settings, model, mag_cal)
     if not np.any(np.isfinite(inp.tas)):

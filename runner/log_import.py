@@ -89,6 +89,7 @@ MEMS_SMALL_UAV = dataclasses.replace(
     EkfSettings(),
     gyro_arw_deg_rthr=0.3,
     gyro_bias_init_deg_hr=360.0,
+    gyro_bias_temp_deg_hr=0.0,  # the 360 deg/h include the temperature change
     gyro_bias_rw_deg_hr_rthr=300.0,
     gyro_scale_factor_ppm=20000.0,
     gyro_sf_init_ppm=0.0,

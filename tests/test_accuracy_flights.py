@@ -81,16 +81,15 @@ _NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the
          "to all seeds (docs/consistency.md)")
 NEES_CASES = [
     pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.729, "0.21/0.25/0.17 (+-0.07; 0.05/0.05/0.19 and NEES 0.841 on seeds 2000-2019, measured "
-                 "before the 2026-12-21 alignment)") + " (mean 3.52; "
-                 "above the band 0.25 of the time: the north tilt in level turns is 1.55 times its variance, from the "
-                 "accelerometer bias the tilt floor cannot describe)")),
-    pytest.param("flight2", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.899, "0.35/0.35/0.46 (+-0.08, the trajectory's)") + " (mean 2.68; "
-                 "below the band 0.09 of the time: the heading variance in long banked turns)")),
+                 0.714, "0.19/0.24/0.16 (+-0.07)") + " (mean 3.61; above the band 0.27 of the time: the north tilt "
+                 "in level turns is 1.57 times its variance, from the accelerometer bias the tilt floor cannot "
+                 "describe)")),
+    # passes on these seeds since the gyro-bias prior follows the log's temperatures (0.937, mean 2.90); on
+    # seeds 2000-2019 it is 0.85 and on 3000-3019 0.49 (below the band: docs/consistency.md)
+    pytest.param("flight2"),
     pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.689, "0.42/0.27/0.54 (+-0.10, the trajectory's)") + " (mean 3.34; "
-                 "above the band 0.22 of the time: the pitch error of loops, common to every seed)")),
+                 0.629, "0.42/0.29/0.50 (+-0.10, the trajectory's)") + " (mean 3.58; above the band 0.30 of the "
+                 "time: the heading error of loops and inverted flight, 2-2.7 times its variance)")),
 ]
 
 
