@@ -289,6 +289,30 @@ def test_draws_follow_the_table_one_sigmas():
     assert np.std(mis) == pytest.approx(0.1e-3, rel=0.1)
 
 
+def test_filter_bias_priors_match_what_the_sensors_inject():
+    """What the filter assumes at turn-on (ahrs.ekf.gyro_bias_sigma_deg_hr / accel_bias_sigma_mg, from the
+    log's temperatures) against the turn-on bias the sensors draw at that temperature, 300 runs: the prior
+    covers the draws and is at most 1.25 times their one-sigma (the temperature term is taken linear where
+    the sensors' is quadratic).  Without temperatures the prior is the worst case of the range."""
+    from ahrs.ekf import EkfSettings, accel_bias_sigma_mg, gyro_bias_sigma_deg_hr
+
+    tr = static_truth(0.05, 800.0)
+    rs = [run(tr, SensorSpec(), seed=s)[1] for s in range(300)]
+    settings = EkfSettings()
+    for temp in (25.0, 20.0, 44.0, -40.0):
+        d = temp - 25.0
+        g = np.concatenate([r.gyro.bias_room + r.gyro.bias_turn_on + r.gyro.temp_c1 * d + r.gyro.temp_c2 * d * d
+                            for r in rs])
+        a = np.concatenate([r.accel.bias_room + r.accel.bias_turn_on + r.accel.temp_c1 * d + r.accel.temp_c2 * d * d
+                            for r in rs])
+        g_prior = gyro_bias_sigma_deg_hr(settings, np.array([20.0, temp])) * DEG / 3600
+        a_prior = accel_bias_sigma_mg(settings, np.array([20.0, temp])) * 1e-3 * earth.G0
+        for drawn, prior in ((np.std(g), g_prior), (np.std(a), a_prior)):
+            assert 0.92 * drawn <= prior <= 1.25 * drawn, (temp, drawn, prior)
+    assert gyro_bias_sigma_deg_hr(settings, None) == pytest.approx(np.hypot(0.71, 1.09))
+    assert gyro_bias_sigma_deg_hr(settings, np.full(4, np.nan)) == gyro_bias_sigma_deg_hr(settings, None)
+
+
 def test_uncompensated_temperature_bias_is_the_raw_sensitivity():
     tr = static_truth(0.05, 800.0)
     comp = run(tr, SensorSpec(), seed=8)[1]
