@@ -88,7 +88,7 @@ class EkfSettings:
       deg/h (table 1) in quadrature, and the residual of the temperature compensation, 1.09 deg/h at the ends
       of the range (``sqrt(1.2^2 - 0.5^2)``: the full-range figure 1.2 includes the room bias), taken as
       growing linearly with the log's largest departure from ``temp_ref_c`` (:func:`gyro_bias_sigma_deg_hr`):
-      0.78 deg/h for a sortie that warms the unit from 20 to 45 degC, 1.30 without temperatures.  The former
+      0.78 deg/h for a sortie that warms the unit from 20 to 44 degC, 1.30 without temperatures.  The former
       1.2 throughout claimed a start 2.4 times the injected bias variance.
     * ``gyro_bias_rw_deg_hr_rthr`` 0.3: the residual of the temperature compensation follows the warm-up of
       the block (up to ~1 deg/h over the first tens of minutes) plus bias instability and rate random walk;
@@ -474,7 +474,7 @@ def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, 
     with airspeed states ``air0 = (V, Vd, var_V, var_Vd)`` from the alignment window's TAS fit."""
     P = np.zeros((N_STATES, N_STATES))
     P[I_EPS, I_EPS] = P_att_n
-    P[I_BIAS, I_BIAS] = np.eye(3) * (settings.gyro_bias_init_deg_hr * DEG_HR) ** 2
+    P[I_BIAS, I_BIAS] = np.eye(3) * (gyro_bias_sigma_deg_hr(settings) * DEG_HR) ** 2
     P[I_ACC, I_ACC] = np.eye(3) * (model.sigma_man_base**2 if model.use_maneuver else 0.0)
     P[I_SF, I_SF] = np.eye(3) * model.sf_init**2
     air = np.zeros(2)

@@ -114,8 +114,9 @@ class Estimate:
         return float(max(shares)) if shares else float("nan")
 
     def air_nis_mean(self) -> np.ndarray:
-        """Mean NIS of the accepted TAS / sideslip / angle-of-attack updates, (3,) (1 where the innovations
-        are as large as their variance says; NaN without updates)."""
+        """Mean NIS of the accepted TAS / sideslip / angle-of-attack updates, (3,); NaN without updates.  Not a
+        chi-square figure to hold at 1: those variances are white-noise equivalents of errors correlated over
+        seconds (measured 0.08 / under 0.01 / under 0.01 on the shipped sorties, docs/turbulence.md)."""
         out = np.full(3, np.nan)
         if self.nis_air is None:
             return out

@@ -326,7 +326,7 @@ def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, V: float, hdot: float, 
     P[I_EPS, I_EPS] = P_att_n
     P[I_VEL, I_VEL] = np.eye(3) * model.v0_sigma**2
     P[I_ALT, I_ALT] = model.r_alt
-    P[I_BIAS, I_BIAS] = np.eye(3) * (settings.gyro_bias_init_deg_hr * ekf.DEG_HR) ** 2
+    P[I_BIAS, I_BIAS] = np.eye(3) * (ekf.gyro_bias_sigma_deg_hr(settings) * ekf.DEG_HR) ** 2
     P[I_SF, I_SF] = np.eye(3) * model.base.sf_init**2
     P[I_GUST, I_GUST] = np.eye(3) * model.gust_var
     P[I_ABIAS, I_ABIAS] = np.eye(3) * model.ba_sigma**2

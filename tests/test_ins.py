@@ -164,6 +164,7 @@ def test_kernel_equals_numpy_reference(misalignment_estimated):
     log.dtheta_b[1500] = np.nan
     log.dv_b[1] = np.nan
     log.dv_b[2500] = np.nan
+    log.tas[2000:2400] += 25.0  # a TAS fault: the gate's rejections are compared too
     settings = dataclasses.replace(EkfSettings(), lever_arm_m=(4.0, 0.1, 0.3), tas_lag_s=0.1, alt_lag_s=0.3)
     meta = dataclasses.replace(r.meta, imu_boresight_sigma_deg=0.03)
     airframe = dataclasses.replace(SYNTH_AIRFRAME, misalignment_estimated=misalignment_estimated)
@@ -178,6 +179,7 @@ def test_kernel_equals_numpy_reference(misalignment_estimated):
     assert_loop_outputs_equal(a, b, atol)
     assert np.isfinite(a.innov_heading).sum() > 100 and np.isnan(a.innov_heading[3010:3500]).all()
     assert np.isfinite(a.nis_air).sum(axis=0).min() > 100  # every air-data channel's NIS compared
+    assert a.rejected_air[:, 0].any()  # and the TAS fault's rejections
     assert np.all(np.isfinite(a.q_nb)) and np.all(np.isfinite(a.P_att))
 
 

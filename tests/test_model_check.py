@@ -71,6 +71,12 @@ def test_run_and_report_agree():
         rows = [{"metrics": {} if f is None else {"accel_rejected_frac": f}} for f in fracs]
         assert cmd_run._model_warning(rows, rep) == report._model_warning(rep.score, [r["metrics"] for r in rows])
     assert "90 %" in cmd_run._model_warning([{"metrics": {}}], rep)
+    rep = SimpleNamespace(score=SimpleNamespace(accel_rejected_frac=np.nan, air_rejected_frac=0.3))
+    for fracs in ([0.3, 0.2, 0.01], [0.01, 0.02, 0.3], [None, None]):
+        rows = [{"metrics": {} if f is None else {"accel_rejected_frac": np.nan, "air_rejected_frac": f}}
+                for f in fracs]
+        assert cmd_run._model_warning(rows, rep) == report._model_warning(rep.score, [r["metrics"] for r in rows])
+    assert "air-data" in cmd_run._model_warning([{"metrics": {}}], rep)
 
 
 def test_replay_prints_the_share_and_the_warning(capsys):
@@ -95,12 +101,13 @@ def _air_estimate(n: int, rejected: dict[int, list[int]]) -> Estimate:
     rej = np.zeros((n, 3), bool)
     for j, idx in rejected.items():
         rej[rows[idx], j] = True
+        nis[rows[idx], j] = 50.0  # what the gate rejects is large
     return dataclasses.replace(est, innov_accel_b=np.full((n, 3), np.nan), nis_air=nis, rejected_air=rej)
 
 
 def test_air_fraction_is_the_most_rejected_channels():
-    est = _air_estimate(800, {0: list(range(20)), 2: [0, 1]})  # 99 updates per channel
-    assert est.air_rejected_fraction() == pytest.approx(20 / 99)
+    est = _air_estimate(800, {0: [0, 1], 2: list(range(20))})  # 99 updates per channel
+    assert est.air_rejected_fraction() == pytest.approx(20 / 99)  # the angle of attack's, the most rejected
     assert np.isnan(_estimate(800, 8, []).air_rejected_fraction())  # a variant without air-data updates
     np.testing.assert_allclose(est.air_nis_mean(), [0.5, 0.5, 0.5])  # of the accepted updates
 

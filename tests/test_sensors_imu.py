@@ -292,8 +292,9 @@ def test_draws_follow_the_table_one_sigmas():
 def test_filter_bias_priors_match_what_the_sensors_inject():
     """What the filter assumes at turn-on (ahrs.ekf.gyro_bias_sigma_deg_hr / accel_bias_sigma_mg, from the
     log's temperatures) against the turn-on bias the sensors draw at that temperature, 300 runs: the prior
-    covers the draws and is at most 1.25 times their one-sigma (the temperature term is taken linear where
-    the sensors' is quadratic).  Without temperatures the prior is the worst case of the range."""
+    covers the draws (to the 300 runs' sampling, 8 %) and is at most 1.25 times their one-sigma (the
+    temperature term is taken linear where the sensors' is quadratic).  Without temperatures the prior is the
+    worst case of the range."""
     from ahrs.ekf import EkfSettings, accel_bias_sigma_mg, gyro_bias_sigma_deg_hr
 
     tr = static_truth(0.05, 800.0)
