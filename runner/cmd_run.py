@@ -646,7 +646,8 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
     have = rows[0]["metrics"]
     first = [(k, lab) for k, lab in TABLE_COLUMNS[:5] if k in have]
     cols = first + [(k, k.removesuffix("_deg").replace("_", " ")) for k in dict.fromkeys(gated) if k not in dict(first)]
-    cols += [(k, lab) for k, lab in TABLE_COLUMNS[5:] if k in have and k not in dict(cols)]
+    cols += [(k, lab) for k, lab in TABLE_COLUMNS[5:] if k in have and k not in dict(cols)
+             and any(not _is_nan(r["metrics"].get(k)) for r in rows)]  # e.g. no air-data share for paper9_sf
     cols = cols[: max(len(first), (console.width - 8) // 9)]  # what fits, most important first
     t = Table(title="per-run metrics (angles in deg)", header_style="bold", box=box.SIMPLE_HEAD)
     t.add_column("seed", justify="right")
@@ -693,6 +694,11 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
         for x in gates:
             g.add_row(x.gate, _fmt(x.value, 4), f"{x.limit:g}", "[green]PASS[/]" if x.passed else "[red]FAIL[/]")
         console.print(g)
+
+
+def _is_nan(v) -> bool:
+    """True for a missing metric or a NaN one (a share that no update fed)."""
+    return v is None or (isinstance(v, float) and math.isnan(v))
 
 
 def _fmt(v, nd: int = 3) -> str:

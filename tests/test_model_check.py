@@ -155,3 +155,15 @@ def test_air_data_self_check_flags_a_tas_fault(ins_cruise):
     est = run_ins(dataclasses.replace(r.log, tas=tas), r.meta, EkfSettings(), None, "numba", r.grid, airframe)
     assert est.air_rejected_fraction() > AIR_REJECTED_WARN
     assert airdata_warning(est.air_rejected_fraction()) is not None
+
+
+def test_console_drops_a_share_no_run_has(capsys):
+    """paper9_sf runs have no air-data share and INS runs no accelerometer share: the per-run table leaves out
+    a column whose every value is NaN, and keeps one that any run fills."""
+    rows = [{"seed": s, "metrics": {"roll_rms_deg": 0.1, "accel_rejected_frac": a, "air_rejected_frac": np.nan}}
+            for s, a in ((0, 0.05), (1, np.nan))]
+    from runner.scoring import aggregate_runs
+
+    cmd_run._print_tables(rows, aggregate_runs([r["metrics"] for r in rows]), [])
+    out = capsys.readouterr().out
+    assert "acc rej" in out and "air rej" not in out

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -317,7 +318,9 @@ def test_interrupted_campaign_keeps_partial_then_resumes(inputs, tmp_path, monke
     (ref,) = complete_runs(tmp_path / "ref")
     a = pq.read_table(run / "runs.parquet").drop(["wall_s"])
     b = pq.read_table(ref / "runs.parquet").drop(["wall_s"])
-    assert a.equals(b)
+    assert a.schema == b.schema  # and every column equal, NaN (a share no update fed) as NaN
+    for name in a.column_names:
+        np.testing.assert_array_equal(a.column(name).to_numpy(), b.column(name).to_numpy(), err_msg=name)
 
 
 def _counting(fn, calls):

@@ -136,7 +136,9 @@ def test_score_without_detail_has_the_same_flat_metrics(truth):
     est = estimate_realistic(truth, seed=6)
     full, err_full = S.score_run(truth, est)
     lean, err_lean = S.score_run(truth, est, detail=False)
-    assert full.flat() == lean.flat()
+    fa, fl = full.flat(), lean.flat()  # NaN where a variant has no such update (e.g. air_rejected_frac)
+    assert fa.keys() == fl.keys()
+    np.testing.assert_array_equal(list(fa.values()), list(fl.values()))
     assert full.segments and lean.segments == []
     assert np.isfinite(err_full.sigma_euler).any() and np.isnan(err_lean.sigma_euler).all()
     assert np.array_equal(err_full.nees, err_lean.nees, equal_nan=True)
