@@ -36,7 +36,7 @@ def airdata_warning(air_rejected_frac: float) -> str | None:
     if not air_rejected_frac > AIR_REJECTED_WARN:  # NaN (no update) gives no warning
         return None
     return (f"the innovation gate rejected {100.0 * air_rejected_frac:.0f} % of one air-data channel's updates (the "
-            "shipped sorties, calm or in light turbulence, reject under 0.1 %): the air data disagree with the "
+            "shipped sorties, calm or in light turbulence, reject at most 0.01 %): the air data disagree with the "
             "inertial velocity (a pitot or air-data fault?) and the attitude rests on the rest")
 
 

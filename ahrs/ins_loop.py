@@ -194,7 +194,7 @@ def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None =
     align_s = dataclasses.replace(settings, align_window_scatter=ins_s.align_window_scatter)
     ctx = prepare(log, meta, align_s, "paper9_sf", mag_cal, grid)
     s = with_log_temperatures(settings, log.temp_c)
-    model = ins.make_ins_model(s, ins_settings)
+    model = ins.make_ins_model(s, ins_s)
     V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])
     mis = np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))
     st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], V0, hdot0, h0, ctx.lat0, ctx.lon0, s, model, mis)

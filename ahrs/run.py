@@ -486,20 +486,16 @@ def initial_alignment(inp: LoopInputs, meta: SensorMeta, settings: EkfSettings, 
     u = flow_direction(al_, be_)
     a_model = Vdot * u[None, :] + np.cross(w, V[:, None] * u[None, :])
     cent = np.mean(np.linalg.norm(w, axis=1) * V)
-    # what the window's mean air-data acceleration may be wrong by (ahrs.alignment.align adds the window's
-    # own scatter, the accelerometer bias and the noise): a steady-flight floor and a share of the turn's
-    # centripetal term about every axis, the TAS rate's fit error along the flow
-    # (steady flight and the ground alike); without the air-data mean (no TAS, or the ablation) nothing says
-    # the flight is steady, and the maneuver model's base stands in for the floor
-    if model.use_airdata_mean:
-        a_bar = a_model
-        sig_iso = settings.align_accel_sigma_mps2 + model.sigma_man_rel * cent
-        abar_cov = sig_iso**2 * np.eye(3) + se_vdot**2 * np.outer(u, u)
-    else:  # levels on the raw specific force: the variant's maneuver share (sigma_man_rel 1) takes the
-        # centripetal term, the speed change is the rest of its error
-        a_bar = np.zeros((n_al, 3))
-        sig_iso = model.sigma_man_base + model.sigma_man_rel * cent
-        abar_cov = sig_iso**2 * np.eye(3) + (Vdot**2 + se_vdot**2) * np.outer(u, u)
+    # what the window's mean air-data acceleration may be wrong by (ahrs.alignment.align adds the accelerometer
+    # bias, the noise and, where asked, the window's scatter): about every axis a floor and a share of the
+    # turn's centripetal term, along the flow the TAS rate's fit error.  The floor is the steady-flight one
+    # (the ground alike) with the air-data mean; without it (no TAS, or the ablation) nothing says the flight
+    # is steady, the maneuver model's base stands in, and the speed change it does not subtract is error too
+    use_mean = model.use_airdata_mean
+    a_bar = a_model if use_mean else np.zeros((n_al, 3))
+    floor = settings.align_accel_sigma_mps2 if use_mean else model.sigma_man_base
+    var_along = se_vdot**2 + (0.0 if use_mean else Vdot**2)
+    abar_cov = (floor + model.sigma_man_rel * cent) ** 2 * np.eye(3) + var_along * np.outer(u, u)
     lat = np.radians(meta.lat_deg)
     w_ie = earth.OMEGA_IE * np.array([np.cos(lat), 0.0, -np.sin(lat)])
     al = None

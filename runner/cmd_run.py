@@ -698,15 +698,13 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
 
 def _is_nan(v) -> bool:
     """True for a missing metric or a NaN one (a share that no update fed)."""
-    return v is None or (isinstance(v, float) and math.isnan(v))
+    return v is None or math.isnan(float(v))
 
 
 def _fmt(v, nd: int = 3) -> str:
-    if v is None:
+    if _is_nan(v):
         return "–"
     v = float(v)
-    if math.isnan(v):
-        return "–"
     if math.isinf(v):
         return "never" if v > 0 else "-inf"
     return f"{v:.{nd}f}"
