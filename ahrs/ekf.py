@@ -126,10 +126,10 @@ class EkfSettings:
       as growing linearly with the largest departure of the log's temperature from the reference (the
       whole 0.5 mg when the log carries no temperature; :func:`accel_bias_sigma_mg`), 0.15 mg for a sortie
       that warms the unit from 20 to 45 degC.  The bias is not a state (not separable from tilt without
-      maneuvers); it bounds the tilt: the filter never claims a tilt variance below ``(sigma / g)^2`` per
-      horizontal axis (a "consider" floor, :func:`attitude_floor`), because a constant bias and a constant
-      tilt give the same reading.  With 0.8 mg taken whole, the cruise tilt error was half its claimed
-      variance (flight 3, seeds 1000-1019).
+      maneuvers); it bounds the tilt: the filter never claims a tilt variance below ``(sigma / g)^2`` about
+      any horizontal axis (a "consider" floor in the matrix order, :func:`attitude_floor`), because a
+      constant bias and a constant tilt give the same reading.  With 0.8 mg taken whole, the cruise tilt
+      error was half its claimed variance (flight 3, seeds 1000-1019).
     * ``heading_floor_deg`` 0.03: the same argument for heading: the compass deviation the swing leaves
       behind is constant over a sortie, so repeated magnetometer updates cannot average it away; the eps_D
       variance is floored at its square.  0.03 deg is the RMS residual of the swing at its headings (table 3;
@@ -562,14 +562,21 @@ def next_rot_run(rot_run_b: np.ndarray, rot_sf_b: np.ndarray, T: float, model: M
 def attitude_floor(P: np.ndarray, model: Model) -> np.ndarray:
     """Consider floors of the attitude variances (after the updates of an interval).
 
-    ``P[eps_N], P[eps_E] >= tilt_floor``, ``P[eps_D] >= heading_floor`` (rad^2): errors that are constant
-    over a sortie (accelerometer bias against tilt, residual compass deviation against heading, see
-    :class:`EkfSettings`) are not states, and no number of updates can make the attitude better known than
-    they allow.  Raising a diagonal entry adds a positive semi-definite matrix, so ``P`` stays a covariance.
+    The horizontal block is raised to ``P[eps_N, eps_E] >= tilt_floor I`` in the matrix order (its variance
+    in every horizontal direction, not only along N and E), ``P[eps_D] >= heading_floor`` (rad^2): errors
+    that are constant over a sortie (accelerometer bias against tilt, residual compass deviation against
+    heading, see :class:`EkfSettings`) are not states, and no number of updates can make the attitude better
+    known than they allow.  The bias is a body-fixed vector of any direction, so the tilt it leaves has the
+    floor's variance about every horizontal axis.  A floor on the two diagonal entries alone left the block
+    correlated below it: on flight 1 (seeds 1000-1019) its smaller eigenvalue was a median 0.6-0.7 of the
+    floor in cruise and in level turns.  The raise is ``V diag(max(f - l, 0))
+    V^T`` over the block's eigenpairs ``(l, V)``, a positive semi-definite addition, so ``P`` stays a
+    covariance (:func:`ahrs.scalar_ops.tilt_floor_2x2` is the kernels' closed form of it).
     """
     P = P.copy()
-    P[0, 0] += max(model.tilt_floor - P[0, 0], 0.0)
-    P[1, 1] += max(model.tilt_floor - P[1, 1], 0.0)
+    if model.tilt_floor > 0.0:
+        lam, V = np.linalg.eigh(P[:2, :2])
+        P[:2, :2] += V @ np.diag(np.maximum(model.tilt_floor - lam, 0.0)) @ V.T
     P[2, 2] += max(model.heading_floor - P[2, 2], 0.0)
     return P
 

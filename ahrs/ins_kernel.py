@@ -66,7 +66,7 @@ from ahrs.ins_loop import (
 )
 from ahrs.kernel import _density, _field, _gravity
 from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
-from ahrs.scalar_ops import attitude_reset, attitude_step, cross3, dcm_into, mtv, mv, qexp, qmul, qnorm
+from ahrs.scalar_ops import attitude_reset, attitude_step, cross3, dcm_into, mtv, mv, qexp, qmul, qnorm, tilt_floor_2x2
 
 _N = 24
 _A, _E2, _OM, _G0 = earth.A_M, earth.E2, earth.OMEGA_IE, earth.G0
@@ -459,8 +459,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                         rej_m = True
                     have_mag = False
                 # ---- consider floors (ahrs.ekf.attitude_floor)
-                P[0, 0] += max(prm[Q_TFLOOR] - P[0, 0], 0.0)
-                P[1, 1] += max(prm[Q_TFLOOR] - P[1, 1], 0.0)
+                P[0, 0], P[0, 1], P[1, 1] = tilt_floor_2x2(P[0, 0], P[0, 1], P[1, 1], prm[Q_TFLOOR])
+                P[1, 0] = P[0, 1]
                 P[2, 2] += max(prm[Q_HFLOOR] - P[2, 2], 0.0)
                 for i in range(3):
                     for j in range(3):

@@ -25,6 +25,7 @@ from ahrs.scalar_ops import cross3 as _cross
 from ahrs.scalar_ops import dcm_into as _dcm_into
 from ahrs.scalar_ops import mtv as _mtv
 from ahrs.scalar_ops import mv as _mv
+from ahrs.scalar_ops import tilt_floor_2x2 as _tilt_floor_2x2
 
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
@@ -588,8 +589,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                             dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs)
                 else:
                     rej_m = True
-            P[0, 0] += max(t_floor - P[0, 0], 0.0)
-            P[1, 1] += max(t_floor - P[1, 1], 0.0)
+            P[0, 0], P[0, 1], P[1, 1] = _tilt_floor_2x2(P[0, 0], P[0, 1], P[1, 1], t_floor)
+            P[1, 0] = P[0, 1]
             P[2, 2] += max(h_floor - P[2, 2], 0.0)
             have_mag = False
             dvn0 = dvn1 = dvn2 = 0.0

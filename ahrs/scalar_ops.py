@@ -4,8 +4,8 @@ They work on scalars and return tuples (kept in registers) so that the hot loops
 repeats the formula of its readable numpy twin in :mod:`ahrs.rotations` (``qmul`` = ``quat_mul``, ``qexp``
 = ``quat_from_rotvec``, ``qnorm`` = ``quat_normalize`` with a non-negative scalar part, ``dcm_into`` =
 ``dcm_from_quat``; ``attitude_step`` and ``attitude_reset`` are the strapdown step and the error-state reset
-of both filter kernels).  Shared by :mod:`ahrs.kernel`, :mod:`ahrs.ins_kernel`, :mod:`ahrs.alignment` and
-:mod:`runner.scoring`.
+of both filter kernels; ``tilt_floor_2x2`` is the horizontal floor of :func:`ahrs.ekf.attitude_floor`).
+Shared by :mod:`ahrs.kernel`, :mod:`ahrs.ins_kernel`, :mod:`ahrs.alignment` and :mod:`runner.scoring`.
 """
 
 from __future__ import annotations
@@ -88,3 +88,21 @@ def attitude_reset(qw, qx, qy, qz, e0, e1, e2):
     a_, b_, c_, d_ = qexp(-e0, -e1, -e2)
     t0, t1, t2, t3 = qmul(a_, b_, c_, d_, qw, qx, qy, qz)
     return qnorm(t0, t1, t2, t3)
+
+
+@numba.njit(cache=True, inline="always")
+def tilt_floor_2x2(a, b, c, f):
+    """``[[a, b], [b, c]]`` raised to at least ``f I`` in every direction (:func:`ahrs.ekf.attitude_floor`), in
+    closed form: with eigenvalues ``l1 = m - r <= l2 = m + r``, a smaller ``l1`` is lifted to ``f`` along its
+    eigenvector (projector ``(P - l2 I) / (l1 - l2)``); when both are below ``f`` the result is ``f I``."""
+    if f <= 0.0:
+        return a, b, c
+    m = 0.5 * (a + c)
+    r = np.sqrt(0.25 * (a - c) * (a - c) + b * b)
+    l1, l2 = m - r, m + r
+    if l1 >= f:
+        return a, b, c
+    if l2 <= f:
+        return f, 0.0, f
+    k = (f - l1) / (2.0 * r)  # r > 0 here: l1 < f < l2
+    return a - k * (a - l2), b - k * b, c - k * (c - l2)

@@ -81,8 +81,8 @@ _NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the
          "to all seeds (docs/consistency.md)")
 NEES_CASES = [
     pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.714, "0.19/0.24/0.16 (+-0.07)") + " (mean 3.61; above the band 0.27 of the time: the north tilt "
-                 "in level turns is 1.57 times its variance, from the accelerometer bias the tilt floor cannot "
+                 0.765, "0.18/0.21/0.15 (+-0.07)") + " (mean 3.18; above the band 0.18 of the time: the north tilt "
+                 "in level turns is 1.49 times its variance, from the accelerometer bias the tilt floor cannot "
                  "describe)")),
     # passes on these seeds since the gyro-bias prior follows the log's temperatures (0.937, mean 2.90); on
     # seeds 2000-2019 it is 0.85 and on 3000-3019 0.49 (below the band: docs/consistency.md)

@@ -7,6 +7,7 @@ from filterpy.kalman import KalmanFilter
 from ahrs import ekf
 from ahrs.ekf import EkfSettings, EkfState, Interval
 from ahrs.rotations import Euler, dcm_from_quat, quat_from_euler, quat_from_rotvec, quat_mul
+from ahrs.scalar_ops import tilt_floor_2x2
 from ahrs.variants import model_for
 
 RNG = np.random.default_rng(7)
@@ -256,6 +257,34 @@ def test_attitude_floor_raises_only_small_variances():
     assert out[0, 0] == model.tilt_floor and out[1, 1] == model.tilt_floor and out[2, 2] == 1.0
     np.testing.assert_array_equal(out[3:, 3:], P[3:, 3:])
     assert model.tilt_floor > 0 and model.heading_floor > 0
+
+
+def test_tilt_floor_holds_in_every_horizontal_direction():
+    """A correlated horizontal block whose diagonal is above the floor but whose smaller eigenvalue is below
+    it (a level turn's): the floor lifts that eigenvalue to the floor and leaves the other, and the rest of
+    ``P``; the kernels' closed form (scalar_ops.tilt_floor_2x2) gives the same matrix."""
+    model = model_for("paper9")
+    f = model.tilt_floor
+    rng = np.random.default_rng(7)
+    for case in range(200):
+        A = rng.normal(size=(ekf.N_STATES, ekf.N_STATES)) * np.sqrt(f) * rng.uniform(0.2, 2.0)
+        P = A @ A.T / ekf.N_STATES
+        if case == 0:  # diagonal above the floor, one direction below it
+            P[:2, :2] = f * np.array([[1.5, 1.2], [1.2, 1.5]])
+        lam = np.linalg.eigvalsh(P[:2, :2])
+        out = ekf.attitude_floor(P, model)
+        lam_out = np.linalg.eigvalsh(out[:2, :2])
+        np.testing.assert_allclose(lam_out, np.maximum(lam, f), rtol=1e-9)
+        assert np.all(np.linalg.eigvalsh(out - P) > -1e-12 * f)  # a positive semi-definite raise
+        rest = np.ones(P.shape, bool)
+        rest[:2, :2] = rest[2, 2] = False
+        np.testing.assert_array_equal(out[rest], P[rest])
+        a, b, c = tilt_floor_2x2(P[0, 0], P[0, 1], P[1, 1], f)
+        np.testing.assert_allclose([a, b, c], [out[0, 0], out[0, 1], out[1, 1]], rtol=1e-9, atol=1e-12 * f)
+    P[:2, :2] = f * np.array([[1.5, 1.2], [1.2, 1.5]])
+    diagonal_only = P[:2, :2] + np.diag(np.maximum(f - np.diag(P[:2, :2]), 0.0))
+    assert np.linalg.eigvalsh(diagonal_only)[0] < 0.5 * f  # what the former per-axis floor left
+
 
 
 def test_airspeed_columns_of_the_accel_jacobian_match_finite_difference():
