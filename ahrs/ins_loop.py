@@ -184,7 +184,7 @@ def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None =
     import dataclasses
 
     from ahrs.ekf import EkfSettings, with_log_temperatures
-    from ahrs.run import P_MAGLAG, increments_raw, prepare
+    from ahrs.run import P_MAGLAG, increments_raw, prepare, swing_card_settings
 
     settings = EkfSettings() if settings is None else settings
     if log.tas is None or not np.any(np.isfinite(np.asarray(log.tas, float))):
@@ -193,7 +193,7 @@ def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None =
     ins_s = ins.InsSettings() if ins_settings is None else ins_settings
     align_s = dataclasses.replace(settings, align_window_scatter=ins_s.align_window_scatter)
     ctx = prepare(log, meta, align_s, "paper9_sf", mag_cal, grid)
-    s = with_log_temperatures(settings, log.temp_c)
+    s = swing_card_settings(with_log_temperatures(settings, log.temp_c), meta, ctx.grid, mag_cal)
     model = ins.make_ins_model(s, ins_s)
     V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])
     mis = np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))

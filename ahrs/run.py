@@ -542,19 +542,30 @@ def without_sensor_lag(log: SensorLog, meta: SensorMeta, settings: EkfSettings, 
     return dataclasses.replace(log, dtheta_b=dth, dv_b=dv)
 
 
+def swing_card_settings(settings: EkfSettings, meta: SensorMeta, grid: FieldGrid,
+                        mag_cal: MagCal | None) -> EkfSettings:
+    """:func:`ahrs.ekf.with_swing_card` at the log's start point when there is a card (every card is a swing's),
+    else the settings unchanged."""
+    if mag_cal is None:
+        return settings
+    m_n = field_at(grid, np.radians(meta.lat_deg), np.radians(meta.lon_deg), float(meta.alt_m))
+    return ekf.with_swing_card(settings, m_n)
+
+
 def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = None, variant: str = DEFAULT_VARIANT,
             mag_cal: MagCal | None = None, grid: FieldGrid | None = None) -> RunContext:
     """Pre-processing (:func:`prepare_inputs`), WMM grid and alignment: the loop's inputs."""
     settings = EkfSettings() if settings is None else settings
     # the accelerometer and gyro biases this log's temperatures allow, for the model, alignment and start
     settings = ekf.with_log_temperatures(settings, log.temp_c)
+    lat0, lon0 = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
+    year = geomag.decimal_year(meta.date)
+    grid = field_grid(lat0, lon0, year) if grid is None else grid
+    settings = swing_card_settings(settings, meta, grid, mag_cal)
     model = model_for(variant, settings)
     inp = prepare_inputs(log, meta, settings, model, mag_cal)
     if not np.any(np.isfinite(inp.tas)):
         model = without_airdata(model)
-    lat0, lon0 = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
-    year = geomag.decimal_year(meta.date)
-    grid = field_grid(lat0, lon0, year) if grid is None else grid
     alt0 = float(inp.alt[np.isfinite(inp.alt)][0]) if np.any(np.isfinite(inp.alt)) else meta.alt_m
     m_n = field_at(grid, lat0, lon0, alt0)
     al, aid0 = initial_alignment(inp, meta, settings, model, m_n, gravity(lat0, alt0))

@@ -39,6 +39,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("sense", help="synthesize FOG / accelerometer / fluxgate / air-data outputs from truth")
     p.add_argument("source", metavar="SCENARIO_OR_TRUTH", help="truth.parquet, or a scenario YAML to fly first")
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random generator (default 0)")
+    p.add_argument("--turn-on", type=int, default=0, metavar="K",
+                   help="power-on of the seed's unit (default 0); a swing and a sortie of one unit: same seed, "
+                        "different K (run uses 1 for the swing)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (files are never overwritten)")
     p.add_argument("--sensors", metavar="FILE", help="YAML with sensor settings (keys of SensorSpec)")
     p.add_argument("--date", metavar="YYYY-MM-DD", help="flight date for the WMM (truth input without a scenario)")
@@ -155,6 +158,8 @@ def main(args) -> int:
         raise SenseError("--format: empty; allowed: parquet, csv")
     if args.seed < 0:
         raise SenseError(f"--seed: {args.seed} is negative; allowed: an integer >= 0")
+    if args.turn_on < 0:
+        raise SenseError(f"--turn-on: {args.turn_on} is negative; allowed: an integer >= 0")
     check_results_root(args.out, "--out")  # a directory, made if missing: before the work, not after
     try:
         truth, date, sensors, inst, heading, source = _load_input(args)
@@ -163,7 +168,7 @@ def main(args) -> int:
         raise SenseError(str(exc)) from None
     t0 = time.perf_counter()
     try:
-        log, realized = synthesize(truth, spec, date, np.random.default_rng(args.seed))
+        log, realized = synthesize(truth, spec, date, np.random.default_rng(args.seed), turn_on=args.turn_on)
     except SynthesisError as exc:
         raise SenseError(f"{args.source}: {exc}") from None
     wall = time.perf_counter() - t0
@@ -174,7 +179,8 @@ def main(args) -> int:
         raise SenseError(str(exc)) from None
     if not args.quiet:
         print(
-            f"sensed {len(log)} IMU samples ({log.t_s[-1] - log.t_s[0]:.0f} s) in {wall:.2f} s, seed {args.seed}"
+            f"sensed {len(log)} IMU samples ({log.t_s[-1] - log.t_s[0]:.0f} s) in {wall:.2f} s, seed {args.seed}, "
+            f"turn-on {args.turn_on}"
             f" -> {Path(args.out)} ({', '.join(p.name for p in paths.values())})",
             file=sys.stdout,
         )

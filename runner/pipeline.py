@@ -96,10 +96,20 @@ class SeedResult:
     errors: ErrorSeries
 
 
+#: the swing is another power-on of the sortie's unit (:func:`sensors.synthesize.synthesize`, ``turn_on``)
+SWING_TURN_ON = 1
+
+
 def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tuple[SwingResult, RealizedErrors]:
-    """Sense the ground swing with this seed's unit and calibrate the deviation card from it (paper 3)."""
+    """Sense the ground swing with this seed's unit and calibrate the deviation card from it (paper 3).
+
+    The swing is flown on another day than the sortie: the same unit and iron, another turn-on
+    (``SWING_TURN_ON``), so its turn-on accelerometer bias is not the sortie's.  The card takes in the
+    swing's leveling error, which that bias makes: with one turn-on for both, the card cancelled the sortie's
+    bias tilt in the compass and flattered the heading (docs/consistency.md, 2026-12-22)."""
     truth = swing.truth
-    log, realized = synthesize(truth, spec, swing.scenario.start.date, np.random.default_rng(seed))
+    log, realized = synthesize(truth, spec, swing.scenario.start.date, np.random.default_rng(seed),
+                               turn_on=SWING_TURN_ON)
     first = swing.scenario.segments[0]
     meta = sensor_meta(truth, spec, swing.scenario.start.date, start_heading_deg=first.start_heading_deg)
     return run_swing(log, meta), realized  # the metadata carries the fluxgate latency

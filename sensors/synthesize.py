@@ -87,13 +87,20 @@ def temperature_profile(t: np.ndarray, temp: TemperatureSpec) -> np.ndarray:
 
 
 def _triad(g: np.random.Generator, *, sf_ppm, nl_ppm, mis_mrad, bias_room, bias_rep, sigma_temp, sigma_temp_raw,
-           temp: TemperatureSpec, C_sb, lever, quantum, rng_limit, bw_hz, g_sens_sigma) -> TriadErrors:
-    """Draw one triad's static errors (fixed order; every draw made even when its sigma is zero)."""
+           temp: TemperatureSpec, C_sb, lever, quantum, rng_limit, bw_hz, g_sens_sigma,
+           g_turn_on: np.random.Generator | None = None) -> TriadErrors:
+    """Draw one triad's static errors (fixed order; every draw made even when its sigma is zero).
+
+    ``g_turn_on``: another turn-on of the same unit (:func:`synthesize`'s ``turn_on``): the per-run draws,
+    the scale-factor and bias repeatability, come from it; the unit's own draws from ``g`` are unchanged."""
     sf = g.standard_normal(3) * sf_ppm * 1e-6
     nl = g.standard_normal(3) * nl_ppm * 1e-6
     N = _nonorth(g, mis_mrad * 1e-3)
     b_room = g.standard_normal(3) * bias_room
     b_rep = g.standard_normal(3) * bias_rep
+    if g_turn_on is not None:
+        sf = g_turn_on.standard_normal(3) * sf_ppm * 1e-6
+        b_rep = g_turn_on.standard_normal(3) * bias_rep
     r1, r2 = _temp_coeffs(g, sigma_temp, temp)
     raw1, raw2 = _temp_coeffs(g, sigma_temp_raw, temp)
     # the raw thermal sensitivity is the compensation table plus the residual: raw = table + residual
@@ -217,7 +224,7 @@ def sensor_meta(truth: Truth, spec: SensorSpec, date: _dt.date, start_heading_de
 
 
 def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
-               rng: np.random.Generator) -> tuple[SensorLog, RealizedErrors]:
+               rng: np.random.Generator, turn_on: int = 0) -> tuple[SensorLog, RealizedErrors]:
     """Synthesize the sensor log of one run (see the module docstring for the model).
 
     Args:
@@ -225,13 +232,22 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
         spec: what to inject.
         meta_date: the date of the flight (for the WMM2025 field).
         rng: the run's generator; one seed gives identical outputs.
+        turn_on: which power-on of the unit the generator describes.  0, the first, draws everything from
+            ``rng``.  ``k > 0`` is the same unit on another day: its mounting, room-temperature biases,
+            temperature coefficients, misalignment, nonlinearity and the aircraft's iron are those of turn-on
+            0; the per-run draws (the table 1/2 "repeatability" rows: the turn-on bias and scale factor)
+            come from the generator's ``8 + k``-th child.  A ground swing and the sortie it calibrates are two
+            turn-ons (:func:`runner.pipeline.calibrate_on_swing`).
 
     Returns:
         ``(log, realized)``: the log (after faults) and every injected error, including the per-row
         overrange bitmask the unit reported (``realized.overrange``).
     """
     truth_dt, imu_dt = check_inputs(truth, spec)
+    if turn_on < 0:
+        raise SynthesisError(f"turn_on: {turn_on}; allowed: an integer >= 0")
     g_draw, g_jit, g_gn, g_an, g_mag, g_air, g_temp, g_mount = rng.spawn(8)
+    g_turn = rng.spawn(turn_on)[-1] if turn_on > 0 else None
     gs, acs, inst = spec.gyro, spec.accel, spec.installation
     mount = imu_mounting(inst, g_mount)
     C_sb_imu = _mount((mount.roll, mount.pitch, mount.yaw))
@@ -243,13 +259,13 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
                   sigma_temp_raw=gs.temp_raw_deg_hr * DEG_HR, temp=spec.temperature,
                   C_sb=C_sb_imu, lever=inst.imu_lever_arm_m,
                   quantum=gs.quantum_arcsec * DEG / 3600.0, rng_limit=gs.range_deg_s * DEG, bw_hz=gs.bandwidth_hz,
-                  g_sens_sigma=gs.g_sensitivity_deg_hr_g * DEG_HR / earth.G0)
+                  g_sens_sigma=gs.g_sensitivity_deg_hr_g * DEG_HR / earth.G0, g_turn_on=g_turn)
     accel = _triad(g_draw, sf_ppm=acs.sf_repeatability_ppm, nl_ppm=acs.sf_nonlinearity_ppm,
                    mis_mrad=acs.misalignment_mrad, bias_room=acs.bias_room_mg * MG,
                    bias_rep=acs.bias_repeatability_mg * MG, sigma_temp=acs.bias_stability_mg * MG,
                    sigma_temp_raw=acs.temp_raw_mg * MG, temp=spec.temperature,
                    C_sb=C_sb_imu, lever=inst.imu_lever_arm_m, quantum=acs.quantum_mps,
-                   rng_limit=acs.range_g * earth.G0, bw_hz=acs.bandwidth_hz, g_sens_sigma=0.0)
+                   rng_limit=acs.range_g * earth.G0, bw_hz=acs.bandwidth_hz, g_sens_sigma=0.0, g_turn_on=g_turn)
     accel.g_sensitivity = np.zeros((3, 3))
     ms = spec.mag
     sig_h = np.array([ms.hard_iron_horizontal_nT, ms.hard_iron_horizontal_nT, ms.hard_iron_vertical_nT])

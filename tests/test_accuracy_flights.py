@@ -74,22 +74,21 @@ def _gate(name, axis, reason=None):
     return pytest.param(name, axis, marks=marks, id=f"{name}-{axis}")
 
 
-# measured on seeds 1000-1019 with `.venv/bin/python -m pytest -s tests/test_accuracy_flights.py` (2026-12-21)
+# measured on seeds 1000-1019 with `.venv/bin/python -m pytest -s tests/test_accuracy_flights.py` (2026-12-22)
 ACCURACY_CASES = [_gate(name, axis) for name in ("flight1", "flight2", "flight3")
                   for axis in ("roll", "pitch", "heading")]
 _NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the N/E/D error variance is common "
          "to all seeds (docs/consistency.md)")
 NEES_CASES = [
     pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.765, "0.18/0.21/0.15 (+-0.07)") + " (mean 3.18; above the band 0.18 of the time: the north tilt "
-                 "in level turns is 1.49 times its variance, from the accelerometer bias the tilt floor cannot "
+                 0.763, "0.19/0.21/0.10 (+-0.08)") + " (mean 3.40; above the band 0.19 of the time: the north tilt "
+                 "in level turns is 1.43 times its variance, from the accelerometer bias the tilt floor cannot "
                  "describe)")),
-    # passes on these seeds since the gyro-bias prior follows the log's temperatures (0.937, mean 2.90); on
-    # seeds 2000-2019 it is 0.85 and on 3000-3019 0.49 (below the band: docs/consistency.md)
+    # 0.968 on these seeds (mean 3.01); 0.861 on seeds 2000-2019 (mean 3.10; docs/consistency.md)
     pytest.param("flight2"),
     pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.629, "0.42/0.29/0.50 (+-0.10, the trajectory's)") + " (mean 3.58; above the band 0.30 of the "
-                 "time: the heading error of loops and inverted flight, 2-2.7 times its variance)")),
+                 0.675, "0.43/0.29/0.40 (+-0.10, the trajectory's)") + " (mean 3.08; above the band 0.16 of the "
+                 "time: the heading error of loops, inverted flight and Immelmanns, 1.5-2.0 times its variance)")),
 ]
 
 

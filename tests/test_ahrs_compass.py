@@ -172,3 +172,47 @@ def test_swing_estimates_gyro_scale_and_turn_lever_arm():
     res0 = run_swing(log0, meta0)
     assert abs(res0.gyro_scale) < 100e-6 and np.all(np.abs(res0.turn_lever_arm_m) < 0.3)
     assert _table_residual_deg(res0) < 0.05
+
+
+@pytest.mark.slow
+def test_card_takes_in_the_swings_leveling_error():
+    """The swing levels its reference with the accelerometers, and the card agrees with that reference: with
+    a turn-on accelerometer bias as the swing's only error, the card's heading error in level flight (at the
+    true attitude, 24 headings, 24 seeds) is about ``tan(dip) sigma_b / g``, the term
+    ``ahrs.ekf.with_swing_card`` adds to the heading floor, and nearly nothing without the bias."""
+    from flights import flown
+
+    from ahrs import ekf
+    from ahrs.ekf import EkfSettings
+    from ahrs.rotations import Euler, dcm_from_quat, quat_from_euler
+    from ahrs.run import field_at, field_grid
+    from runner.pipeline import calibrate_on_swing, sensor_spec
+    from sensors.spec import ideal_spec
+
+    sw, f1 = flown("swing"), flown("flight1")
+    inst = sensor_spec(f1.scenario, f1.aircraft).installation.model_copy(
+        update=dict(imu_misalignment_deg=(0.0, 0.0, 0.0), mag_misalignment_deg=(0.0, 0.0, 0.0)))
+    ideal = ideal_spec(installation=inst)
+    lat, lon = sw.truth.lat[0], sw.truth.lon[0]
+    m_n = field_at(field_grid(lat, lon, 2026.45), lat, lon, sw.truth.alt[0])
+    s = EkfSettings()
+    floor = ekf.with_swing_card(s, m_n).heading_floor_deg
+    card_deg = np.sqrt(floor**2 - s.heading_floor_deg**2)
+    psis = np.radians(np.arange(0.0, 360.0, 15.0))
+    Cs = [dcm_from_quat(quat_from_euler(Euler(roll=0.0, pitch=0.0, heading=p))) for p in psis]
+
+    def level_heading_error_rms(bias_mg):
+        acc = ideal.accel.model_copy(update=dict(bias_room_mg=0.0, bias_repeatability_mg=bias_mg))
+        spec = ideal.model_copy(update=dict(accel=acc))
+        err = []
+        for seed in range(24):
+            cal = calibrate_on_swing(sw, spec, seed)[0].cal
+            for C in Cs:
+                mm = C @ cal.apply(C.T @ m_n)
+                d = np.arctan2(mm[1], mm[0]) - np.arctan2(m_n[1], m_n[0])
+                err.append(np.degrees(np.arctan2(np.sin(d), np.cos(d))))
+        return float(np.sqrt(np.mean(np.square(err))))
+
+    with_bias = level_heading_error_rms(s.swing_level_mg)
+    assert 0.6 * card_deg < with_bias < 1.4 * card_deg, f"{with_bias:.4f} deg against {card_deg:.4f}"
+    assert level_heading_error_rms(0.0) < 0.1 * card_deg

@@ -334,3 +334,16 @@ def test_tas_update_corrects_the_airspeed_at_the_sample_time():
     res = ekf.update_tas(st, resid, to_end, model)
     assert not res.rejected
     assert abs(res.state.air[0] - V_true_end) < 1e-3
+
+
+def test_swing_card_folds_the_swings_leveling_error_into_the_heading_floor():
+    """``tan(dip) swing_level_mg`` in quadrature with the swing's residual, once; prepare() applies it for a
+    run with a card only."""
+    s = EkfSettings()
+    m_n = np.array([20e-6, 0.0, 20e-6])  # a 45-deg dip
+    out = ekf.with_swing_card(s, m_n)
+    expected = np.hypot(s.heading_floor_deg, np.degrees(s.swing_level_mg * 1e-3))
+    assert out.heading_floor_deg == pytest.approx(expected) and out.swing_level_mg == 0.0
+    assert ekf.with_swing_card(out, m_n).heading_floor_deg == pytest.approx(expected)
+    steep = ekf.with_swing_card(s, np.array([10e-6, 0.0, 40e-6])).heading_floor_deg
+    assert steep == pytest.approx(np.hypot(s.heading_floor_deg, np.degrees(4.0 * s.swing_level_mg * 1e-3)))

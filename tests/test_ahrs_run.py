@@ -5,7 +5,8 @@ import pytest
 from ahrs_synth import TABLE12, attitude_errors_deg, synth
 from scipy.stats import chi2
 
-from ahrs.run import run_ahrs
+from ahrs.compass_cal import MagCal
+from ahrs.run import field_at, prepare, run_ahrs
 
 
 def _rms(err, ok):
@@ -150,3 +151,14 @@ def test_maneuver_sigma_follows_the_rate_across_each_axis():
             c + model.sigma_man_rel * V * np.hypot(w[0], w[1])]
     np.testing.assert_allclose(got, want, rtol=1e-12)
     assert np.all(got < base + model.sigma_man_rel * V * np.linalg.norm(w) + c - base + 1e-12)  # never above isotropic
+
+
+def test_a_card_raises_the_heading_floor_by_the_swings_leveling_error():
+    """prepare() folds ahrs.ekf.with_swing_card in for a run with a deviation card only, at the log's site."""
+    r = synth(profile=[(0, 5.0)])
+    bare, carded = prepare(r.log, r.meta, grid=r.grid), prepare(r.log, r.meta, mag_cal=MagCal(), grid=r.grid)
+    m_n = field_at(r.grid, np.radians(r.meta.lat_deg), np.radians(r.meta.lon_deg), r.meta.alt_m)
+    tan_dip = abs(m_n[2]) / np.hypot(m_n[0], m_n[1])
+    hf = np.radians(0.03)
+    assert bare.model.heading_floor == pytest.approx(hf**2)
+    assert carded.model.heading_floor == pytest.approx(hf**2 + (tan_dip * 0.58e-3) ** 2, rel=1e-9)

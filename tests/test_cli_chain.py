@@ -13,11 +13,13 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 def test_sense_calibrate_replay(tmp_path, capsys):
     sw, fl = tmp_path / "swing", tmp_path / "demo"
-    assert main(["sense", str(SCENARIOS / "swing.yaml"), "--seed", "7", "--out", str(sw), "--quiet"]) == 0
+    assert main(["sense", str(SCENARIOS / "swing.yaml"), "--seed", "7", "--turn-on", "1", "--out", str(sw),
+                 "--quiet"]) == 0
     assert main(["sense", str(SCENARIOS / "demo.yaml"), "--seed", "7", "--out", str(fl), "--quiet"]) == 0
     # same seed, same bytes
     again = tmp_path / "swing_again"
-    assert main(["sense", str(SCENARIOS / "swing.yaml"), "--seed", "7", "--out", str(again), "--quiet"]) == 0
+    assert main(["sense", str(SCENARIOS / "swing.yaml"), "--seed", "7", "--turn-on", "1", "--out", str(again),
+                 "--quiet"]) == 0
     assert (sw / "sensor_log.csv").read_bytes() == (again / "sensor_log.csv").read_bytes()
 
     cal = tmp_path / "cal.yaml"

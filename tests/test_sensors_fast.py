@@ -18,7 +18,7 @@ from test_sensors_truthgen import consistent_truth
 
 from sensors import airdata, imu, noise
 from sensors.spec import SensorSpec
-from sensors.synthesize import _bias_and_counts, synthesize
+from sensors.synthesize import SynthesisError, _bias_and_counts, synthesize
 
 DATE = dt.date(2025, 6, 1)
 
@@ -121,3 +121,25 @@ def test_synthesis_identical_with_truth_caches(truth):
     inst = spec.installation.model_copy(update={"mag_lever_arm_m": (3.0, 0.0, -1.5)})
     moved = synthesize(truth, spec.model_copy(update={"installation": inst}), DATE, np.random.default_rng(3))
     assert not np.array_equal(np.nan_to_num(moved[0].mag_b), np.nan_to_num(a[0].mag_b))
+
+
+def test_another_turn_on_redraws_only_the_run_to_run_errors(truth):
+    """``turn_on`` 1 is the same unit on another day (a swing against its sortie): the mounting, room biases,
+    temperature coefficients, misalignment, nonlinearity and iron are turn-on 0's; the turn-on bias and the
+    scale factor of both triads are new draws; turn-on 0 is the default call."""
+    spec = SensorSpec()
+    first = synthesize(truth, spec, DATE, np.random.default_rng(3))
+    assert _same(first, synthesize(truth, spec, DATE, np.random.default_rng(3), turn_on=0))
+    _, r0 = first
+    _, r1 = synthesize(truth, spec, DATE, np.random.default_rng(3), turn_on=1)
+    _, r2 = synthesize(truth, spec, DATE, np.random.default_rng(3), turn_on=2)
+    for t0, t1, t2 in ((r0.gyro, r1.gyro, r2.gyro), (r0.accel, r1.accel, r2.accel)):
+        for name in ("C_sb", "nonorthogonality", "nonlinearity", "bias_room", "temp_c1", "temp_c2"):
+            np.testing.assert_array_equal(getattr(t1, name), getattr(t0, name), err_msg=name)
+        for name in ("bias_turn_on", "scale_factor"):
+            a, b, c = getattr(t0, name), getattr(t1, name), getattr(t2, name)
+            assert not np.allclose(a, b) and not np.allclose(b, c), name
+    np.testing.assert_array_equal(r1.mag.hard_iron_b, r0.mag.hard_iron_b)
+    np.testing.assert_array_equal(r1.mag.soft_iron, r0.mag.soft_iron)
+    with pytest.raises(SynthesisError, match="turn_on: -1"):
+        synthesize(truth, spec, DATE, np.random.default_rng(3), turn_on=-1)
