@@ -135,18 +135,16 @@ class EkfSettings:
       variance is floored at its square.  0.03 deg is the RMS residual of the swing at its headings (table 3;
       its maximum stays below 0.07).  A floor of 0.1 deg (the issue's bound on that maximum) held the
       heading sigma at 0.1 deg through whole sorties whose heading error was 0.04 deg RMS.
-    * ``swing_level_mg`` 0.58: what the swing's residual does not show.  The swing levels its attitude
+    * ``swing_level_mg`` 0.5: what the swing's residual does not show.  The swing levels its attitude
       reference with the accelerometers, and the card is fitted to agree with that reference, tilt error and
-      all, so table 3 cannot see it.  In flight the accelerometer bias is another turn-on's, and the card's
-      share of the swing's tilt error is a heading error of about ``tan(dip) b / g``: 0.056 deg at
-      Beijing's 59-deg dip for ``b`` = 0.58 mg (the room bias 0.3 and the repeatability 0.5 of table 2 in
-      quadrature; the swing is at ambient temperature).  Measured (the swing calibrated with that bias as its
-      only error, 24 seeds, the card's heading error at the true attitude over 24 headings): 0.050 deg RMS
-      level, 0.067 in a 60-deg bank, 0.29 inverted (0.002 / 0.016 / 0.11 without the bias).
-      :func:`with_swing_card` adds the level figure to ``heading_floor_deg`` when there is a card; the growth
-      with the bank is not modelled.  Measured with the swing as its own turn-on (flight 1 seeds 1000-1019 /
-      2000-2019, flight 3 seeds 1000-1019), the NEES inside its band went from 0.713 / 0.440 / 0.523 to
-      0.760 / 0.595 / 0.672.
+      all, so table 3 cannot see it.  The card's share of the swing's tilt error is a heading error of about
+      ``tan(dip) b / g`` (0.05 deg at Beijing's 59-deg dip for ``b`` = 0.5 mg).  Measured (the swing
+      calibrated with a 0.58 mg bias as its only error, 24 seeds, the card's heading error at the true
+      attitude over 24 headings): 0.050 deg RMS level, 0.067 in a 60-deg bank, 0.29 inverted (0.002 / 0.016
+      / 0.11 without the bias).  The sortie is another turn-on: its bias shares the unit's room-temperature
+      part (0.3 mg) with the swing's, whose tilt the card then cancels in the compass, but not the turn-on
+      repeatability (0.5 mg, table 2), which is this term.  :func:`with_swing_card` adds the level figure
+      to ``heading_floor_deg`` when there is a card; the growth with the bank is not modelled.
     * ``mag_noise_nT`` 500 and ``mag_tilt_noise_rel`` 0.03: not the fluxgate's noise (5 nT) but the deviation
       left after a ground swing, per axis, as a white-noise equivalent (:func:`mag_variance`).  Measured on
       the simulated unit (flights 2 and 3, seeds 1000-1003, calibrated field against truth) it is 30-50 nT
@@ -258,7 +256,7 @@ class EkfSettings:
     mag_tilt_noise_rel: float = 0.03  # growth with the tilt from level, relative to |m| (see the docstring)
     mag_heading_floor_deg: float = 0.3
     heading_floor_deg: float = 0.03  # consider floor of the eps_D one-sigma (residual deviation card)
-    swing_level_mg: float = 0.58  # the swing's leveling error the card took in (with_swing_card)
+    swing_level_mg: float = 0.5  # the swing's leveling error the card took in (with_swing_card)
     mag_norm_tolerance: float = 0.15  # relative |m| mismatch beyond which a sample is a disturbance
     mag_lockout_s: float = 5.0  # heading form: re-acquire heading after this long of gate rejections (0: never)
     mag_latency_s: float = 0.0  # serial latency of the fluxgate (sample time = arrival - latency), s

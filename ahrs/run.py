@@ -544,8 +544,8 @@ def without_sensor_lag(log: SensorLog, meta: SensorMeta, settings: EkfSettings, 
 
 def swing_card_settings(settings: EkfSettings, meta: SensorMeta, grid: FieldGrid,
                         mag_cal: MagCal | None) -> EkfSettings:
-    """:func:`ahrs.ekf.with_swing_card` at the log's start point when there is a card (every card is a swing's),
-    else the settings unchanged."""
+    """:func:`ahrs.ekf.with_swing_card` at the log's start point when there is a card, else the settings
+    unchanged (a card that no gyro-leveled swing made, such as a sphere fit, sets ``swing_level_mg`` 0)."""
     if mag_cal is None:
         return settings
     m_n = field_at(grid, np.radians(meta.lat_deg), np.radians(meta.lon_deg), float(meta.alt_m))

@@ -79,7 +79,7 @@ DATAFLASH_MAGIC = b"\xa3\x95"
 #:   offset is removed by the autopilot's six-position calibration; what stays is the zero-g change with
 #:   temperature (data sheet: +-35 mg over 0..70 degC, 0.5 mg/degC) over the 15-20 degC between calibration
 #:   and flight, plus a few mg of calibration residual.
-#: * ``heading_floor_deg`` 1 (fighter: 0.1, the swing residual): a sphere fit removes hard iron only; the
+#: * ``heading_floor_deg`` 1 (fighter: 0.03, the swing residual): a sphere fit removes hard iron only; the
 #:   soft iron of the board's surroundings (1-2 % of the field) stays as a deviation of about 1 deg that
 #:   repeated magnetometer updates cannot average away.
 #: * ``gyro_sf_init_ppm`` 0: no scale-factor states for this class (the default variant then runs the
@@ -105,6 +105,7 @@ MEMS_SMALL_UAV = dataclasses.replace(
     mag_tilt_noise_rel=0.0,  # the 1500 nT hold at any attitude (no swing: a sphere fit)
     mag_heading_floor_deg=1.0,
     heading_floor_deg=1.0,
+    swing_level_mg=0.0,  # a sphere fit, not a gyro-leveled swing: no leveling error in the card
     mag_norm_tolerance=0.25,
 )
 SENSOR_CLASSES = {"fog": EkfSettings(), "mems": MEMS_SMALL_UAV}

@@ -10,8 +10,9 @@ Interpretation of the datasheet rows
 * Every "bias", "repeatability" and "scale factor" row is taken as the **one-sigma** of a zero-mean
   Gaussian draw, independent per axis (the usual reading of a tactical-grade datasheet in simulation).
 * FOG "room-temperature bias" (table 1, 0.5 deg/h): the residual constant bias at 25 degC after the
-  factory calibration; drawn once per unit (here: per run).
-* FOG "bias repeatability" (0.5 deg/h): the turn-on to turn-on bias, drawn per run, added to the above.
+  factory calibration; drawn once per unit (one seed is one unit).
+* FOG "bias repeatability" (0.5 deg/h): the turn-on to turn-on bias, drawn per power-on of the unit (a
+  seed's ``turn_on``, :func:`sensors.synthesize.synthesize`), added to the above.
 * FOG "full-temperature-range bias" (1.2 deg/h): the *compensated* bias anywhere in -40..+70 degC.
   It includes the room-temperature part, so the temperature-dependent residual has the one-sigma
   ``sqrt(1.2^2 - 0.5^2) = 1.09 deg/h`` at the ends of the range (quadratic in temperature, see
@@ -22,7 +23,7 @@ Interpretation of the datasheet rows
   temperature is tens of micro-g (its Allan floor, :attr:`AccelSpec.bias_instability_mg`), so a 0.5 mg
   stability figure can only describe the in-run excursion over the operating conditions: it is modelled
   as the one-sigma of the compensated temperature residual at the ends of the range.
-* "Scale-factor repeatability" (200 / 300 ppm): a per-axis scale-factor error drawn per run.
+* "Scale-factor repeatability" (200 / 300 ppm): a per-axis scale-factor error drawn per power-on.
 * "Scale-factor nonlinearity" (200 / 300 ppm): the deviation from the linear fit reaches this
   fraction of the reading at full scale.  The FOG's is odd, ``d_omega = k omega |omega| / range``; the
   quartz accelerometer's is its second-order coefficient, ``d_f = k f^2 / range`` (300 ppm at 35 g is

@@ -17,14 +17,16 @@ remainder carried.  The magnetometer (:mod:`sensors.magnetometer`) and air data 
 are placed on the rows where their samples arrive, NaN elsewhere; ``temp_c`` is on every row.
 
 The IMU's true mounting is the harmonized boresight (``installation.imu_misalignment_deg``, which the
-metadata gives the AHRS) plus the harmonization residual drawn per run, ``N(0, sigma^2)`` per Euler axis
+metadata gives the AHRS) plus the harmonization residual drawn per unit, ``N(0, sigma^2)`` per Euler axis
 (:func:`imu_mounting`); the log is in the IMU's axes.
 
 Random numbers: the run's ``rng`` is split with ``rng.spawn`` into one independent stream per
 component (static draws, jitter, gyro noise, accelerometer noise, magnetometer, air data, temperature,
 and, eighth, the IMU's harmonization residual: spawned last, so that the first seven streams are those
 the seed gave before it existed), and every draw is made whether or not its sigma is zero, so one seed
-gives identical outputs and changing one parameter does not reshuffle the others.
+gives identical outputs and changing one parameter does not reshuffle the others.  Another power-on of
+the same unit (``turn_on`` k > 0) keeps the static draws of the unit, the iron and the harmonization and
+takes its turn-on bias, scale factor, jitter and noise from a ninth-and-later stream of its own.
 """
 
 from __future__ import annotations
@@ -235,9 +237,10 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
         turn_on: which power-on of the unit the generator describes.  0, the first, draws everything from
             ``rng``.  ``k > 0`` is the same unit on another day: its mounting, room-temperature biases,
             temperature coefficients, misalignment, nonlinearity and the aircraft's iron are those of turn-on
-            0; the per-run draws (the table 1/2 "repeatability" rows: the turn-on bias and scale factor)
-            come from the generator's ``8 + k``-th child.  A ground swing and the sortie it calibrates are two
-            turn-ons (:func:`runner.pipeline.calibrate_on_swing`).
+            0; the per-run draws (the table 1/2 "repeatability" rows: the turn-on bias and scale factor), the
+            sample-time jitter and every noise stream come from children of the ``k``-th generator that
+            ``rng`` spawns after its first eight (index ``7 + k`` for a fresh generator).  A ground swing and
+            the sortie it calibrates are two turn-ons (:func:`runner.pipeline.calibrate_on_swing`).
 
     Returns:
         ``(log, realized)``: the log (after faults) and every injected error, including the per-row
@@ -247,7 +250,9 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
     if turn_on < 0:
         raise SynthesisError(f"turn_on: {turn_on}; allowed: an integer >= 0")
     g_draw, g_jit, g_gn, g_an, g_mag, g_air, g_temp, g_mount = rng.spawn(8)
-    g_turn = rng.spawn(turn_on)[-1] if turn_on > 0 else None
+    g_mag_noise, g_turn = g_mag, None
+    if turn_on > 0:  # another power-on: its own per-run draws and noise, the unit's constants as above
+        g_turn, g_jit, g_gn, g_an, g_mag_noise, g_air, g_temp = rng.spawn(turn_on)[-1].spawn(7)
     gs, acs, inst = spec.gyro, spec.accel, spec.installation
     mount = imu_mounting(inst, g_mount)
     C_sb_imu = _mount((mount.roll, mount.pitch, mount.yaw))
@@ -324,7 +329,7 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
                         lambda: magnetometer.body_field(truth, t_m, mag.lever_arm_b, year, ms.field_grid_s)[0])
     m_s = magnetometer.apply_iron_and_sensor(m_b, t_m, mag.soft_iron, mag.hard_iron_b, mag.load_steps, mag.C_sb,
                                              mag.nonorthogonality)
-    m_s = m_s + g_mag.standard_normal(m_s.shape) * ms.noise_nT * geomag.NT
+    m_s = m_s + g_mag_noise.standard_normal(m_s.shape) * ms.noise_nT * geomag.NT
     m_s = magnetometer.quantize_round(m_s, ms.quantum_nT * geomag.NT, ms.range_nT * geomag.NT)
     mag_rows = _rows_at_or_after(t_m + ms.latency_s, t0, imu_dt, k_count)
     mag_col = _place(m_s, mag_rows, k_count)

@@ -81,14 +81,15 @@ _NEES = ("NEES inside the 95 % band {:.3f} of the time vs target 0.90; {} of the
          "to all seeds (docs/consistency.md)")
 NEES_CASES = [
     pytest.param("flight1", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.763, "0.19/0.21/0.10 (+-0.08)") + " (mean 3.40; above the band 0.19 of the time: the north tilt "
-                 "in level turns is 1.43 times its variance, from the accelerometer bias the tilt floor cannot "
+                 0.677, "0.16/0.17/0.17 (+-0.07-0.10)") + " (mean 3.51; above the band 0.28 of the time: the north "
+                 "tilt in level turns is 1.33 times its variance, from the accelerometer bias the tilt floor cannot "
                  "describe)")),
-    # 0.968 on these seeds (mean 3.01); 0.861 on seeds 2000-2019 (mean 3.10; docs/consistency.md)
+    # 0.931 on these seeds (mean 3.11); 0.915 on seeds 2000-2019 (mean 3.06; docs/consistency.md)
     pytest.param("flight2"),
     pytest.param("flight3", marks=pytest.mark.xfail(strict=True, reason=_NEES.format(
-                 0.675, "0.43/0.29/0.40 (+-0.10, the trajectory's)") + " (mean 3.08; above the band 0.16 of the "
-                 "time: the heading error of loops, inverted flight and Immelmanns, 1.5-2.0 times its variance)")),
+                 0.678, "0.43/0.29/0.35 (+-0.10, the trajectory's)") + " (mean 3.54; above the band 0.27 of the "
+                 "time: the heading error of loops, climbs, inverted flight and Immelmanns, 2.0-2.5 times its "
+                 "variance)")),
 ]
 
 

@@ -281,10 +281,6 @@ def test_tilt_floor_holds_in_every_horizontal_direction():
         np.testing.assert_array_equal(out[rest], P[rest])
         a, b, c = tilt_floor_2x2(P[0, 0], P[0, 1], P[1, 1], f)
         np.testing.assert_allclose([a, b, c], [out[0, 0], out[0, 1], out[1, 1]], rtol=1e-9, atol=1e-12 * f)
-    P[:2, :2] = f * np.array([[1.5, 1.2], [1.2, 1.5]])
-    diagonal_only = P[:2, :2] + np.diag(np.maximum(f - np.diag(P[:2, :2]), 0.0))
-    assert np.linalg.eigvalsh(diagonal_only)[0] < 0.5 * f  # what the former per-axis floor left
-
 
 
 def test_airspeed_columns_of_the_accel_jacobian_match_finite_difference():

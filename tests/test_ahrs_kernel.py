@@ -15,12 +15,15 @@ PROFILE = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
 
 @pytest.mark.parametrize("variant,mag,tas", [
     ("paper9_sf", "heading", "full"), ("paper9_sf", "vector", "full"), ("paper9_sf", "heading", "gap"),
+    ("paper9_sf", "heading", "floor"),
     ("paper9", "heading", "full"), ("paper9", "vector", "full"), ("no_maneuver_states", "heading", "full"),
     ("no_maneuver_states", "heading", "none"), ("no_airdata_mean", "heading", "full"),
     ("gyro_only", "heading", "full")])
 def test_kernel_equals_numpy_reference(variant, mag, tas):
     """``tas``: "gap" drops the airspeed for 2 s (the airspeed states coast), "none" has no airspeed at all
-    (the no-air-data model, ahrs.variants.without_airdata)."""
+    (the no-air-data model, ahrs.variants.without_airdata), "floor" a 5 mg accelerometer-bias prior, whose
+    tilt floor (ahrs.ekf.attitude_floor) binds on most intervals, so that its lifted-eigenvalue branch is
+    compared too (at the datasheet's 0.58 mg only no_maneuver_states reaches it on this profile)."""
     r = synth(profile=PROFILE, errors=TABLE12, seed=3)
     log = r.log
     log.mag_b[3000:3500] = np.nan  # a magnetometer outage
@@ -28,9 +31,13 @@ def test_kernel_equals_numpy_reference(variant, mag, tas):
         log.tas[2000:2400] = np.nan
     elif tas == "none":
         log.tas[:] = np.nan
-    settings = dataclasses.replace(EkfSettings(), mag_measurement=mag, lever_arm_m=(4.0, 0.1, 0.3))
+    settings = dataclasses.replace(EkfSettings(), mag_measurement=mag, lever_arm_m=(4.0, 0.1, 0.3),
+                                   accel_bias_mg=5.0 if tas == "floor" else EkfSettings.accel_bias_mg)
     ctx = prepare(log, r.meta, settings, variant, grid=r.grid)
     a = numpy_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.model, ctx.params)
     b = kernel_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
+    if tas == "floor":  # the smaller horizontal eigenvalue sits at the floor on many rows
+        lam = np.linalg.eigvalsh(a.P_att[:, :2, :2])[:, 0]
+        assert np.mean(np.abs(lam / ctx.model.tilt_floor - 1.0) < 1e-3) > 0.2
     scales = {"P_att": 1e-6, "sigma_bias": 1e-9, "bias": 1e-9, "innov_mag": 1e-9}
     assert_loop_outputs_equal(a, b, lambda name, x: 1e-9 * scales.get(name, 1.0))

@@ -6,7 +6,7 @@ from ahrs_synth import TABLE12, attitude_errors_deg, synth
 from scipy.stats import chi2
 
 from ahrs.compass_cal import MagCal
-from ahrs.run import field_at, prepare, run_ahrs
+from ahrs.run import P_HFLOOR, field_at, prepare, run_ahrs
 
 
 def _rms(err, ok):
@@ -161,4 +161,5 @@ def test_a_card_raises_the_heading_floor_by_the_swings_leveling_error():
     tan_dip = abs(m_n[2]) / np.hypot(m_n[0], m_n[1])
     hf = np.radians(0.03)
     assert bare.model.heading_floor == pytest.approx(hf**2)
-    assert carded.model.heading_floor == pytest.approx(hf**2 + (tan_dip * 0.58e-3) ** 2, rel=1e-9)
+    assert carded.model.heading_floor == pytest.approx(hf**2 + (tan_dip * 0.5e-3) ** 2, rel=1e-9)
+    assert carded.params[P_HFLOOR] == carded.model.heading_floor

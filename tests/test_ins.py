@@ -226,3 +226,22 @@ def test_heading_update_corrects_eps_d_alone():
     moved = _error(res.state, st)
     assert abs(moved[2]) > 1e-5 and np.all(np.abs(moved[[0, 1]]) < 1e-12) and np.all(moved[3:] == 0.0)
     assert np.all(np.linalg.eigvalsh(res.state.P) > 0.0)  # Joseph form: still a covariance
+
+
+def test_a_card_raises_the_ins_heading_floor_once():
+    """prepare_ins folds the swing's leveling error (ahrs.ekf.with_swing_card) into the INS model and its
+    parameters for a run with a deviation card, once, as prepare() does for the alignment."""
+    from ahrs.compass_cal import MagCal
+    from ahrs.ins_loop import Q_HFLOOR
+    from ahrs.run import field_at
+
+    r = synth(profile=[(0, 5.0)])
+    s = EkfSettings()
+    bare = prepare_ins(r.log, r.meta, s, None, r.grid)
+    carded = prepare_ins(r.log, r.meta, s, MagCal(), r.grid)
+    m_n = field_at(r.grid, np.radians(r.meta.lat_deg), np.radians(r.meta.lon_deg), r.meta.alt_m)
+    card = (abs(m_n[2]) / np.hypot(m_n[0], m_n[1]) * s.swing_level_mg * 1e-3) ** 2
+    hf = np.radians(s.heading_floor_deg) ** 2
+    assert bare[3].base.heading_floor == pytest.approx(hf)
+    assert carded[3].base.heading_floor == pytest.approx(hf + card, rel=1e-9)
+    assert carded[4][Q_HFLOOR] == carded[3].base.heading_floor
