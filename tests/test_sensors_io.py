@@ -161,7 +161,7 @@ def test_bad_boresight_in_meta_gives_one_line_error(tmp_path, line, match):
 
 def _args(src, out, seed, **kw):
     ns = dict(source=str(src), seed=seed, out=str(out), sensors=None, date="2025-06-01", format="parquet,csv",
-              quiet=True)
+              quiet=True, turn_on=0)
     ns.update(kw)
     return argparse.Namespace(**ns)
 
@@ -214,4 +214,6 @@ def test_sense_command_bad_inputs(tmp_path, synth):
         cmd_sense.main(_args(truth_path, tmp_path / "o", 1, sensors=str(bad)))
     with pytest.raises(cmd_sense.SenseError, match="--format"):
         cmd_sense.main(_args(truth_path, tmp_path / "o", 1, format="xls"))
+    with pytest.raises(cmd_sense.SenseError, match="--turn-on: -1 is negative; allowed: an integer >= 0"):
+        cmd_sense.main(_args(truth_path, tmp_path / "o", 1, turn_on=-1))
     assert not (tmp_path / "o").exists()
