@@ -72,16 +72,13 @@ def _breakdown(flight, swing, spec, seed: int, variant: str) -> dict[str, float]
     from ahrs.compass_cal import run_swing
     from ahrs.kernel import kernel_loop
     from ahrs.variants import model_for, without_airdata
-    from runner.pipeline import SWING_TURN_ON, _site_grid, ahrs_settings
+    from runner.pipeline import _site_grid, ahrs_settings, sense_swing
     from sensors.synthesize import sensor_meta, synthesize
 
     out = {}
     cal = None
     if swing is not None:
-        slog, _ = synthesize(swing.truth, spec, swing.scenario.start.date, np.random.default_rng(seed),
-                             turn_on=SWING_TURN_ON)
-        smeta = sensor_meta(swing.truth, spec, swing.scenario.start.date,
-                            start_heading_deg=swing.scenario.segments[0].start_heading_deg)
+        slog, smeta, _ = sense_swing(swing, spec, seed)
         t = time.perf_counter()
         cal = run_swing(slog, smeta).cal
         out["swing: run_swing"] = time.perf_counter() - t

@@ -100,19 +100,24 @@ class SeedResult:
 SWING_TURN_ON = 1
 
 
-def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tuple[SwingResult, RealizedErrors]:
-    """Sense the ground swing with this seed's unit and calibrate the deviation card from it (paper 3).
+def sense_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tuple[SensorLog, SensorMeta, RealizedErrors]:
+    """The ground swing's sensor log, metadata and realized errors for this seed's unit.
 
     The swing is flown on another day than the sortie: the same unit and iron, another turn-on
     (``SWING_TURN_ON``), so its turn-on accelerometer bias is not the sortie's.  The card takes in the
     swing's leveling error, which that bias makes: with one turn-on for both, the card cancelled the sortie's
     bias tilt in the compass and flattered the heading (docs/consistency.md, 2026-12-22)."""
-    truth = swing.truth
-    log, realized = synthesize(truth, spec, swing.scenario.start.date, np.random.default_rng(seed),
-                               turn_on=SWING_TURN_ON)
-    first = swing.scenario.segments[0]
-    meta = sensor_meta(truth, spec, swing.scenario.start.date, start_heading_deg=first.start_heading_deg)
-    return run_swing(log, meta), realized  # the metadata carries the fluxgate latency
+    truth, date = swing.truth, swing.scenario.start.date
+    log, realized = synthesize(truth, spec, date, np.random.default_rng(seed), turn_on=SWING_TURN_ON)
+    meta = sensor_meta(truth, spec, date, start_heading_deg=swing.scenario.segments[0].start_heading_deg)
+    return log, meta, realized  # the metadata carries the fluxgate latency
+
+
+def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tuple[SwingResult, RealizedErrors]:
+    """Sense the ground swing with this seed's unit (:func:`sense_swing`) and calibrate the deviation card
+    from it (paper 3)."""
+    log, meta, realized = sense_swing(swing, spec, seed)
+    return run_swing(log, meta), realized
 
 
 def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:

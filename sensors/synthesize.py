@@ -240,7 +240,7 @@ def synthesize(truth: Truth, spec: SensorSpec, meta_date: _dt.date,
             0; the per-run draws (the table 1/2 "repeatability" rows: the turn-on bias and scale factor), the
             sample-time jitter and every noise stream come from children of the ``k``-th generator that
             ``rng`` spawns after its first eight (index ``7 + k`` for a fresh generator).  A ground swing and
-            the sortie it calibrates are two turn-ons (:func:`runner.pipeline.calibrate_on_swing`).
+            the sortie it calibrates are two turn-ons (:func:`runner.pipeline.sense_swing`).
 
     Returns:
         ``(log, realized)``: the log (after faults) and every injected error, including the per-row
