@@ -1,9 +1,9 @@
 """The 9-state maneuvering-acceleration EKF of the paper (section 4, eq. 3-8), error-state form, with three
-gyro scale-factor states and two airspeed states beyond the paper.
+gyro scale-factor states, two airspeed states and three accelerometer-bias states beyond the paper.
 
-State (eq. 5, plus ``ds_b``), each block resolved as named:
+State (eq. 5, plus ``ds_b``, the airspeed and the accelerometer bias), each block resolved as named:
 
-    dx = [eps_n (3), db_b (3), da_b (3), ds_b (3), dV, dVd]
+    dx = [eps_n (3), db_b (3), da_b (3), ds_b (3), dV, dVd, dba_b (3), ddelta_b (3), dbeta_b (2)]
 
 ``eps_n = (eps_N, eps_E, eps_D)`` (rad) is the attitude error in NED, defined by
 ``C_nb_est = exp([eps_n x]) C_nb_true`` (a right-handed tilt of the estimated n-frame); it is reset to
@@ -18,6 +18,44 @@ the maneuver, can remove them: measured on flight 3, the repeatability alone is 
 of the 9-state filter.  The same rotations make ``ds_b`` observable.  The paper's 9-state filter is the
 variant with these states switched off (:mod:`ahrs.variants`).
 The nominal state carries ``q_nb``, the bias, the estimate of ``da_b`` and the scale-factor estimate.
+
+Accelerometer-bias states (beyond the paper, ``use_accel_bias``, the ``paper9_sf_ba`` variant): ``ba_b``
+(m/s^2, body axes, a slow random walk), with ``f_meas = f + ba``.  In straight flight a horizontal bias and a
+tilt give the same reading, so the states add nothing to the tilt there; but the tilt that a body-fixed bias
+makes follows gravity in body axes: rolled inverted, the same bias tilts the other way in n.  Without the
+states the filter keeps the heading it took through the dip from the level tilt (the heading update pins
+``eps_D - tan(dip) eps_N``) and cannot know that the tilt behind it changed sign: measured on flight 3 (seeds
+1000-1019), the heading error in inverted flight, loops and Immelmanns was 2.0-2.5 times its variance, and 1.3
+times without injected accelerometer bias.  The states carry the correlation; the alignment's tilt starts
+correlated with them (:func:`leveling_sensitivity`).  Variants without them floor the tilt variance instead
+(:func:`attitude_floor`).
+
+The deviation card's frame (consider states, ``use_mis``, the ``paper9_sf_ba`` variant).  The card maps the
+fluxgate into the axes of the swing's attitude reference, and that frame is not quite the IMU's, in which the
+filter lives: a body-fixed rotation ``mu_b`` from the IMU's axes, which the compass measurement sees as an
+attitude error ``-C_nb mu_b`` (the field the card returns, read in the IMU's axes, is ``C_bn (I - [C_nb mu x])
+m_n``), so the heading residual gains ``-H_eps C_nb mu_b`` (``H_eps`` the attitude part of
+:func:`heading_jacobian`).  Two things make ``mu_b``:
+
+* the harmonization residual ``delta_b`` (rad), the rotation of the airframe's axes from the IMU's after the
+  measured boresight, ``C_n,body = C_n,imu (I + [delta x])``, a constant of the installation (one-sigma
+  ``imu_boresight_sigma_deg`` of the metadata), as in :mod:`ahrs.ins`.  The swing's heading reference is the
+  surveyed heading of the airframe turned with the gyros, so the card's frame is the IMU's turned by
+  ``delta_z`` about body z: ``mu_z = delta_z``.  Its heading effect changes sign when the aircraft rolls
+  inverted, where the filter holds the level heading with the gyros: the error against the airframe jumps
+  by twice ``delta_z`` less what the inverted compass pulls back (measured on flight 3, seeds 1000-1009: 1.5
+  times the drawn ``delta_z``, 0.02-0.14 deg, at every entry into inverted flight).  The output is the
+  airframe's attitude, whose error is ``eps - C_nb ddelta`` (:func:`output_covariance`);
+* the swing's leveling error ``beta_b`` (rad, about body x and y): the swing levels its reference with the
+  accelerometers of another turn-on (``beta = (-ba_y, ba_x) / g`` of the swing's bias), so the card's frame is
+  tilted by it: ``mu_x, mu_y = beta``.  The swing's bias shares the unit's room-temperature part
+  (``accel_bias_room_mg``) with the sortie's, so ``beta`` starts correlated with the bias states: at level a
+  bias the swing and the sortie share tilts both alike and cancels in the compass.  Only with a card from a
+  swing (``with_swing_card``, which otherwise widens the heading floor).
+
+No update corrects these states (their estimates stay zero); every update and the output account for them.
+Variants without them add ``sigma^2 I`` to the output covariance (:func:`ahrs.run.to_estimate`), which says
+the same on average but not when.
 
 Airspeed states (beyond the paper, ``use_air_states``): the true airspeed ``V`` (m/s) and its rate ``Vd``
 (m/s^2), with TAS as their measurement.  The paper (and the ``paper9`` variant) takes ``Vd`` for eq. 3 from
@@ -37,18 +75,21 @@ Continuous error dynamics (eq. 6, with the Earth/transport-rate term the paper n
     da'   = -alpha da + w_a
     ds'   = w_s
     dV'   = dVd,  dVd' = w_j
+    dba'  = w_ba
 
 Measurements:
-    accelerometer (eq. 7): ``f_b = a_bar_b + da_b - C_bn g_n + v_f`` so that
-        ``f_meas - f_pred = C_bn [g_n x] eps + da + (d a_bar/dV) dV + (d a_bar/dVd) dVd + v_f``,
-        ``H = [C_bn [g_n x], 0, I, 0, d a_bar/dV, d a_bar/dVd]`` (the last two with airspeed states);
+    accelerometer (eq. 7): ``f_b = a_bar_b + da_b - C_bn g_n + ba_b + v_f`` so that
+        ``f_meas - f_pred = C_bn [g_n x] eps + da + (d a_bar/dV) dV + (d a_bar/dVd) dVd + dba + v_f``,
+        ``H = [C_bn [g_n x], 0, I, 0, d a_bar/dV, d a_bar/dVd, I]`` (the airspeed columns with airspeed
+        states; the bias columns are there always, against a zero variance without the bias states);
     true airspeed (airspeed states): ``TAS = V(t_s - lag) + v_V`` at its sample time ``t_s``, with
         ``H = [0, ..., 1, -(t_end - t_s + lag)]`` against the states at the interval end ``t_end``;
     magnetometer, vector form (eq. 8): ``m_meas - C_bn m_n = -C_bn [m_n x] eps + v_m``
         (the paper writes this ``[m_b x] dp`` with the error resolved in b; with eps in n and the sign
         convention above, ``H = [-C_bn [m_n x], 0, 0] = [-[m_b x] C_bn, 0, 0]``);
     magnetometer, heading form (beyond the paper, default): the horizontal direction of
-        ``C_nb m_meas`` against that of ``m_n``: ``psi_meas - psi_model = eps_D - m_D (m_N eps_N + m_E eps_E)/m_H^2``.
+        ``C_nb m_meas`` against that of ``m_n``: ``psi_meas - psi_model = H_eps (eps - C_nb mu_b)`` with
+        ``H_eps = (-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1)`` and the card frame's ``mu_b = (beta_x, beta_y, delta_z)``.
         It keeps the magnetometer out of roll and pitch, where residual hard/soft iron would bias them.
 
 Every update is a Joseph-form update with a chi-square innovation gate; the gains come from linear solves.
@@ -62,17 +103,22 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ahrs.earth import G0
 from ahrs.rotations import dcm_from_quat, quat_from_rotvec, quat_mul, quat_normalize, skew
 
 DEG = np.pi / 180.0
 DEG_HR = DEG / 3600.0
 DEG_RTHR = DEG / 60.0  # deg/sqrt(h) in rad/sqrt(s)
-N_STATES = 14
+N_STATES = 22
 I_EPS, I_BIAS, I_ACC, I_SF, I_AIR = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 14)
 I_V, I_VD = 12, 13
-#: what the magnetic-heading update may leave uncorrected (a consider update), by name -> state indices
-HEADING_FROZEN = {"tilt": (0, 1), "tilt_sf": (0, 1, 9, 10, 11, 12, 13),
-                  "tilt_sf_bias": (0, 1, 3, 4, 5, 9, 10, 11, 12, 13)}
+I_ABIAS, I_MIS, I_LEV = slice(14, 17), slice(17, 20), slice(20, 22)
+#: consider states: no update corrects them (the harmonization residual and the swing's leveling error)
+CONSIDER = (17, 18, 19, 20, 21)
+#: what the magnetic-heading update may leave uncorrected (a consider update), by name -> state indices; the
+#: accelerometer bias is never among what it corrects: the bias is known through the tilt, which it leaves alone
+HEADING_FROZEN = {"tilt": (0, 1, 14, 15, 16), "tilt_sf": (0, 1, 9, 10, 11, 12, 13, 14, 15, 16),
+                  "tilt_sf_bias": (0, 1, 3, 4, 5, 9, 10, 11, 12, 13, 14, 15, 16)}
 HEADING_CONSIDER = tuple(HEADING_FROZEN)  # the names, in the order the kernel's parameter encodes them
 
 
@@ -125,11 +171,13 @@ class EkfSettings:
       65 degC from ``temp_ref_c`` (the ends of a -40..70 degC range about 25): the filter takes the residual
       as growing linearly with the largest departure of the log's temperature from the reference (the
       whole 0.5 mg when the log carries no temperature; :func:`accel_bias_sigma_mg`), 0.15 mg for a sortie
-      that warms the unit from 20 to 45 degC.  The bias is not a state (not separable from tilt without
-      maneuvers); it bounds the tilt: the filter never claims a tilt variance below ``(sigma / g)^2`` about
-      any horizontal axis (a "consider" floor in the matrix order, :func:`attitude_floor`), because a
-      constant bias and a constant tilt give the same reading.  With 0.8 mg taken whole, the cruise tilt
-      error was half its claimed variance (flight 3, seeds 1000-1019).
+      that warms the unit from 20 to 45 degC.  With the accelerometer-bias states (``paper9_sf_ba``, module
+      docstring) this is their initial one-sigma per axis and ``accel_bias_rw_mg_rthr`` 0.1 their random
+      walk (the bias follows the unit's temperature over a sortie; the air-data INS's figure).  A variant
+      without the states (the paper's) bounds the tilt with it: it never claims a tilt variance below
+      ``(sigma / g)^2`` about any horizontal axis (a "consider" floor in the matrix order,
+      :func:`attitude_floor`), because a constant bias and a constant tilt give the same reading.  With 0.8
+      mg taken whole, the cruise tilt error was half its claimed variance (flight 3, seeds 1000-1019).
     * ``heading_floor_deg`` 0.03: the same argument for heading: the compass deviation the swing leaves
       behind is constant over a sortie, so repeated magnetometer updates cannot average it away; the eps_D
       variance is floored at its square.  0.03 deg is the RMS residual of the swing at its headings (table 3;
@@ -143,8 +191,10 @@ class EkfSettings:
       attitude over 24 headings): 0.050 deg RMS level, 0.067 in a 60-deg bank, 0.29 inverted (0.002 / 0.016
       / 0.11 without the bias).  The sortie is another turn-on: its bias shares the unit's room-temperature
       part (0.3 mg) with the swing's, whose tilt the card then cancels in the compass, but not the turn-on
-      repeatability (0.5 mg, table 2), which is this term.  :func:`with_swing_card` adds the level figure
-      to ``heading_floor_deg`` when there is a card; the growth with the bank is not modelled.
+      repeatability (0.5 mg, table 2), which is this term.  ``paper9_sf_ba`` carries the swing's leveling
+      error as consider states of the card's frame (module docstring), with the room part
+      ``accel_bias_room_mg`` 0.3 shared with the sortie's bias states; for the variants without them
+      :func:`with_swing_card` adds the level figure to ``heading_floor_deg`` when there is a card.
     * ``mag_noise_nT`` 500 and ``mag_tilt_noise_rel`` 0.03: not the fluxgate's noise (5 nT) but the deviation
       left after a ground swing, per axis, as a white-noise equivalent (:func:`mag_variance`).  Measured on
       the simulated unit (flights 2 and 3, seeds 1000-1003, calibrated field against truth) it is 30-50 nT
@@ -220,6 +270,24 @@ class EkfSettings:
     0.97 / 0.77 of the time on flights 2 / 1 (0.89 / 0.73), but it let the deterministic error of the
     zero-angle-of-attack model through a loop into the pitch scale factor: a -73 ppm error common to every
     seed, 2.8 of its sigma (1.98 at 0.03).
+
+    The zero-flow-angle mean's deterministic error (``flow_sigma_wing_loading_kg_m2``, default 0: off).  With
+    error-free sensors (flight 3, ``ideal_spec``) the zero-angle mean leaves 0.05 deg of tilt and 0.076 deg of
+    heading error RMS, the same in every seed: a 5 g loop at 280 m/s flies at about 10 deg of angle of attack,
+    and ``V omega x (0, b, a)`` is then 8 m/s^2 on the axial accelerometer, five times the ``rel`` term.  The
+    lift model with its rate in the mean removes it on error-free sensors (0.021 deg), but the flow angles'
+    rate takes in the accelerometers' velocity random walk (0.28 m/s^2 per 200 Hz sample): p95 roll 1.5 deg on
+    flight 3 with table 2 sensors; without the rate the heading error common to every seed grew (0.12 deg
+    RMS).  This setting leaves the mean alone and sizes the error instead: with the airframe's wing loading
+    (and the lift and side-force slopes above) the flow angles ``(a, b)`` of the lift model, turned by the
+    rotation, join the ``rel`` term in quadrature per axis, ``V (|w_y| a + |w_z| b)`` on x, ``V |w_x| a + |Vd|
+    b`` on y, ``V |w_x| b + |Vd| a`` on z (:func:`ahrs.run.maneuver_sigma_b`).  Measured with 416 kg/m^2
+    (seeds 1000-1019 / 2000-2019, NEES inside its band): flight 1 0.729 / 0.806, flight 2 0.874 / 0.936,
+    flight 3 0.723 / 0.751 (0.677 / 0.813, 0.931 / 0.915, 0.678 / 0.737 without), flight 3's mean NEES 2.73 /
+    2.53 (3.54 / 3.55) and its common error a third; but in flight 2's sustained turns the accelerometers
+    lose the weight they had: p95 of RMS pitch 0.112 / 0.129 deg (0.086 / 0.093), heading 0.194 / 0.138
+    (0.142 / 0.156).  Not the default for that; the error is persistent over a maneuver, which a one-second
+    Gauss-Markov sigma treats as new every second (docs/consistency.md).
     """
 
     filter_rate_hz: float = 25.0  # covariance propagation / accelerometer update rate
@@ -239,6 +307,7 @@ class EkfSettings:
     accel_noise_mps2: float = 0.03
     accel_bias_mg: float = 0.58  # room and repeatability (see the docstring)
     accel_bias_temp_mg: float = 0.5  # over temperature, at temp_span_c from temp_ref_c
+    accel_bias_rw_mg_rthr: float = 0.1  # random walk of the accelerometer-bias states (see accel_bias_mg)
     accel_range_g: float = 35.0  # table 2; beyond this |f| is a unit error, not a measurement
     maneuver_alpha_per_s: float = 1.0  # maneuver frequency alpha of eq. 4
     maneuver_sigma_base_mps2: float = 0.03
@@ -250,6 +319,7 @@ class EkfSettings:
     sideforce_slope_per_rad: float = -0.9
     alpha_zero_lift_deg: float = -1.5
     aero_filter_s: float = 0.05
+    flow_sigma_wing_loading_kg_m2: float = 0.0  # the airframe's, for the zero-angle model's sigma (docstring)
     mag_measurement: str = "heading"  # "heading" (default) or "vector" (eq. 8)
     mag_heading_consider: str = "tilt_sf"  # what the heading update leaves alone: one of HEADING_CONSIDER
     mag_noise_nT: float = 500.0  # one-sigma per axis after calibration, level flight (see the docstring)
@@ -257,6 +327,7 @@ class EkfSettings:
     mag_heading_floor_deg: float = 0.3
     heading_floor_deg: float = 0.03  # consider floor of the eps_D one-sigma (residual deviation card)
     swing_level_mg: float = 0.5  # the swing's leveling error the card took in (with_swing_card)
+    accel_bias_room_mg: float = 0.3  # the part of the bias every turn-on shares (table 2's room bias)
     mag_norm_tolerance: float = 0.15  # relative |m| mismatch beyond which a sample is a disturbance
     mag_lockout_s: float = 5.0  # heading form: re-acquire heading after this long of gate rejections (0: never)
     mag_latency_s: float = 0.0  # serial latency of the fluxgate (sample time = arrival - latency), s
@@ -331,6 +402,13 @@ class Model:
     sf_nl: float = 0.0  # unmodelled scale-factor nonlinearity at full scale, dimensionless
     rate_range: float = 1.0  # gyro range, rad/s
     r_mag_tilt: float = 0.0  # (mag_tilt_noise_rel)^2: per-axis variance per |m|^2 per 2 (1 - cos tilt)
+    k_alpha_s: float = 0.0  # the lift model of the maneuver sigma's flow-angle term (zero-angle mean only)
+    k_beta_s: float = 0.0
+    alpha0_s: float = 0.0  # rad
+    use_accel_bias: bool = False  # accelerometer-bias states ba_b (module docstring); else the tilt floor
+    use_mis: bool = False  # card-frame consider states delta_b, beta_b (module docstring)
+    ba_init: float = 0.0  # m/s^2, initial one-sigma of ba_b per axis
+    q_ba: float = 0.0  # random-walk PSD of ba_b, (m/s^2)^2/s
 
 
 def temperature_fraction(settings: EkfSettings, temp_c: np.ndarray | None = None) -> float:
@@ -381,10 +459,12 @@ def with_swing_card(settings: EkfSettings, m_n: np.ndarray) -> EkfSettings:
 
 def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver=True, use_airdata_mean=True,
                sigma_man_base_mps2: float | None = None, sigma_man_rel: float | None = None,
-               use_sf: bool = True, use_air_states: bool | None = None) -> Model:
+               use_sf: bool = True, use_air_states: bool | None = None, use_accel_bias: bool = False,
+               use_mis: bool = False) -> Model:
     """Convert settings to SI and apply variant switches (without scale-factor states, their initial
     uncertainty joins the unmodelled coherent scale-factor noise).  ``use_air_states`` None follows
-    ``settings.airspeed_states``; the states need the air-data mean and the maneuver states."""
+    ``settings.airspeed_states``; the states need the air-data mean and the maneuver states.  Without
+    accelerometer-bias states (or accelerometer updates) the tilt is floored instead (:func:`attitude_floor`)."""
     s = settings
     use_air = (s.airspeed_states if use_air_states is None else use_air_states) and use_airdata_mean \
         and use_maneuver
@@ -392,6 +472,11 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
     use_sf = use_sf and s.gyro_sf_init_ppm > 0.0
     if s.mag_heading_consider not in HEADING_CONSIDER:
         raise ValueError(f"mag_heading_consider: {s.mag_heading_consider!r}; allowed: {', '.join(HEADING_CONSIDER)}")
+    use_ba = use_accel_bias and use_accel
+    # the flow angles of the lift model size the zero-angle mean's error; with the lift model in the mean, its
+    # residual is the rel term's
+    wsf = s.flow_sigma_wing_loading_kg_m2 if ws <= 0 and use_airdata_mean else 0.0
+    ba_sigma = accel_bias_sigma_mg(s) * 1e-3 * G0
     sf_coherent = s.gyro_scale_factor_ppm if use_sf else float(np.hypot(s.gyro_scale_factor_ppm, s.gyro_sf_init_ppm))
     return Model(
         q_arw=(s.gyro_arw_deg_rthr * DEG_RTHR) ** 2,
@@ -424,7 +509,7 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         alpha0=s.alpha_zero_lift_deg * DEG if ws > 0 else 0.0,
         tau_aero=s.aero_filter_s,
         sf_tau=s.gyro_sf_coherence_s,
-        tilt_floor=(accel_bias_sigma_mg(s) * 1e-3) ** 2 if use_accel else 0.0,
+        tilt_floor=(accel_bias_sigma_mg(s) * 1e-3) ** 2 if use_accel and not use_ba else 0.0,
         heading_floor=(s.heading_floor_deg * DEG) ** 2 if use_mag else 0.0,
         use_sf=use_sf,
         sf_init=s.gyro_sf_init_ppm * 1e-6 if use_sf else 0.0,
@@ -438,6 +523,13 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         jerk_rel=s.airspeed_jerk_rel,
         jerk_tau=1.0 / s.maneuver_alpha_per_s,
         gate_tas=s.gate_tas_chi2,
+        use_accel_bias=use_ba,
+        use_mis=use_mis,
+        k_alpha_s=wsf / s.lift_curve_slope_per_rad if wsf > 0 and s.lift_curve_slope_per_rad != 0 else 0.0,
+        k_beta_s=wsf / s.sideforce_slope_per_rad if wsf > 0 and s.sideforce_slope_per_rad != 0 else 0.0,
+        alpha0_s=s.alpha_zero_lift_deg * DEG if wsf > 0 else 0.0,
+        ba_init=ba_sigma if use_ba else 0.0,
+        q_ba=(s.accel_bias_rw_mg_rthr * 1e-3 * G0 / 60.0) ** 2 if use_ba else 0.0,
     )
 
 
@@ -445,9 +537,11 @@ class EkfState(NamedTuple):
     """Nominal state and error covariance.
 
     q_nb: attitude body->NED (4,); bias_b: gyro bias, rad/s (3,); accel_b: estimate of da_b, m/s^2 (3,);
-    P: covariance of ``[eps_n, db_b, da_b, ds_b, dV, dVd]`` (14, 14) in rad^2, (rad/s)^2, (m/s^2)^2, 1,
-    (m/s)^2, (m/s^2)^2; sf_b: gyro scale-factor estimate per body axis, dimensionless (3,);
-    air: airspeed and its rate ``(V, Vd)``, m/s and m/s^2 (2,) (the airspeed states; zero without them).
+    P: covariance of ``[eps_n, db_b, da_b, ds_b, dV, dVd, dba_b, ddelta_b, dbeta_b]`` (22, 22) in rad^2,
+    (rad/s)^2, (m/s^2)^2, 1, (m/s)^2, (m/s^2)^2, (m/s^2)^2, rad^2, rad^2; sf_b: gyro scale-factor estimate
+    per body axis, dimensionless (3,);
+    air: airspeed and its rate ``(V, Vd)``, m/s and m/s^2 (2,) (the airspeed states; zero without them);
+    accel_bias_b: accelerometer-bias estimate, m/s^2 (3,) (zero without the states).
     """
 
     q_nb: np.ndarray
@@ -456,6 +550,7 @@ class EkfState(NamedTuple):
     P: np.ndarray
     sf_b: np.ndarray = np.zeros(3)
     air: np.ndarray = np.zeros(2)
+    accel_bias_b: np.ndarray = np.zeros(3)
 
 
 class Interval(NamedTuple):
@@ -489,12 +584,68 @@ class UpdateResult(NamedTuple):
     rejected: bool
 
 
+def leveling_sensitivity(q_nb: np.ndarray, m_n: np.ndarray, g: float, heading_from_mag: bool = True) -> np.ndarray:
+    """``J = d eps_n / d ba_b`` (rad per m/s^2, (3, 3)): the attitude error an accelerometer bias ``ba_b`` gives
+    an alignment that levels on the mean specific force and takes heading from the magnetometer.
+
+    Leveling zeroes the horizontal part of the accelerometer residual (eq. 7, :func:`accel_jacobian`):
+    ``C_bn [g_n x] eps + ba = 0`` about the two horizontal axes, so with ``b_n = C_nb ba``:
+    ``eps_N = -b_E / g``, ``eps_E = b_N / g``.  The magnetic heading then zeroes the heading residual
+    (:func:`heading_jacobian`): ``eps_D = m_D (m_N eps_N + m_E eps_E) / m_H^2``; without a magnetometer heading
+    the heading row is zero.  The vertical component of the bias does not tilt."""
+    C = dcm_from_quat(q_nb)
+    L = np.array([[0.0, -1.0 / g, 0.0], [1.0 / g, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    if heading_from_mag:
+        mh2 = m_n[0] ** 2 + m_n[1] ** 2
+        L[2] = m_n[2] * (m_n[0] * L[0] + m_n[1] * L[1]) / mh2
+    return L @ C
+
+
 def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, model: Model,
-                  air0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> EkfState:
+                  air0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+                  leveling: np.ndarray | None = None, mis_sigma: float = 0.0, m_n: np.ndarray | None = None,
+                  swing_card: bool = False) -> EkfState:
     """State after alignment: zero bias, maneuver error and scale factor, the alignment's attitude covariance;
-    with airspeed states ``air0 = (V, Vd, var_V, var_Vd)`` from the alignment window's TAS fit."""
-    P = np.zeros((N_STATES, N_STATES))
-    P[I_EPS, I_EPS] = P_att_n
+    with airspeed states ``air0 = (V, Vd, var_V, var_Vd)`` from the alignment window's TAS fit.
+
+    The start's attitude error is ``eps = eps_0 + J_b ba + J_mu mu`` over independent ``eps_0`` (covariance
+    ``P_att_n``) and the states it depends on, and ``P`` is the covariance of that linear map:
+
+    * with accelerometer-bias states, ``P_att_n`` is the alignment's covariance without the bias's share and
+      ``leveling`` its sensitivity to the bias, ``J_b`` (:func:`leveling_sensitivity`; None: uncorrelated);
+    * with the card-frame states (module docstring) and a heading from the magnetometer (``m_n``, the field, T,
+      given), the alignment zeroed the heading residual ``H_eps (eps - C_nb mu)``, so ``eps_D`` gains
+      ``H_eps C_nb mu``.  ``mis_sigma`` (rad per axis) is the harmonization residual's one-sigma;
+      ``swing_card`` True gives the swing's leveling error ``beta`` its prior, ``(room^2 + swing_level^2)``
+      per axis (mg as mrad), correlated with the bias states through the shared room-temperature bias:
+      ``Cov(beta, ba) = L room^2`` with ``beta = L ba_swing``, ``L = [[0, -1/g, 0], [1/g, 0, 0]]``.
+    """
+    n_src = 3 + 3 + 3 + 2  # eps_0, ba, delta, beta
+    S = np.zeros((n_src, n_src))
+    S[:3, :3] = P_att_n
+    T = np.zeros((N_STATES, n_src))
+    T[I_EPS, :3] = np.eye(3)
+    if model.use_accel_bias:
+        S[3:6, 3:6] = np.eye(3) * model.ba_init**2
+        T[I_ABIAS, 3:6] = np.eye(3)
+        if leveling is not None:
+            T[I_EPS, 3:6] = np.asarray(leveling, float)
+    if model.use_mis:
+        S[6:9, 6:9] = np.eye(3) * mis_sigma**2
+        T[I_MIS, 6:9] = np.eye(3)
+        T[I_LEV, 9:11] = np.eye(2)
+        if swing_card:
+            room = settings.accel_bias_room_mg * 1e-3 * G0
+            S[9:11, 9:11] = np.eye(2) * ((settings.accel_bias_room_mg**2 + settings.swing_level_mg**2) * 1e-6)
+            if model.use_accel_bias:
+                L = np.array([[0.0, -1.0 / G0, 0.0], [1.0 / G0, 0.0, 0.0]])
+                S[9:11, 3:6] = L * room**2
+                S[3:6, 9:11] = S[9:11, 3:6].T
+        if m_n is not None:
+            G = heading_jacobian(m_n)[0, :3] @ dcm_from_quat(q_nb)  # d eps_D / d mu
+            T[2, 8] = G[2]
+            T[2, 9:11] = G[:2]
+    P = T @ S @ T.T
     P[I_BIAS, I_BIAS] = np.eye(3) * (gyro_bias_sigma_deg_hr(settings) * DEG_HR) ** 2
     P[I_ACC, I_ACC] = np.eye(3) * (model.sigma_man_base**2 if model.use_maneuver else 0.0)
     P[I_SF, I_SF] = np.eye(3) * model.sf_init**2
@@ -502,7 +653,8 @@ def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, 
     if model.use_air_states:
         air = np.array([air0[0], air0[1]], float)
         P[I_V, I_V], P[I_VD, I_VD] = air0[2], air0[3]
-    return EkfState(quat_normalize(np.asarray(q_nb, float)), np.zeros(3), np.zeros(3), P, np.zeros(3), air)
+    return EkfState(quat_normalize(np.asarray(q_nb, float)), np.zeros(3), np.zeros(3), 0.5 * (P + P.T), np.zeros(3),
+                    air, np.zeros(3))
 
 
 def propagate_attitude(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, omega_in_n: np.ndarray,
@@ -520,7 +672,7 @@ def propagate_attitude(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.
 
 
 def transition(iv: Interval, model: Model) -> np.ndarray:
-    """State-transition matrix Phi (14, 14) over one interval (eq. 6 discretized to first order)."""
+    """State-transition matrix Phi (22, 22) over one interval (eq. 6 discretized to first order)."""
     Phi = np.eye(N_STATES)
     Phi[I_EPS, I_EPS] -= skew(iv.omega_in_n) * iv.T
     Phi[I_EPS, I_BIAS] = iv.C_int
@@ -533,13 +685,14 @@ def transition(iv: Interval, model: Model) -> np.ndarray:
 
 
 def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
-    """Discrete process noise Q (14, 14) of one interval.
+    """Discrete process noise Q (22, 22) of one interval.
 
     ARW ``q_arw T``, scale-factor uncertainty ``C_nb diag(max((R + rot_sf_b)^2 - R^2, 0)) C_bn`` with
     ``R = rot_run_b`` (signed coherent growth over a maneuver, see :class:`EkfSettings`), clipped-rate
     uncertainty ``sat_sigma^2 saturated_s^2``, bias random walk ``q_bias_rw T``, the Gauss-Markov
-    ``sigma_man^2 (1 - exp(-2 alpha T))``, the scale-factor random walk ``q_sf_rw T`` and the airspeed's
-    jerk, white with PSD ``q = sigma_jerk^2 jerk_tau``: ``q [[T^3/3, T^2/2], [T^2/2, T]]`` on ``(dV, dVd)``.
+    ``sigma_man^2 (1 - exp(-2 alpha T))``, the scale-factor random walk ``q_sf_rw T``, the airspeed's
+    jerk, white with PSD ``q = sigma_jerk^2 jerk_tau``: ``q [[T^3/3, T^2/2], [T^2/2, T]]`` on ``(dV, dVd)``,
+    and the accelerometer bias's random walk ``q_ba T``.
     """
     Q = np.zeros((N_STATES, N_STATES))
     run = np.zeros(3) if iv.rot_run_b is None else iv.rot_run_b
@@ -548,6 +701,7 @@ def process_noise(iv: Interval, C_nb: np.ndarray, model: Model) -> np.ndarray:
         + C_nb @ np.diag(sf) @ C_nb.T
     Q[I_BIAS, I_BIAS] = np.eye(3) * model.q_bias_rw * iv.T
     Q[I_SF, I_SF] = np.eye(3) * model.q_sf_rw * iv.T
+    Q[I_ABIAS, I_ABIAS] = np.eye(3) * model.q_ba * iv.T
     if model.use_maneuver:
         Q[I_ACC, I_ACC] = np.diag(iv.sigma_man_b**2) * (1.0 - np.exp(-2.0 * model.alpha * iv.T))
     if model.use_air_states:
@@ -586,9 +740,10 @@ def attitude_floor(P: np.ndarray, model: Model) -> np.ndarray:
     The horizontal block is raised to ``P[eps_N, eps_E] >= tilt_floor I`` in the matrix order (its variance
     in every horizontal direction, not only along N and E), ``P[eps_D] >= heading_floor`` (rad^2): errors
     that are constant over a sortie (accelerometer bias against tilt, residual compass deviation against
-    heading, see :class:`EkfSettings`) are not states, and no number of updates can make the attitude better
-    known than they allow.  The bias is a body-fixed vector of any direction, so the tilt it leaves has the
-    floor's variance about every horizontal axis.  A floor on the two diagonal entries alone left the block
+    heading, see :class:`EkfSettings`) are not states (the tilt floor is zero for a model with
+    accelerometer-bias states), and no number of updates can make the attitude better known than they
+    allow.  The bias is a body-fixed vector of any direction, so the tilt it leaves has the floor's variance
+    about every horizontal axis.  A floor on the two diagonal entries alone left the block
     correlated below it: on flight 1 (seeds 1000-1019) its smaller eigenvalue was a median 0.6-0.7 of the
     floor in cruise and in level turns.  The raise is ``V diag(max(f - l, 0))
     V^T`` over the block's eigenpairs ``(l, V)``, a positive semi-definite addition, so ``P`` stays a
@@ -613,36 +768,61 @@ def predict(state: EkfState, dtheta_b: np.ndarray, dtheta_prev_b: np.ndarray, dt
 
 
 def accel_jacobian(q_nb: np.ndarray, g_n: np.ndarray, dabar_dair_b: np.ndarray | None = None) -> np.ndarray:
-    """H (3, 14) of eq. 7: ``[C_bn [g_n x], 0, I, 0, d a_bar/dV, d a_bar/dVd]``; ``dabar_dair_b`` (3, 2) are
-    the last two columns (interval means, body axes), zero without airspeed states."""
+    """H (3, 22) of eq. 7: ``[C_bn [g_n x], 0, I, 0, d a_bar/dV, d a_bar/dVd, I, 0]``; ``dabar_dair_b`` (3, 2)
+    are the airspeed columns (interval means, body axes), zero without airspeed states."""
     H = np.zeros((3, N_STATES))
     H[:, I_EPS] = dcm_from_quat(q_nb).T @ skew(g_n)
     H[:, I_ACC] = np.eye(3)
+    H[:, I_ABIAS] = np.eye(3)
     if dabar_dair_b is not None:
         H[:, I_AIR] = dabar_dair_b
     return H
 
 
-def mag_jacobian(q_nb: np.ndarray, m_n: np.ndarray) -> np.ndarray:
-    """H (3, 14) of eq. 8 (vector form): ``[-C_bn [m_n x], 0, 0, 0]``."""
-    H = np.zeros((3, N_STATES))
-    H[:, I_EPS] = -dcm_from_quat(q_nb).T @ skew(m_n)
+def card_frame_columns(H_eps: np.ndarray, C_nb: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """Fill the card-frame columns of a magnetometer Jacobian ``H`` (m, N) from its attitude part ``H_eps``
+    (m, 3): the card's frame rotated by ``mu_b = (beta_x, beta_y, delta_z)`` is an attitude error ``-C_nb mu_b``
+    (module docstring), so ``d r / d delta_z = -H_eps C_nb[:, 2]``, ``d r / d beta = -H_eps C_nb[:, :2]``."""
+    G = -H_eps @ C_nb
+    H[:, 19] = G[:, 2]
+    H[:, I_LEV] = G[:, :2]
     return H
 
 
-def heading_jacobian(m_n: np.ndarray) -> np.ndarray:
-    """H (1, 14) of the magnetic-heading measurement: ``[-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1, 0...]``."""
+def mag_jacobian(q_nb: np.ndarray, m_n: np.ndarray) -> np.ndarray:
+    """H (3, 22) of eq. 8 (vector form): ``-C_bn [m_n x]`` on ``eps`` and the card frame's columns
+    (:func:`card_frame_columns`)."""
+    H = np.zeros((3, N_STATES))
+    C = dcm_from_quat(q_nb)
+    H[:, I_EPS] = -C.T @ skew(m_n)
+    return card_frame_columns(H[:, I_EPS], C, H)
+
+
+def heading_jacobian(m_n: np.ndarray, q_nb: np.ndarray | None = None) -> np.ndarray:
+    """H (1, 22) of the magnetic-heading measurement: ``[-m_D m_N/m_H^2, -m_D m_E/m_H^2, 1, 0, ...]`` on
+    ``eps`` and the card frame's columns (:func:`card_frame_columns`; zero without ``q_nb``)."""
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
     H = np.zeros((1, N_STATES))
     H[0, 0] = -m_n[2] * m_n[0] / mh2
     H[0, 1] = -m_n[2] * m_n[1] / mh2
     H[0, 2] = 1.0
+    if q_nb is not None:
+        card_frame_columns(H[:, I_EPS], dcm_from_quat(q_nb), H)
     return H
 
 
+def output_covariance(P: np.ndarray, q_nb: np.ndarray) -> np.ndarray:
+    """The covariance (3, 3) of the airframe's attitude error ``eps - C_nb ddelta`` (module docstring):
+    ``A P A^T`` with ``A = [I, 0, ..., -C_nb]`` on ``(eps, ddelta)``."""
+    A = np.zeros((3, N_STATES))
+    A[:, I_EPS] = np.eye(3)
+    A[:, I_MIS] = -dcm_from_quat(q_nb)
+    return A @ P @ A.T
+
+
 def predicted_specific_force(state: EkfState, a_bar_b: np.ndarray, g_n: np.ndarray) -> np.ndarray:
-    """``f_pred = a_bar_b + da_b - C_bn g_n`` (m/s^2), eq. 7."""
-    return a_bar_b + state.accel_b - dcm_from_quat(state.q_nb).T @ g_n
+    """``f_pred = a_bar_b + da_b - C_bn g_n + ba_b`` (m/s^2), eq. 7 with the accelerometer bias."""
+    return a_bar_b + state.accel_b - dcm_from_quat(state.q_nb).T @ g_n + state.accel_bias_b
 
 
 def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float,
@@ -654,7 +834,8 @@ def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, 
     ``(I - K H) P (I - K H)^T + K R K^T``; reset of ``eps`` into ``q_nb``.
 
     ``frozen`` lists states the update must not correct (a Schmidt "consider" update): their gain rows are
-    zeroed.  The Joseph form is the exact covariance for any gain, so ``P`` stays consistent.
+    zeroed, and so are those of the consider states (``CONSIDER``) in every update.  The Joseph form is the
+    exact covariance for any gain, so ``P`` stays consistent.
     """
     P = state.P
     S = H @ P @ H.T + R
@@ -662,8 +843,7 @@ def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, 
     if not np.isfinite(nis) or nis > gate:
         return UpdateResult(state, r, nis, True)
     K = np.linalg.solve(S, H @ P).T
-    if frozen:
-        K[list(frozen), :] = 0.0
+    K[list(frozen) + list(CONSIDER), :] = 0.0
     dx = K @ r
     IKH = np.eye(N_STATES) - K @ H
     P_new = IKH @ P @ IKH.T + K @ R @ K.T
@@ -672,10 +852,10 @@ def joseph_update(state: EkfState, r: np.ndarray, H: np.ndarray, R: np.ndarray, 
 
 def apply_correction(state: EkfState, dx: np.ndarray, P: np.ndarray) -> EkfState:
     """Inject an error-state correction: ``q_nb <- exp(-eps/2) * q_nb``, ``b += db``, ``da += dda``, ``s += ds``,
-    ``(V, Vd) += (dV, dVd)``."""
+    ``(V, Vd) += (dV, dVd)``, ``ba += dba``."""
     q = quat_normalize(quat_mul(quat_from_rotvec(-dx[I_EPS]), state.q_nb))
     return EkfState(q, state.bias_b + dx[I_BIAS], state.accel_b + dx[I_ACC], P, state.sf_b + dx[I_SF],
-                    state.air + dx[I_AIR])
+                    state.air + dx[I_AIR], state.accel_bias_b + dx[I_ABIAS])
 
 
 def update_accel(state: EkfState, f_meas_b: np.ndarray, a_bar_b: np.ndarray, g_n: np.ndarray,
@@ -747,7 +927,7 @@ def update_mag_heading(state: EkfState, m_meas_b: np.ndarray, m_n: np.ndarray, m
     mh2 = m_n[0] ** 2 + m_n[1] ** 2
     R = np.array([[mag_variance(state.q_nb, m_n, model) / mh2 + model.r_heading_floor + timing_var]])
     frozen = HEADING_FROZEN[model.heading_consider]
-    return joseph_update(state, r, heading_jacobian(m_n), R, model.gate_mag, frozen=frozen)
+    return joseph_update(state, r, heading_jacobian(m_n, state.q_nb), R, model.gate_mag, frozen=frozen)
 
 
 def release_heading_lockout(P: np.ndarray, r_heading: float, n_rejected: int, model: Model) -> tuple[np.ndarray, int]:

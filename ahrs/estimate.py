@@ -76,6 +76,8 @@ class Estimate:
         nis_air: normalized innovation squared ``r^2 / S`` of the air-data INS's TAS, sideslip and
             angle-of-attack updates, (N, 3); NaN where none (every other variant).
         rejected_air: True where the gate rejected that update, (N, 3).
+        accel_bias_b: estimated accelerometer bias, m/s^2, (N, 3) (zero for a variant without the states).
+        sigma_accel_bias_b: its one-sigma, (N, 3).
     """
 
     t_s: np.ndarray
@@ -94,6 +96,8 @@ class Estimate:
     sigma_gyro_sf_b: np.ndarray | None = None
     nis_air: np.ndarray | None = None
     rejected_air: np.ndarray | None = None
+    accel_bias_b: np.ndarray | None = None
+    sigma_accel_bias_b: np.ndarray | None = None
 
     def accel_rejected_fraction(self) -> float:
         """Share of the accelerometer updates (rows with an innovation) that the innovation gate rejected; NaN

@@ -125,7 +125,7 @@ def _inject(dx, qw, qx, qy, qz, v0, v1, v2, h, b0, b1, b2, s0, s1, s2, g0, g1, g
 def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h, lat, lon, b_in, s_in, w_in, hl, Vl,
           m_in, a_in, c_in, k1, P,
           g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm, o_q, o_P, o_b, o_sb, o_sf, o_ssf, o_rh, o_jm, o_sat,
-          o_nis, o_jair):
+          o_nis, o_jair, o_ab, o_sab):
     n = dts.shape[0]
     dec, con, rotc = int(prm[Q_DEC]), prm[Q_CON], prm[Q_ROT]
     mag_lag, mag_ts = int(prm[Q_MAGLAG]), prm[Q_MAGTS]
@@ -487,6 +487,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
         o_sb[k, 0], o_sb[k, 1], o_sb[k, 2] = np.sqrt(P[7, 7]), np.sqrt(P[8, 8]), np.sqrt(P[9, 9])
         o_sf[k, 0], o_sf[k, 1], o_sf[k, 2] = s0, s1, s2
         o_ssf[k, 0], o_ssf[k, 1], o_ssf[k, 2] = np.sqrt(P[10, 10]), np.sqrt(P[11, 11]), np.sqrt(P[12, 12])
+        o_ab[k, 0], o_ab[k, 1], o_ab[k, 2] = ab0, ab1, ab2
+        o_sab[k, 0], o_sab[k, 1], o_sab[k, 2] = np.sqrt(P[16, 16]), np.sqrt(P[17, 17]), np.sqrt(P[18, 18])
         o_rh[k] = rh
         o_jm[k] = rej_m
         o_sat[k] = sat
@@ -508,5 +510,6 @@ def ins_kernel_loop(inp: LoopInputs, st0: InsState, grid: FieldGrid, params: np.
           np.asarray(st0.P, float).copy(),
           grid.lat0, grid.dlat, grid.lon0, grid.dlon, np.asarray(grid.alts, float), np.ascontiguousarray(grid.B),
           np.asarray(params, float), out.q_nb, out.P_att, out.bias, out.sigma_bias, out.sf, out.sigma_sf,
-          out.innov_heading, out.rejected_mag, out.saturated, out.nis_air, out.rejected_air)
+          out.innov_heading, out.rejected_mag, out.saturated, out.nis_air, out.rejected_air, out.accel_bias,
+          out.sigma_accel_bias)
     return out

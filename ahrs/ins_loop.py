@@ -169,6 +169,8 @@ def _store(out: LoopOutputs, k: int, st: InsState, r_h, rej_m: bool, sat: bool) 
     out.sigma_bias[k] = np.sqrt(np.diag(st.P)[ins.I_BIAS])
     out.sf[k] = st.sf_b
     out.sigma_sf[k] = np.sqrt(np.diag(st.P)[ins.I_SF])
+    out.accel_bias[k] = st.accel_bias_b
+    out.sigma_accel_bias[k] = np.sqrt(np.diag(st.P)[ins.I_ABIAS])
     if r_h is not None:
         out.innov_heading[k] = r_h
     out.rejected_mag[k] = rej_m
@@ -197,7 +199,7 @@ def prepare_ins(log, meta, settings=None, mag_cal=None, grid: FieldGrid | None =
     model = ins.make_ins_model(s, ins_s)
     V0, _, h0, hdot0 = (float(x) for x in ctx.aid0[:4])
     mis = np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))
-    st0 = ins.initial_state(ctx.state0.q_nb, ctx.state0.P[:3, :3], V0, hdot0, h0, ctx.lat0, ctx.lon0, s, model, mis)
+    st0 = ins.initial_state(ctx.alignment.q_nb, ctx.alignment.P_att_n, V0, hdot0, h0, ctx.lat0, ctx.lon0, s, model, mis)
     dec = max(int(round(meta.imu_rate_hz / s.filter_rate_hz)), 1)
     params = ins_params(model, dec, increments_raw(s, meta), int(ctx.params[P_MAGLAG]), meta.imu_rate_hz)
     return ctx.inputs, st0, ctx.grid, model, params

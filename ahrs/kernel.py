@@ -30,7 +30,7 @@ from ahrs.scalar_ops import tilt_floor_2x2 as _tilt_floor_2x2
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
 _HIST = HIST
-_N = 14  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b, dV, dVd
+_N = 22  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b, dV, dVd, dba_b; consider ddelta_b, dbeta_b
 
 
 @numba.njit(cache=True)
@@ -91,23 +91,25 @@ def _chol_solve(L, m, b):
 
 
 @numba.njit(cache=True)
-def _joseph(P, H, R, r, m, gate, dx, W, frozen):
-    """Gated Joseph update of ``P`` (14, 14) in place for ``r`` (m,) ~ ``H`` (m, 14) dx + N(0, R).
+def _joseph(P, H, R, r, m, gate, dx, W, frozen, nx):
+    """Gated Joseph update of ``P`` (22, 22) in place for ``r`` (m,) ~ ``H`` (m, 22) dx + N(0, R), over the
+    first ``nx`` states (the rest have zero covariance: their rows add exact zeros, so skipping them changes
+    no result).
 
-    Writes the correction into ``dx`` (14,); returns (nis, rejected).  ``W`` holds the work arrays
-    ``PHt (14, 3), S (3, 3), K (14, 3), IKH (14, 14), A (14, 14), v (3,)``.
+    Writes the correction into ``dx`` (22,); returns (nis, rejected).  ``W`` holds the work arrays
+    ``PHt (22, 3), S (3, 3), K (22, 3), IKH (22, 22), A (22, 22), v (3,)``.
     """
     PHt, S, K, IKH, A, v = W
-    for i in range(_N):
+    for i in range(nx):
         for a in range(m):
             s = 0.0
-            for j in range(_N):
+            for j in range(nx):
                 s += P[i, j] * H[a, j]
             PHt[i, a] = s
     for a in range(m):
         for b in range(m):
             s = R[a, b]
-            for j in range(_N):
+            for j in range(nx):
                 s += H[a, j] * PHt[j, b]
             S[a, b] = s
     # Cholesky of S (lower, in place of its lower triangle)
@@ -133,35 +135,35 @@ def _joseph(P, H, R, r, m, gate, dx, W, frozen):
     if not ok or not np.isfinite(nis) or nis > gate:
         return nis, True
     # K = P H^T S^-1: solve S k_i = PHt[i, :] row by row
-    for i in range(_N):
+    for i in range(nx):
         for a in range(m):
             K[i, a] = PHt[i, a]
         _chol_solve(S, m, K[i])
-    for i in range(_N):  # consider update (ekf.joseph_update ``frozen``): these states are not corrected
+    for i in range(nx):  # consider update (ekf.joseph_update ``frozen``): these states are not corrected
         if frozen[i]:
             for a in range(m):
                 K[i, a] = 0.0
-    for i in range(_N):
+    for i in range(nx):
         s = 0.0
         for a in range(m):
             s += K[i, a] * r[a]
         dx[i] = s
-    for i in range(_N):
-        for j in range(_N):
+    for i in range(nx):
+        for j in range(nx):
             s = 1.0 if i == j else 0.0
             for a in range(m):
                 s -= K[i, a] * H[a, j]
             IKH[i, j] = s
-    for i in range(_N):
-        for j in range(_N):
+    for i in range(nx):
+        for j in range(nx):
             s = 0.0
-            for l in range(_N):
+            for l in range(nx):
                 s += IKH[i, l] * P[l, j]
             A[i, j] = s
-    for i in range(_N):
+    for i in range(nx):
         for j in range(i + 1):
             s = 0.0
-            for l in range(_N):
+            for l in range(nx):
                 s += A[i, l] * IKH[j, l]
             for a in range(m):
                 ka = 0.0
@@ -174,20 +176,38 @@ def _joseph(P, H, R, r, m, gate, dx, W, frozen):
 
 
 @numba.njit(cache=True, inline="always")
-def _inject(dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs):
+def _inject(dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs, ab):
     """:func:`ahrs.ekf.apply_correction` on the kernel's scalars: ``q <- exp(-eps/2) q``, the other states
-    plus their corrections (the airspeed states only when they are states: else V, Vdot are the tracker's)."""
+    plus their corrections (the airspeed states only when they are states: else V, Vdot are the tracker's);
+    the accelerometer bias ``ab`` (3,) in place."""
     qw, qx, qy, qz = _attitude_reset(qw, qx, qy, qz, dx[0], dx[1], dx[2])
     if use_airs:
         V, Vdot = V + dx[12], Vdot + dx[13]
+    for i in range(3):
+        ab[i] += dx[14 + i]
     return (qw, qx, qy, qz, b0 + dx[3], b1 + dx[4], b2 + dx[5], c0 + dx[6], c1 + dx[7], c2 + dx[8],
             s0 + dx[9], s1 + dx[10], s2 + dx[11], V, Vdot)
 
 
 @numba.njit(cache=True)
-def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias_in, acc_in, sf_in, P, lat, lon,
+def _out_cov(o_P, k, P, C, use_mis):
+    """Row ``k`` of the output covariance, :func:`ahrs.ekf.output_covariance`: ``A P A^T`` with ``A = [I, -C_nb]``
+    on ``(eps, ddelta)`` (the eps block itself without harmonization states)."""
+    for i in range(3):
+        for j in range(3):
+            s = P[i, j]
+            if use_mis:
+                for l in range(3):
+                    s -= P[i, 17 + l] * C[j, l] + C[i, l] * P[17 + l, j]
+                    for m in range(3):
+                        s += C[i, l] * P[17 + l, 17 + m] * C[j, m]
+            o_P[k, i, j] = s
+
+
+@numba.njit(cache=True)
+def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias_in, acc_in, sf_in, ab, P, lat, lon,
           aid0, g_lat0, g_dlat, g_lon0, g_dlon, g_alts, g_B, prm,
-          o_q, o_P, o_b, o_sb, o_a, o_rf, o_rm, o_rh, o_jf, o_jm, o_sat, o_s, o_ss):
+          o_q, o_P, o_b, o_sb, o_a, o_rf, o_rm, o_rh, o_jf, o_jm, o_sat, o_s, o_ss, o_ab, o_sab):
     n = dts.shape[0]
     dec = int(prm[0])
     q_arw, q_brw, sf, alpha = prm[1], prm[2], prm[3], prm[4]
@@ -207,6 +227,12 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     r_tas, tas_lag, j_base, j_rel, j_tau, gate_t = prm[41], prm[42], prm[43], prm[44], prm[45], prm[46]
     sf_nl, w_rng = prm[47], prm[48]
     r_mag_t = prm[49]  # ekf.mag_variance
+    q_ba = prm[50]
+    k_as, k_bs, a0s = prm[51], prm[52], prm[53]  # the zero-angle mean's flow angles (run.maneuver_sigma_b)
+    nx = int(prm[54])  # the states in use: the others keep zero covariance, and the loops skip them
+    # the harmonization states' covariance is constant (no update corrects them, no process noise): with none,
+    # the output covariance is the eps block itself (ekf.output_covariance)
+    use_mis = P[17, 17] > 0.0 or P[18, 18] > 0.0 or P[19, 19] > 0.0
     have_tas = False
     tas_r = 0.0
     tas_ts = 0.0
@@ -215,8 +241,13 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     sj_max = 0.0
     n_rej_head = 0
 
-    frz_none = np.zeros(_N, np.bool_)
-    frz_head = np.zeros(_N, np.bool_)  # ekf.heading_frozen: what the magnetic-heading update leaves alone
+    frz_none = np.zeros(_N, np.bool_)  # every update: the consider states (ekf.CONSIDER)
+    frz_head = np.zeros(_N, np.bool_)  # ekf.HEADING_FROZEN: what the magnetic-heading update leaves alone
+    for i in range(17, 22):
+        frz_none[i] = True
+        frz_head[i] = True
+    for i in range(14, 17):
+        frz_head[i] = True
     frz_head[0] = True
     frz_head[1] = True
     if prm[38] > 0.5:
@@ -273,11 +304,13 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     pm0 = pm1 = pm2 = 0.0
     pend_w = 0.0
     o_q[0, 0], o_q[0, 1], o_q[0, 2], o_q[0, 3] = qw, qx, qy, qz
+    _dcm_into(C0, qw, qx, qy, qz)
+    _out_cov(o_P, 0, P, C0, use_mis)
     for i in range(3):
-        for j in range(3):
-            o_P[0, i, j] = P[i, j]
         o_sb[0, i] = np.sqrt(P[3 + i, 3 + i])
         o_ss[0, i] = np.sqrt(P[9 + i, 9 + i])
+        o_ab[0, i] = ab[i]
+        o_sab[0, i] = np.sqrt(P[14 + i, 14 + i])
     o_s[0, 0], o_s[0, 1], o_s[0, 2] = s0, s1, s2
     o_b[0, 0], o_b[0, 1], o_b[0, 2] = b0, b1, b2
     o_a[0, 0], o_a[0, 1], o_a[0, 2] = c0, c1, c2
@@ -351,9 +384,20 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             n0, n1, n2 = om0 - y0, om1 - y1, om2 - y2
             # per body axis: the rate across that axis (ahrs.run.maneuver_sigma_b)
             sig_c = s_base + s_vdot * abs(Vdot) + s_udot * V * np.sqrt(ud0 * ud0 + ud1 * ud1 + ud2 * ud2)
-            sig = sig_c + s_rel * V * np.sqrt(n1 * n1 + n2 * n2)
-            sig1 = sig_c + s_rel * V * np.sqrt(n0 * n0 + n2 * n2)
-            sig2 = sig_c + s_rel * V * np.sqrt(n0 * n0 + n1 * n1)
+            g0_ = s_rel * V * np.sqrt(n1 * n1 + n2 * n2)
+            g1_ = s_rel * V * np.sqrt(n0 * n0 + n2 * n2)
+            g2_ = s_rel * V * np.sqrt(n0 * n0 + n1 * n1)
+            h0_ = h1_ = h2_ = 0.0
+            if V >= 40.0 and (k_as != 0.0 or k_bs != 0.0):  # the flow angles the zero-angle mean leaves out
+                qb = 0.5 * _density(h) * V * V
+                fa = abs(min(max(a0s + k_as * (-fl2) / qb, -0.35), 0.35))
+                fb = abs(min(max(k_bs * fl1 / qb, -0.175), 0.175))
+                h0_ = V * (abs(n1) * fa + abs(n2) * fb)
+                h1_ = V * abs(n0) * fa + abs(Vdot) * fb
+                h2_ = V * abs(n0) * fb + abs(Vdot) * fa
+            sig = sig_c + np.sqrt(g0_ * g0_ + h0_ * h0_)
+            sig1 = sig_c + np.sqrt(g1_ * g1_ + h1_ * h1_)
+            sig2 = sig_c + np.sqrt(g2_ * g2_ + h2_ * h2_)
             if use_airs:
                 j0, j1, j2 = _cross(om0, om1, om2, u0, u1, u2)
                 j0, j1, j2 = _mv(C0, j0 + ud0, j1 + ud1, j2 + ud2)
@@ -429,7 +473,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             # covariance prediction (ekf.predict_covariance): P <- Phi P Phi^T + Q
             _dcm_into(Cq, qw, qx, qy, qz)
             # Phi = I except its eps rows [I - [w_in x] T, C_int, 0, C_phi] and exp(-alpha T) on da
-            for j in range(_N):
+            for j in range(nx):
                 for i in range(3):
                     Phi[i, j] = 1.0 if i == j else 0.0
             Phi[0, 1], Phi[0, 2] = wi2 * T, -wi1 * T
@@ -442,23 +486,23 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             ea = np.exp(-alpha * T)
             em = ea if use_man else 0.0
             # M = Phi P (rows), then P = M Phi^T (columns), using the structure of Phi
-            for j in range(_N):
+            for j in range(nx):
                 for i in range(3):
                     s = 0.0
-                    for l in range(_N):
+                    for l in range(nx):
                         s += Phi[i, l] * P[l, j]
                     M[i, j] = s
-                for i in range(3, _N):
+                for i in range(3, nx):
                     M[i, j] = em * P[i, j] if 6 <= i < 9 else P[i, j]
                 if use_airs:  # the dV row of Phi: dV + T dVd
                     M[12, j] = P[12, j] + T * P[13, j]
-            for i in range(_N):
+            for i in range(nx):
                 for j in range(3):
                     s = 0.0
-                    for l in range(_N):
+                    for l in range(nx):
                         s += M[i, l] * Phi[j, l]
                     P[i, j] = s
-                for j in range(3, _N):
+                for j in range(3, nx):
                     P[i, j] = em * M[i, j] if 6 <= j < 9 else M[i, j]
                 if use_airs:
                     P[i, 12] = M[i, 12] + T * M[i, 13]
@@ -478,6 +522,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             for i in range(3):
                 P[3 + i, 3 + i] += q_brw * T
                 P[9 + i, 9 + i] += q_sf * T
+                P[14 + i, 14 + i] += q_ba * T
                 if use_man:
                     si = sig_max if i == 0 else (sm1 if i == 1 else sm2)
                     P[6 + i, 6 + i] += si * si * em2
@@ -490,7 +535,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             for i in range(6, 9):
                 si = sig_max if i == 6 else (sm1 if i == 7 else sm2)
                 P[i, i] += max(si * si - P[i, i], 0.0)
-            for i in range(_N):
+            for i in range(nx):
                 for j in range(i):
                     s = 0.5 * (P[i, j] + P[j, i])
                     P[i, j] = s
@@ -507,10 +552,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 H[0, 13] = -((t_now - tas_ts) + tas_lag)
                 R[0, 0] = r_tas
                 rv[0] = tas_r
-                _nis, rej_t = _joseph(P, H, R, rv, 1, gate_t, dx, W, frz_none)
+                _nis, rej_t = _joseph(P, H, R, rv, 1, gate_t, dx, W, frz_none, nx)
                 if not rej_t:
                     (qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot) = _inject(
-                        dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs)
+                        dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs, ab)
             have_tas = False
             # accelerometer update (ekf.update_accel)
             if use_acc and sat_s == 0.0 and not bad_f:
@@ -518,9 +563,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 fm0, fm1, fm2 = _mtv(Cq, dvn0, dvn1, dvn2)
                 am0, am1, am2 = _mtv(Cq, dan0, dan1, dan2)
                 gb0, gb1, gb2 = _mtv(Cq, 0.0, 0.0, gz)
-                rv[0] = fm0 / T - (am0 / T + c0 - gb0)
-                rv[1] = fm1 / T - (am1 / T + c1 - gb1)
-                rv[2] = fm2 / T - (am2 / T + c2 - gb2)
+                rv[0] = fm0 / T - (am0 / T + c0 - gb0 + ab[0])
+                rv[1] = fm1 / T - (am1 / T + c1 - gb1 + ab[1])
+                rv[2] = fm2 / T - (am2 / T + c2 - gb2 + ab[2])
                 for a in range(3):
                     # row a of C_bn [g_n x] with g_n = (0, 0, gz): (C[1, a] gz, -C[0, a] gz, 0)
                     H[a, 0] = Cq[1, a] * gz
@@ -530,6 +575,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         H[a, j] = 0.0
                     if use_man:
                         H[a, 6 + a] = 1.0
+                    H[a, 14 + a] = 1.0
                     if use_airs:  # row a of C_bn (d a_bar / dV, d a_bar / dVd), interval means
                         H[a, 12] = (Cq[0, a] * dav0 + Cq[1, a] * dav1 + Cq[2, a] * dav2) / T
                         H[a, 13] = (Cq[0, a] * dad0 + Cq[1, a] * dad1 + Cq[2, a] * dad2) / T
@@ -537,10 +583,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         R[a, b] = r_acc if a == b else 0.0
                     if not use_man:
                         R[a, a] += P[6 + a, 6 + a]
-                _nis, rej_f = _joseph(P, H, R, rv, 3, gate_a, dx, W, frz_none)
+                _nis, rej_f = _joseph(P, H, R, rv, 3, gate_a, dx, W, frz_none, nx)
                 if not rej_f:
                     (qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot) = _inject(
-                        dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs)
+                        dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs, ab)
                 o_rf[k, 0], o_rf[k, 1], o_rf[k, 2] = rv[0], rv[1], rv[2]
             # magnetometer update (ekf.update_mag / update_mag_heading)
             if use_mag and have_mag:
@@ -563,9 +609,13 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                             H[a, 0] = -(Cq[1, a] * mn2 - Cq[2, a] * mn1)
                             H[a, 1] = -(Cq[2, a] * mn0 - Cq[0, a] * mn2)
                             H[a, 2] = -(Cq[0, a] * mn1 - Cq[1, a] * mn0)
+                        for a in range(3):  # the card frame's columns (ekf.card_frame_columns)
+                            H[a, 19] = -(H[a, 0] * Cq[0, 2] + H[a, 1] * Cq[1, 2] + H[a, 2] * Cq[2, 2])
+                            H[a, 20] = -(H[a, 0] * Cq[0, 0] + H[a, 1] * Cq[1, 0] + H[a, 2] * Cq[2, 0])
+                            H[a, 21] = -(H[a, 0] * Cq[0, 1] + H[a, 1] * Cq[1, 1] + H[a, 2] * Cq[2, 1])
                             for b in range(3):
                                 R[a, b] = (r_m + nn * nn * tv) if a == b else 0.0
-                        _nis, rej_m = _joseph(P, H, R, rv, 3, gate_m, dx, W, frz_none)
+                        _nis, rej_m = _joseph(P, H, R, rv, 3, gate_m, dx, W, frz_none, nx)
                     else:
                         mm0, mm1, _mm2 = _mv(Cq, mb0, mb1, mb2)
                         dpsi = np.arctan2(mm1, mm0) - np.arctan2(mn1, mn0)
@@ -574,9 +624,13 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         H[0, 0] = -mn2 * mn0 / mh2
                         H[0, 1] = -mn2 * mn1 / mh2
                         H[0, 2] = 1.0
+                        # the card frame's columns (ekf.card_frame_columns)
+                        H[0, 19] = -(H[0, 0] * Cq[0, 2] + H[0, 1] * Cq[1, 2] + Cq[2, 2])
+                        H[0, 20] = -(H[0, 0] * Cq[0, 0] + H[0, 1] * Cq[1, 0] + Cq[2, 0])
+                        H[0, 21] = -(H[0, 0] * Cq[0, 1] + H[0, 1] * Cq[1, 1] + Cq[2, 1])
                         R[0, 0] = r_m / mh2 + r_hfl + tv
                         o_rh[k] = rv[0]
-                        _nis, rej_m = _joseph(P, H, R, rv, 1, gate_m, dx, W, frz_head)
+                        _nis, rej_m = _joseph(P, H, R, rv, 1, gate_m, dx, W, frz_head, nx)
                         if rej_m:  # ekf.release_heading_lockout
                             n_rej_head += 1
                             if mlock > 0 and n_rej_head >= mlock:
@@ -586,7 +640,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                             n_rej_head = 0
                     if not rej_m:
                         (qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot) = _inject(
-                            dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs)
+                            dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use_airs, ab)
                 else:
                     rej_m = True
             P[0, 0], P[0, 1], P[1, 1] = _tilt_floor_2x2(P[0, 0], P[0, 1], P[1, 1], t_floor)
@@ -609,11 +663,14 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             bad_f = False
             cnt = 0
         o_q[k, 0], o_q[k, 1], o_q[k, 2], o_q[k, 3] = qw, qx, qy, qz
+        if use_mis:
+            _dcm_into(C0, qw, qx, qy, qz)
+        _out_cov(o_P, k, P, C0, use_mis)
         for i in range(3):
-            for j in range(3):
-                o_P[k, i, j] = P[i, j]
             o_sb[k, i] = np.sqrt(P[3 + i, 3 + i])
             o_ss[k, i] = np.sqrt(P[9 + i, 9 + i])
+            o_ab[k, i] = ab[i]
+            o_sab[k, i] = np.sqrt(P[14 + i, 14 + i])
         o_s[k, 0], o_s[k, 1], o_s[k, 2] = s0, s1, s2
         o_b[k, 0], o_b[k, 1], o_b[k, 2] = b0, b1, b2
         o_a[k, 0], o_a[k, 1], o_a[k, 2] = c0, c1, c2
@@ -634,9 +691,10 @@ def kernel_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: 
           np.ascontiguousarray(inp.bad_gyro), np.ascontiguousarray(inp.bad_accel), np.ascontiguousarray(inp.mag),
           np.ascontiguousarray(inp.tas), np.ascontiguousarray(inp.alt), st0.q_nb.astype(float).copy(),
           st0.bias_b.astype(float).copy(), st0.accel_b.astype(float).copy(), np.asarray(st0.sf_b, float).copy(),
-          st0.P.astype(float).copy(),
+          np.asarray(st0.accel_bias_b, float).copy(), st0.P.astype(float).copy(),
           float(lat0), float(lon0), aid, grid.lat0, grid.dlat, grid.lon0, grid.dlon,
           np.asarray(grid.alts, float), np.ascontiguousarray(grid.B), np.asarray(params, float),
           out.q_nb, out.P_att, out.bias, out.sigma_bias, out.accel, out.innov_accel, out.innov_mag,
-          out.innov_heading, out.rejected_accel, out.rejected_mag, out.saturated, out.sf, out.sigma_sf)
+          out.innov_heading, out.rejected_accel, out.rejected_mag, out.saturated, out.sf, out.sigma_sf,
+          out.accel_bias, out.sigma_accel_bias)
     return out

@@ -142,6 +142,8 @@ class LoopOutputs(NamedTuple):
     sigma_sf: np.ndarray  # (N, 3) its one-sigma
     nis_air: np.ndarray  # (N, 3) NIS of the air-data INS's TAS / sideslip / angle-of-attack updates, NaN: none
     rejected_air: np.ndarray  # (N, 3) True where the gate rejected that update
+    accel_bias: np.ndarray  # (N, 3) accelerometer-bias estimate, m/s^2 (zero without the states)
+    sigma_accel_bias: np.ndarray  # (N, 3) its one-sigma
 
 
 def increments_raw(settings: EkfSettings, meta: SensorMeta) -> bool:
@@ -157,8 +159,14 @@ P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P
     P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
     P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
     P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET, P_SFNL, P_RANGE, \
-    P_RMAGT = range(50)
+    P_RMAGT, P_QBA, P_KAS, P_KBS, P_A0S, P_NX = range(55)
 HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
+
+
+def active_states(model: Model) -> int:
+    """How many of the error states (:data:`ahrs.ekf.N_STATES`, in their order) the model uses: 14 without the
+    accelerometer-bias and card-frame states, 17 with the bias only, 22 with the card frame."""
+    return ekf.N_STATES if model.use_mis else (ekf.I_ABIAS.stop if model.use_accel_bias else ekf.I_ABIAS.start)
 
 
 def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bool = True) -> np.ndarray:
@@ -176,11 +184,13 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         model.heading_floor, model.sf_tau, float(model.use_sf), model.q_sf_rw,
         float(ekf.HEADING_CONSIDER.index(model.heading_consider)), float(model.mag_lockout_n),
         float(model.use_air_states), model.r_tas, model.tas_lag, model.jerk_base, model.jerk_rel, model.jerk_tau,
-        model.gate_tas, model.sf_nl, model.rate_range, model.r_mag_tilt,
+        model.gate_tas, model.sf_nl, model.rate_range, model.r_mag_tilt, model.q_ba, model.k_alpha_s, model.k_beta_s,
+        model.alpha0_s, float(active_states(model)),
     ])
 
 
-def maneuver_sigma_b(w_nb: np.ndarray, V: float, Vdot: float, u_dot: np.ndarray, model: Model) -> np.ndarray:
+def maneuver_sigma_b(w_nb: np.ndarray, V: float, Vdot: float, u_dot: np.ndarray, model: Model,
+                     flow_s: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """One-sigma of the maneuvering-acceleration error per body axis (m/s^2, (3,)):
     ``base + vdot_rel |Vdot| + udot_rel V |u_dot| + rel V |omega_nb across the axis|``.
 
@@ -195,7 +205,11 @@ def maneuver_sigma_b(w_nb: np.ndarray, V: float, Vdot: float, u_dot: np.ndarray,
     c = model.sigma_man_base + model.sigma_man_vdot * abs(Vdot) \
         + model.sigma_man_udot * V * float(np.linalg.norm(u_dot))
     w2 = w_nb * w_nb
-    return c + model.sigma_man_rel * V * np.sqrt(np.array([w2[1] + w2[2], w2[0] + w2[2], w2[0] + w2[1]]))
+    a, b = abs(flow_s[0]), abs(flow_s[1])
+    w = np.abs(w_nb)
+    flow = np.array([V * (w[1] * a + w[2] * b), V * w[0] * a + abs(Vdot) * b, V * w[0] * b + abs(Vdot) * a])
+    rel = model.sigma_man_rel * V * np.sqrt(np.array([w2[1] + w2[2], w2[0] + w2[2], w2[0] + w2[1]]))
+    return c + np.sqrt(rel * rel + flow * flow)
 
 
 def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: np.ndarray, grid: FieldGrid,
@@ -274,7 +288,8 @@ def numpy_loop(inp: LoopInputs, st0: EkfState, lat0: float, lon0: float, aid0: n
             u_prev = u
             a_bar = mean_accel_b(C0, w, w_ie, V, Vdot, u, u_dot, v_n)
             w_nb = w - C0.T @ w_in
-            sig = maneuver_sigma_b(w_nb, V, Vdot, u_dot, model)
+            sig = maneuver_sigma_b(w_nb, V, Vdot, u_dot, model,
+                                   flow_angles(f_lp, V, h, model.k_alpha_s, model.k_beta_s, model.alpha0_s))
             if air:  # d a_bar / dV = omega x u + u_dot, d a_bar / dVd = u (ekf.accel_jacobian), and the jerk
                 acc["dadv_n"] += C0 @ (np.cross(w, u) + u_dot) * dt
                 acc["dadvd_n"] += C0 @ u * dt
@@ -362,16 +377,20 @@ def _alloc_outputs(n: int) -> LoopOutputs:
     nan3 = np.full((n, 3), np.nan)
     return LoopOutputs(np.zeros((n, 4)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
                        nan3.copy(), nan3.copy(), np.full(n, np.nan), np.zeros(n, bool), np.zeros(n, bool),
-                       np.zeros(n, bool), np.zeros((n, 3)), np.zeros((n, 3)), nan3.copy(), np.zeros((n, 3), bool))
+                       np.zeros(n, bool), np.zeros((n, 3)), np.zeros((n, 3)), nan3.copy(), np.zeros((n, 3), bool),
+                       np.zeros((n, 3)), np.zeros((n, 3)))
 
 
 def _store(out: LoopOutputs, k: int, st: EkfState, r_f, r_m, r_h, rej_f, rej_m, sat) -> None:
     out.q_nb[k] = st.q_nb
-    out.P_att[k] = st.P[:3, :3]
+    # the airframe's attitude error (ekf.output_covariance); the eps block itself without card-frame states
+    out.P_att[k] = ekf.output_covariance(st.P, st.q_nb) if np.any(np.diag(st.P)[ekf.I_MIS] > 0.0) else st.P[:3, :3]
     out.bias[k] = st.bias_b
     out.sigma_bias[k] = np.sqrt(np.diag(st.P)[3:6])
     out.sf[k] = st.sf_b
     out.sigma_sf[k] = np.sqrt(np.diag(st.P)[9:12])
+    out.accel_bias[k] = st.accel_bias_b
+    out.sigma_accel_bias[k] = np.sqrt(np.diag(st.P)[ekf.I_ABIAS])
     out.accel[k] = st.accel_b
     if r_f is not None:
         out.innov_accel[k] = r_f
@@ -542,6 +561,13 @@ def without_sensor_lag(log: SensorLog, meta: SensorMeta, settings: EkfSettings, 
     return dataclasses.replace(log, dtheta_b=dth, dv_b=dv)
 
 
+def card_frame_leveling(model: Model) -> bool:
+    """True when the model carries the swing's leveling error as card-frame states (:mod:`ahrs.ekf`): it needs
+    the accelerometer-bias states, with which it shares the room-temperature bias; else the heading floor takes
+    it (:func:`swing_card_settings`)."""
+    return model.use_mis and model.use_accel_bias
+
+
 def swing_card_settings(settings: EkfSettings, meta: SensorMeta, grid: FieldGrid,
                         mag_cal: MagCal | None) -> EkfSettings:
     """:func:`ahrs.ekf.with_swing_card` at the log's start point when there is a card, else the settings
@@ -561,15 +587,28 @@ def prepare(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = Non
     lat0, lon0 = np.radians(meta.lat_deg), np.radians(meta.lon_deg)
     year = geomag.decimal_year(meta.date)
     grid = field_grid(lat0, lon0, year) if grid is None else grid
-    settings = swing_card_settings(settings, meta, grid, mag_cal)
     model = model_for(variant, settings)
+    # a card from a gyro-leveled swing: its leveling error is a consider state of the card's frame where the
+    # model has them (ahrs.ekf), else a wider heading floor
+    swing_card = mag_cal is not None and settings.swing_level_mg > 0.0
+    if not card_frame_leveling(model):
+        settings = swing_card_settings(settings, meta, grid, mag_cal)
+        model = model_for(variant, settings)
     inp = prepare_inputs(log, meta, settings, model, mag_cal)
     if not np.any(np.isfinite(inp.tas)):
         model = without_airdata(model)
     alt0 = float(inp.alt[np.isfinite(inp.alt)][0]) if np.any(np.isfinite(inp.alt)) else meta.alt_m
     m_n = field_at(grid, lat0, lon0, alt0)
-    al, aid0 = initial_alignment(inp, meta, settings, model, m_n, gravity(lat0, alt0))
-    st0 = ekf.initial_state(al.q_nb, al.P_att_n, settings, model, (aid0[0], aid0[1], aid0[4], aid0[5]))
+    g0 = gravity(lat0, alt0)
+    al, aid0 = initial_alignment(inp, meta, settings, model, m_n, g0)
+    P_att0, leveling = al.P_att_n, None
+    if model.use_accel_bias:  # the states carry the bias's share of the leveled tilt, correlated with it
+        unbiased = dataclasses.replace(settings, accel_bias_mg=0.0, accel_bias_temp_mg=0.0)
+        P_att0 = initial_alignment(inp, meta, unbiased, model, m_n, g0)[0].P_att_n
+        leveling = ekf.leveling_sensitivity(al.q_nb, m_n, g0, al.heading_from_mag)
+    mis_sigma = np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))
+    st0 = ekf.initial_state(al.q_nb, P_att0, settings, model, (aid0[0], aid0[1], aid0[4], aid0[5]), leveling,
+                            mis_sigma, m_n if al.heading_from_mag else None, swing_card and card_frame_leveling(model))
     params = loop_params(settings, model, meta.imu_rate_hz, increments_raw(settings, meta))
     return RunContext(inp, st0, al, float(lat0), float(lon0), aid0, grid, model, params)
 
@@ -595,7 +634,9 @@ def run_ahrs(log: SensorLog, meta: SensorMeta, settings: EkfSettings | None = No
         out = kernel_loop(ctx.inputs, ctx.state0, ctx.lat0, ctx.lon0, ctx.aid0, ctx.grid, ctx.params)
     else:
         raise ValueError(f"backend: {backend!r}; allowed: numba, numpy")
-    return to_estimate(log.t_s, out, variant, np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0))))
+    # with the harmonization states the loop's output covariance is already the airframe's (ekf.output_covariance)
+    bore = 0.0 if ctx.model.use_mis else np.radians(float(getattr(meta, "imu_boresight_sigma_deg", 0.0)))
+    return to_estimate(log.t_s, out, variant, bore)
 
 
 
@@ -603,10 +644,12 @@ def to_estimate(t_s: np.ndarray, out: LoopOutputs, variant: str, boresight_sigma
     """Pack loop outputs into an :class:`Estimate`.
 
     ``boresight_sigma_rad``: one-sigma per axis of the IMU's harmonization residual (the metadata's
-    ``imu_boresight_sigma_deg``).  It is a fixed rotation between the IMU's axes and body that no measurement
-    of the filter observes (it is not in the filter's covariance), an error of the output attitude only:
-    ``sigma^2 I`` in body axes, which resolved in n stays ``C_nb sigma^2 I C_bn = sigma^2 I``, added to the
-    output ``P_att_n`` and ``sigma_att_n``."""
+    ``imu_boresight_sigma_deg``) for a filter whose covariance does not carry it (every variant but
+    ``paper9_sf_ba``): a
+    fixed rotation between the IMU's axes and body, ``sigma^2 I`` in body axes, which resolved in n stays
+    ``C_nb sigma^2 I C_bn = sigma^2 I``, added to the output ``P_att_n`` and ``sigma_att_n``.  It says nothing
+    of the compass, whose heading is the airframe's (:mod:`ahrs.ekf`, the deviation card's frame):
+    ``paper9_sf_ba`` carries the residual as consider states and passes 0 here."""
     P = out.P_att
     if boresight_sigma_rad > 0.0:
         P = P + boresight_sigma_rad**2 * np.eye(3)
@@ -616,5 +659,5 @@ def to_estimate(t_s: np.ndarray, out: LoopOutputs, variant: str, boresight_sigma
         sigma_gyro_bias_b=out.sigma_bias, accel_maneuver_b=out.accel, innov_accel_b=out.innov_accel,
         innov_mag_b=out.innov_mag, rejected_accel=out.rejected_accel, rejected_mag=out.rejected_mag,
         variant=variant, gyro_sf_b=out.sf, sigma_gyro_sf_b=out.sigma_sf, nis_air=out.nis_air,
-        rejected_air=out.rejected_air,
+        rejected_air=out.rejected_air, accel_bias_b=out.accel_bias, sigma_accel_bias_b=out.sigma_accel_bias,
     )

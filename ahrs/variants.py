@@ -4,6 +4,15 @@
     The paper's 9-state EKF plus three gyro scale-factor states and the airspeed states (:mod:`ahrs.ekf`):
     what a FOG AHRS for fighter maneuvers needs beyond the paper (at 200 ppm repeatability a 5 g loop leaves
     0.07 deg behind; TAS as a measurement of V and Vd instead of a tracker's noisy, lagging rate).
+``paper9_sf_ba``
+    ``paper9_sf`` plus three accelerometer-bias states (instead of the tilt floor) and the deviation card's
+    frame as consider states: the harmonization residual and the swing's leveling error (:mod:`ahrs.ekf`).
+    A body-fixed accelerometer bias and the compass's airframe heading both change sign in the n frame when
+    the aircraft rolls inverted, which floors cannot say.  Not the default: measured on flights 1-3 (seeds
+    1000-1019 and 2000-2019) its Monte Carlo NEES is inside its band 0.857 / 0.479, 0.970 / 0.912 and 0.449 /
+    0.341 of the time, against paper9_sf's 0.677 / 0.813, 0.931 / 0.915 and 0.678 / 0.737: flight 1 and 2
+    gain on the first set, and flight 3 is left with the zero-flow-angle model's deterministic error, which
+    the floors partly covered (docs/consistency.md).
 ``paper9``
     The 9-state EKF of eq. 5-8 with the air-data mean acceleration (eq. 3) and the maneuver states (eq. 4);
     the scale-factor repeatability is carried as coherent process noise instead of states, and ``Vd`` comes
@@ -24,7 +33,8 @@
     integrated into a ground velocity that TAS, the airframe's flow-angle models and the altimeter measure,
     with no acceleration model to break in turbulence (docs/turbulence.md).  Needs true airspeed.
 
-Every variant but ``paper9_sf`` runs without the scale-factor and airspeed states (the paper's state vector),
+Every variant but ``paper9_sf`` and ``paper9_sf_ba`` runs without the scale-factor and airspeed states (the
+paper's state vector),
 so that the ablation table shows what each part buys against the paper's filter.
 """
 
@@ -34,7 +44,8 @@ import dataclasses
 
 from ahrs.ekf import EkfSettings, Model, make_model
 
-VARIANTS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only", "airdata_ins")
+VARIANTS = ("paper9_sf", "paper9_sf_ba", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only",
+            "airdata_ins")
 DEFAULT_VARIANT = "paper9_sf"
 INS_VARIANT = "airdata_ins"
 
@@ -44,14 +55,17 @@ def model_for(variant: str, settings: EkfSettings | None = None) -> Model:
     s = EkfSettings() if settings is None else settings
     if variant == "paper9_sf":
         return make_model(s)
+    if variant == "paper9_sf_ba":
+        return make_model(s, use_accel_bias=True, use_mis=True)
+    paper = dict(use_sf=False)  # the paper's state vector
     if variant == "paper9":
-        return make_model(s, use_sf=False, use_air_states=False)
+        return make_model(s, use_air_states=False, **paper)
     if variant == "no_maneuver_states":
-        return make_model(s, use_maneuver=False, use_sf=False)
+        return make_model(s, use_maneuver=False, **paper)
     if variant == "no_airdata_mean":
-        return make_model(s, use_airdata_mean=False, sigma_man_rel=1.0, use_sf=False)
+        return make_model(s, use_airdata_mean=False, sigma_man_rel=1.0, **paper)
     if variant == "gyro_only":
-        return make_model(s, use_accel=False, use_mag=False, use_sf=False)
+        return make_model(s, use_accel=False, use_mag=False, **paper)
     if variant == INS_VARIANT:  # the model of its in-flight alignment; the INS's own: ahrs.ins.make_ins_model
         return make_model(s)
     raise ValueError(f"unknown AHRS variant {variant!r}; allowed: {', '.join(VARIANTS)}")

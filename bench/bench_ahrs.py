@@ -1,5 +1,6 @@
 """Replay throughput of the compiled AHRS loop (IMU samples per second) and its ratio to imufusion; the same
-for the air-data INS variant (``airdata_ins``, :mod:`ahrs.ins_kernel`).
+for the variant with accelerometer-bias and card-frame states (``paper9_sf_ba``) and for the air-data INS
+(``airdata_ins``, :mod:`ahrs.ins_kernel`).
 
 Run: ``.venv/bin/python bench/bench_ahrs.py``.  Prints ratios measured in this one run (no timed tests).
 """
@@ -43,6 +44,12 @@ def main() -> None:
     fus_rate = n / fbest
     print(f"samples {n}: ahrs kernel {ahrs_rate:,.0f} samples/s, imufusion {fus_rate:,.0f} samples/s, "
           f"per-sample cost ratio ahrs/imufusion = {fus_rate / ahrs_rate:.2f}")
+    ba = prepare(r.log, r.meta, variant="paper9_sf_ba", grid=r.grid)
+    ba_args = (ba.inputs, ba.state0, ba.lat0, ba.lon0, ba.aid0, ba.grid, ba.params)
+    kernel_loop(*ba_args)
+    ba_rate = n / min(_timed(lambda: kernel_loop(*ba_args)) for _ in range(5))
+    print(f"paper9_sf_ba kernel {ba_rate:,.0f} samples/s (22 error states), per-sample cost ratio "
+          f"paper9_sf_ba/imufusion = {fus_rate / ba_rate:.2f}, paper9_sf_ba/paper9_sf = {ahrs_rate / ba_rate:.2f}")
     ins_args = _ins_args(r)
     ins_kernel_loop(*ins_args)  # compile / load cache
     ins_rate = n / min(_timed(lambda: ins_kernel_loop(*ins_args)) for _ in range(5))

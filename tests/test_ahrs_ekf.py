@@ -36,9 +36,14 @@ def test_accel_jacobian_matches_finite_difference():
     H = ekf.accel_jacobian(Q0, G_N)
     np.testing.assert_allclose(H[:, :3], _fd(f, Q0), atol=1e-6)
     np.testing.assert_array_equal(H[:, 6:9], np.eye(3))
-    np.testing.assert_array_equal(H[:, 9:], np.zeros((3, 5)))  # no scale-factor term; no airspeed columns given
+    np.testing.assert_array_equal(H[:, 9:14], np.zeros((3, 5)))  # no scale-factor term; no airspeed columns given
+    np.testing.assert_array_equal(H[:, ekf.I_ABIAS], np.eye(3))  # f_meas = f + ba
+    np.testing.assert_array_equal(H[:, ekf.I_MIS.start:], np.zeros((3, 5)))  # the card's frame: not here
+    st = EkfState(Q0, np.zeros(3), np.zeros(3), np.eye(ekf.N_STATES), accel_bias_b=np.array([1e-3, -2e-3, 3e-3]))
+    f0 = ekf.predicted_specific_force(st._replace(accel_bias_b=np.zeros(3)), np.zeros(3), G_N)
+    np.testing.assert_allclose(ekf.predicted_specific_force(st, np.zeros(3), G_N) - f0, st.accel_bias_b, atol=1e-15)
     dair = RNG.normal(size=(3, 2))
-    np.testing.assert_array_equal(ekf.accel_jacobian(Q0, G_N, dair)[:, 12:], dair)
+    np.testing.assert_array_equal(ekf.accel_jacobian(Q0, G_N, dair)[:, 12:14], dair)
 
 
 def test_mag_jacobian_matches_finite_difference():
@@ -112,7 +117,12 @@ def _random_state():
 
 
 def test_joseph_update_equals_filterpy():
+    """With no covariance on the consider states (a model without them) the update is filterpy's."""
     st = _random_state()
+    P = st.P.copy()
+    P[ekf.I_MIS.start:, :] = 0.0
+    P[:, ekf.I_MIS.start:] = 0.0
+    st = st._replace(P=P)
     H = ekf.accel_jacobian(st.q_nb, G_N, RNG.normal(size=(3, 2)))
     R = np.eye(3) * 0.02
     r = RNG.normal(size=3) * 0.05
@@ -178,12 +188,13 @@ def test_heading_update_is_a_consider_update_for_tilt():
     d = quat_mul(res.state.q_nb, np.array([q0[0], -q0[1], -q0[2], -q0[3]]))  # the correction, left, in n
     rot_n = 2.0 * d[1:] * np.sign(d[0])
     assert abs(rot_n[0]) < 1e-12 and abs(rot_n[1]) < 1e-12 and abs(rot_n[2]) > 1e-6
-    H = ekf.heading_jacobian(M_N)
+    H = ekf.heading_jacobian(M_N, st.q_nb)
     R = np.array([[ekf.mag_variance(st.q_nb, M_N, model) / (M_N[0] ** 2 + M_N[1] ** 2) + model.r_heading_floor]])
     K = st.P @ H.T / (H @ st.P @ H.T + R)
     frozen = list(ekf.HEADING_FROZEN[model.heading_consider])
-    assert frozen == [0, 1, 9, 10, 11, 12, 13]  # tilt, scale factors, airspeed (EkfSettings.mag_heading_consider)
-    K[frozen] = 0.0
+    # tilt, scale factors, airspeed and accelerometer bias (EkfSettings.mag_heading_consider), card frame
+    assert frozen == [0, 1, 9, 10, 11, 12, 13, 14, 15, 16]
+    K[frozen + list(ekf.CONSIDER)] = 0.0
     IKH = np.eye(ekf.N_STATES) - K @ H
     np.testing.assert_allclose(res.state.P, IKH @ st.P @ IKH.T + K @ R @ K.T, atol=1e-18)
 
@@ -312,8 +323,8 @@ def test_airspeed_transition_and_jerk_noise_match_their_integrals():
     s = np.linspace(0.0, T, 2001)
     g = np.stack([s, np.ones_like(s)])  # Phi(s) G
     Q_num = np.trapezoid(g[:, None, :] * g[None, :, :], s, axis=-1) * sj**2 * model.jerk_tau
-    np.testing.assert_allclose(ekf.process_noise(iv, np.eye(3), model)[12:, 12:], Q_num, rtol=1e-6)
-    assert not np.any(ekf.transition(iv, model_for("paper9"))[12:, 12:] - np.eye(2))  # the paper: a tracker
+    np.testing.assert_allclose(ekf.process_noise(iv, np.eye(3), model)[12:14, 12:14], Q_num, rtol=1e-6)
+    assert not np.any(ekf.transition(iv, model_for("paper9"))[12:14, 12:14] - np.eye(2))  # the paper: a tracker
 
 
 def test_tas_update_corrects_the_airspeed_at_the_sample_time():
@@ -343,3 +354,101 @@ def test_swing_card_folds_the_swings_leveling_error_into_the_heading_floor():
     assert ekf.with_swing_card(out, m_n).heading_floor_deg == pytest.approx(expected)
     steep = ekf.with_swing_card(s, np.array([10e-6, 0.0, 40e-6])).heading_floor_deg
     assert steep == pytest.approx(np.hypot(s.heading_floor_deg, np.degrees(4.0 * s.swing_level_mg * 1e-3)))
+
+
+def _card_frame_residual(q_nb, m_n, mu_b):
+    """The heading residual of a card whose frame is the IMU's turned by ``mu_b`` (body, rad, exact rotation):
+    it returns the field in that frame, ``C_Sn m_n`` with ``C_nS = C_nb exp([mu x])``."""
+    C_nS = dcm_from_quat(quat_mul(q_nb, quat_from_rotvec(mu_b)))
+    return ekf.heading_residual(q_nb, C_nS.T @ m_n, m_n)
+
+
+def _card_frame_field(q_nb, m_n, mu_b):
+    """The vector residual of that card: ``C_Sn m_n - C_bn m_n``."""
+    C_nS = dcm_from_quat(quat_mul(q_nb, quat_from_rotvec(mu_b)))
+    return C_nS.T @ m_n - dcm_from_quat(q_nb).T @ m_n
+
+
+def test_card_frame_columns_match_finite_difference():
+    """d r / d (beta_x, beta_y, delta_z): the card frame's rotation mu_b = (beta_x, beta_y, delta_z) seen by the
+    heading residual and by the vector residual, against central differences; delta_x, delta_y are not seen."""
+    for euler in (Euler(0.4, -0.3, 2.0), Euler(3.0, 0.2, -1.0), Euler(1.2, 0.9, 0.5)):
+        q = quat_from_euler(euler)
+        H = ekf.heading_jacobian(M_N, q)
+        h = 1e-7
+        for col, axis in ((20, 0), (21, 1), (19, 2)):
+            e = np.zeros(3)
+            e[axis] = h
+            fd = (_card_frame_residual(q, M_N, e) - _card_frame_residual(q, M_N, -e)) / (2 * h)
+            assert H[0, col] == pytest.approx(fd, abs=1e-6)
+        assert H[0, 17] == 0.0 and H[0, 18] == 0.0
+        Hv = ekf.mag_jacobian(q, M_N)
+        for col, axis in ((20, 0), (21, 1), (19, 2)):
+            e = np.zeros(3)
+            e[axis] = h
+            fd = (_card_frame_field(q, M_N, e) - _card_frame_field(q, M_N, -e)) / (2 * h)
+            np.testing.assert_allclose(Hv[:, col], fd, atol=1e-12)
+
+
+def test_output_covariance_is_that_of_the_airframe_error():
+    """``eps - C_nb ddelta`` over samples of a random covariance equals ``A P A^T``."""
+    st = _random_state()
+    P_out = ekf.output_covariance(st.P, st.q_nb)
+    x = RNG.multivariate_normal(np.zeros(ekf.N_STATES), st.P, size=200000)
+    e = x[:, :3] - x[:, ekf.I_MIS] @ dcm_from_quat(st.q_nb).T
+    np.testing.assert_allclose(P_out, np.cov(e.T), rtol=0.03, atol=3e-7)
+    assert np.all(np.linalg.eigvalsh(P_out) > 0.0)
+
+
+def test_leveling_sensitivity_matches_the_alignment():
+    """J = d eps / d ba against the alignment itself: the attitude error an added accelerometer bias gives
+    :func:`ahrs.alignment.align` (leveling and magnetic heading), by central differences."""
+    from ahrs.alignment import align
+    n, dt, g = 200, 0.005, 9.8
+    q_true = quat_from_euler(Euler(0.1, -0.05, 0.7))
+    C = dcm_from_quat(q_true)
+    f_b = -C.T @ np.array([0.0, 0.0, g])
+    m_b = np.tile(C.T @ M_N, (n, 1))
+    s = EkfSettings()
+
+    def eps_of(ba):
+        dv = np.tile((f_b + ba) * dt, (n, 1))
+        al = align(np.zeros((n, 3)), dv, np.full(n, dt), m_b, np.zeros((n, 3)), M_N, g, s, np.eye(3) * 1e-6)
+        d = quat_mul(al.q_nb, np.array([q_true[0], -q_true[1], -q_true[2], -q_true[3]]))  # C_est C_true^T
+        return 2.0 * d[1:] * np.sign(d[0])
+    J = ekf.leveling_sensitivity(q_true, M_N, g)
+    h = 1e-4
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = h
+        np.testing.assert_allclose((eps_of(e) - eps_of(-e)) / (2 * h), J[:, i], atol=2e-5)
+    assert np.any(np.abs(J[2]) > 1e-3)  # the heading follows the tilt through the dip
+    assert not np.any(ekf.leveling_sensitivity(q_true, M_N, g, heading_from_mag=False)[2])
+
+
+def test_initial_state_carries_the_alignment_correlations():
+    """paper9_sf_ba's start: the bias's share of the leveled tilt, the heading's of the card frame, and the
+    swing's leveling error correlated with the bias through the shared room-temperature part."""
+    s = EkfSettings()
+    model = model_for("paper9_sf_ba", s)
+    J = ekf.leveling_sensitivity(Q0, M_N, 9.8)
+    P0 = np.diag([1e-8, 1e-8, 1e-6])
+    st = ekf.initial_state(Q0, P0, s, model, leveling=J, mis_sigma=np.radians(0.03), m_n=M_N, swing_card=True)
+    P = st.P
+    assert np.all(np.linalg.eigvalsh(P) > -1e-18)
+    P_ba = P[ekf.I_ABIAS, ekf.I_ABIAS]
+    room = s.accel_bias_room_mg * 1e-3 * ekf.G0
+    L = np.array([[0.0, -1.0 / ekf.G0, 0.0], [1.0 / ekf.G0, 0.0, 0.0]])
+    G = ekf.heading_jacobian(M_N)[0, :3] @ dcm_from_quat(Q0)  # d eps_D / d mu at the alignment
+    expected = J @ P_ba
+    expected[2] += G[:2] @ (L * room**2)  # the heading also follows the card's leveling, which shares the room bias
+    np.testing.assert_allclose(P[ekf.I_EPS, ekf.I_ABIAS], expected, rtol=1e-12)
+    np.testing.assert_allclose(P[ekf.I_LEV, ekf.I_ABIAS], L * room**2, rtol=1e-12)
+    lev = (s.accel_bias_room_mg**2 + s.swing_level_mg**2) * 1e-6
+    np.testing.assert_allclose(np.diag(P)[ekf.I_LEV], lev, rtol=1e-12)
+    # the alignment zeroed the heading residual: H (eps - C mu) = 0 for the parts that mu drives
+    assert P[2, 19] == pytest.approx(G[2] * np.radians(0.03) ** 2, rel=1e-9)
+    # without the states nothing of this: the paper9_sf start is the alignment's covariance
+    st0 = ekf.initial_state(Q0, P0, s, model_for("paper9_sf", s), leveling=J, mis_sigma=0.01, m_n=M_N, swing_card=True)
+    np.testing.assert_array_equal(st0.P[:3, :3], P0)
+    assert not np.any(st0.P[14:]) and not np.any(st0.P[:, 14:])

@@ -20,16 +20,18 @@ def test_noiseless_cruise_is_exact():
     assert np.max(np.abs(np.degrees(err["eps_n"]))) < 0.02
 
 
-def test_noiseless_fighter_sortie_near_zero_error():
+@pytest.mark.parametrize("variant", ["paper9_sf", "paper9_sf_ba"])
+def test_noiseless_fighter_sortie_near_zero_error(variant):
     """Error-free sensors: what remains is the angle of attack the air-data mean acceleration does not
     model (the synthetic airframe flies with 0.03 rad/g), pulled in by the accelerometer updates; the
     filter's coherent scale-factor noise (which a real gyro needs) lets them pull harder right after the
     180 deg/s rolls (0.078 deg without the airspeed states).  With them the peak is the onset of the
     profile's speed change, a step of 8 m/s^2 in one sample against the airspeed states' jerk prior of
     1 m/s^3 over a second: 0.133 deg in pitch, decaying over the next 10 s.  Bound 0.15 deg, a fifth of
-    the paper's flight figures, and 0.08 in the final cruise."""
+    the paper's flight figures, and 0.08 in the final cruise; the same with the accelerometer-bias and
+    card-frame states."""
     r = synth()
-    est = run_ahrs(r.log, r.meta, grid=r.grid)
+    est = run_ahrs(r.log, r.meta, grid=r.grid, variant=variant)
     err = attitude_errors_deg(est.q_nb, r.q_nb)
     e = np.max(np.abs(np.degrees(err["eps_n"])), axis=1)
     assert np.max(e) < 0.15
@@ -47,13 +49,14 @@ def test_gyro_only_strapdown_noiseless_holds_attitude():
 
 
 @pytest.mark.slow
-def test_monte_carlo_accuracy_and_nees():
+@pytest.mark.parametrize("variant", ["paper9_sf", "paper9_sf_ba"])
+def test_monte_carlo_accuracy_and_nees(variant):
     """Table 1/2 grade sensors, 5 seeds: per-run RMS gates and the Monte Carlo NEES band."""
     seeds = range(5)
     rms, nees = [], []
     for s in seeds:
         r = synth(errors=TABLE12, seed=100 + s)
-        est = run_ahrs(r.log, r.meta, grid=r.grid)
+        est = run_ahrs(r.log, r.meta, grid=r.grid, variant=variant)
         err = attitude_errors_deg(est.q_nb, r.q_nb)
         ok = np.abs(err["pitch_true"]) < 80
         rms.append(_rms(err, ok))
@@ -163,3 +166,42 @@ def test_a_card_raises_the_heading_floor_by_the_swings_leveling_error():
     assert bare.model.heading_floor == pytest.approx(hf**2)
     assert carded.model.heading_floor == pytest.approx(hf**2 + (tan_dip * 0.5e-3) ** 2, rel=1e-9)
     assert carded.params[P_HFLOOR] == carded.model.heading_floor
+
+
+def test_flow_angle_sigma_sizes_the_zero_angle_models_error():
+    """With the airframe's wing loading for the sigma (``flow_sigma_wing_loading_kg_m2``), the flow angles the
+    zero-angle mean leaves out, turned by the rotation, join the rel term in quadrature per axis:
+    ``V (|w_y| a + |w_z| b)`` on x, ``V |w_x| a + |Vd| b`` on y, ``V |w_x| b + |Vd| a`` on z; off by default."""
+    import dataclasses
+
+    from ahrs.ekf import EkfSettings
+    from ahrs.run import maneuver_sigma_b
+    from ahrs.variants import model_for
+
+    assert model_for("paper9_sf").k_alpha_s == 0.0
+    s = dataclasses.replace(EkfSettings(), flow_sigma_wing_loading_kg_m2=416.0)
+    model = model_for("paper9_sf", s)
+    assert model.k_alpha_s == pytest.approx(416.0 / s.lift_curve_slope_per_rad)
+    assert model.k_alpha == 0.0  # the mean keeps zero flow angles
+    assert model_for("paper9_sf", dataclasses.replace(s, wing_loading_kg_m2=416.0)).k_alpha_s == 0.0
+    w, V, Vd, a, b = np.array([0.1, -0.2, 0.3]), 250.0, 2.0, 0.15, -0.02
+    got = maneuver_sigma_b(w, V, Vd, np.zeros(3), model, (a, b))
+    c = model.sigma_man_base
+    rel = model.sigma_man_rel * V * np.array([np.hypot(w[1], w[2]), np.hypot(w[0], w[2]), np.hypot(w[0], w[1])])
+    flow = np.array([V * (0.2 * a + 0.3 * abs(b)), V * 0.1 * a + Vd * abs(b), V * 0.1 * abs(b) + Vd * a])
+    np.testing.assert_allclose(got, c + np.hypot(rel, flow), rtol=1e-12)
+    np.testing.assert_allclose(maneuver_sigma_b(w, V, Vd, np.zeros(3), model), c + rel, rtol=1e-12)
+
+
+def test_a_card_gives_the_card_frame_states_their_prior_instead_of_the_floor():
+    """paper9_sf_ba takes the swing's leveling error as consider states, so a card leaves the floor alone."""
+    import dataclasses
+
+    r = synth(profile=[(0, 5.0)])
+    meta = dataclasses.replace(r.meta, imu_boresight_sigma_deg=0.03)
+    bare = prepare(r.log, meta, variant="paper9_sf_ba", grid=r.grid)
+    carded = prepare(r.log, meta, variant="paper9_sf_ba", mag_cal=MagCal(), grid=r.grid)
+    assert carded.model.heading_floor == pytest.approx(bare.model.heading_floor)
+    assert carded.model.tilt_floor == 0.0
+    assert not np.any(np.diag(bare.state0.P)[20:22]) and np.all(np.diag(carded.state0.P)[20:22] > 0.0)
+    np.testing.assert_allclose(np.sqrt(np.diag(carded.state0.P)[17:20]), np.radians(0.03), rtol=1e-12)
