@@ -584,6 +584,12 @@ class UpdateResult(NamedTuple):
     rejected: bool
 
 
+def leveling_tilt(g: float) -> np.ndarray:
+    """``L`` (2, 3, rad per m/s^2): the tilt about body x and y that leveling on a level unit's accelerometers
+    takes from a bias ``ba``, ``(-ba_y, ba_x) / g``."""
+    return np.array([[0.0, -1.0 / g, 0.0], [1.0 / g, 0.0, 0.0]])
+
+
 def leveling_sensitivity(q_nb: np.ndarray, m_n: np.ndarray, g: float, heading_from_mag: bool = True) -> np.ndarray:
     """``J = d eps_n / d ba_b`` (rad per m/s^2, (3, 3)): the attitude error an accelerometer bias ``ba_b`` gives
     an alignment that levels on the mean specific force and takes heading from the magnetometer.
@@ -594,7 +600,7 @@ def leveling_sensitivity(q_nb: np.ndarray, m_n: np.ndarray, g: float, heading_fr
     (:func:`heading_jacobian`): ``eps_D = m_D (m_N eps_N + m_E eps_E) / m_H^2``; without a magnetometer heading
     the heading row is zero.  The vertical component of the bias does not tilt."""
     C = dcm_from_quat(q_nb)
-    L = np.array([[0.0, -1.0 / g, 0.0], [1.0 / g, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    L = np.vstack([leveling_tilt(g), np.zeros(3)])
     if heading_from_mag:
         mh2 = m_n[0] ** 2 + m_n[1] ** 2
         L[2] = m_n[2] * (m_n[0] * L[0] + m_n[1] * L[1]) / mh2
@@ -638,8 +644,7 @@ def initial_state(q_nb: np.ndarray, P_att_n: np.ndarray, settings: EkfSettings, 
             room = settings.accel_bias_room_mg * 1e-3 * G0
             S[9:11, 9:11] = np.eye(2) * ((settings.accel_bias_room_mg**2 + settings.swing_level_mg**2) * 1e-6)
             if model.use_accel_bias:
-                L = np.array([[0.0, -1.0 / G0, 0.0], [1.0 / G0, 0.0, 0.0]])
-                S[9:11, 3:6] = L * room**2
+                S[9:11, 3:6] = leveling_tilt(G0) * room**2
                 S[3:6, 9:11] = S[9:11, 3:6].T
         if m_n is not None:
             G = heading_jacobian(m_n)[0, :3] @ dcm_from_quat(q_nb)  # d eps_D / d mu

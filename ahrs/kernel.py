@@ -189,6 +189,23 @@ def _inject(dx, qw, qx, qy, qz, b0, b1, b2, c0, c1, c2, s0, s1, s2, V, Vdot, use
             s0 + dx[9], s1 + dx[10], s2 + dx[11], V, Vdot)
 
 
+@numba.njit(cache=True, inline="always")
+def _flow_angles(f1, f2, V, h, k_a, k_b, a0):
+    """:func:`ahrs.strapdown.flow_angles` on the kernel's scalars (``f1``, ``f2`` the lateral and normal
+    specific force): zero below 40 m/s or without airframe data."""
+    if V < 40.0 or (k_a == 0.0 and k_b == 0.0):
+        return 0.0, 0.0
+    qb = 0.5 * _density(h) * V * V
+    return min(max(a0 + k_a * (-f2) / qb, -0.35), 0.35), min(max(k_b * f1 / qb, -0.175), 0.175)
+
+
+@numba.njit(cache=True, inline="always")
+def _card_frame_row(H, a, C):
+    """Row ``a`` of :func:`ahrs.ekf.card_frame_columns`: ``H[a, 19..21] = -H[a, :3] C_nb[:, (2, 0, 1)]``."""
+    for c, j in ((19, 2), (20, 0), (21, 1)):
+        H[a, c] = -(H[a, 0] * C[0, j] + H[a, 1] * C[1, j] + H[a, 2] * C[2, j])
+
+
 @numba.njit(cache=True)
 def _out_cov(o_P, k, P, C, use_mis):
     """Row ``k`` of the output covariance, :func:`ahrs.ekf.output_covariance`: ``A P A^T`` with ``A = [I, -C_nb]``
@@ -361,12 +378,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             fl0 += (v0 / dt - fl0) * g
             fl1 += (v1 / dt - fl1) * g
             fl2 += (v2 / dt - fl2) * g
-            al = 0.0
-            be = 0.0
-            if V >= 40.0 and (k_a != 0.0 or k_b != 0.0):
-                qb = 0.5 * _density(h) * V * V
-                al = min(max(a0 + k_a * (-fl2) / qb, -0.35), 0.35)
-                be = min(max(k_b * fl1 / qb, -0.175), 0.175)
+            al, be = _flow_angles(fl1, fl2, V, h, k_a, k_b, a0)
             u0, u1, u2 = np.cos(al) * np.cos(be), np.sin(be), np.sin(al) * np.cos(be)
             if have_u:
                 ud0, ud1, ud2 = (u0 - up0) / dt, (u1 - up1) / dt, (u2 - up2) / dt
@@ -387,14 +399,11 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
             g0_ = s_rel * V * np.sqrt(n1 * n1 + n2 * n2)
             g1_ = s_rel * V * np.sqrt(n0 * n0 + n2 * n2)
             g2_ = s_rel * V * np.sqrt(n0 * n0 + n1 * n1)
-            h0_ = h1_ = h2_ = 0.0
-            if V >= 40.0 and (k_as != 0.0 or k_bs != 0.0):  # the flow angles the zero-angle mean leaves out
-                qb = 0.5 * _density(h) * V * V
-                fa = abs(min(max(a0s + k_as * (-fl2) / qb, -0.35), 0.35))
-                fb = abs(min(max(k_bs * fl1 / qb, -0.175), 0.175))
-                h0_ = V * (abs(n1) * fa + abs(n2) * fb)
-                h1_ = V * abs(n0) * fa + abs(Vdot) * fb
-                h2_ = V * abs(n0) * fb + abs(Vdot) * fa
+            fa, fb = _flow_angles(fl1, fl2, V, h, k_as, k_bs, a0s)  # the flow angles the zero-angle mean leaves out
+            fa, fb = abs(fa), abs(fb)
+            h0_ = V * (abs(n1) * fa + abs(n2) * fb)
+            h1_ = V * abs(n0) * fa + abs(Vdot) * fb
+            h2_ = V * abs(n0) * fb + abs(Vdot) * fa
             sig = sig_c + np.sqrt(g0_ * g0_ + h0_ * h0_)
             sig1 = sig_c + np.sqrt(g1_ * g1_ + h1_ * h1_)
             sig2 = sig_c + np.sqrt(g2_ * g2_ + h2_ * h2_)
@@ -609,10 +618,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                             H[a, 0] = -(Cq[1, a] * mn2 - Cq[2, a] * mn1)
                             H[a, 1] = -(Cq[2, a] * mn0 - Cq[0, a] * mn2)
                             H[a, 2] = -(Cq[0, a] * mn1 - Cq[1, a] * mn0)
-                        for a in range(3):  # the card frame's columns (ekf.card_frame_columns)
-                            H[a, 19] = -(H[a, 0] * Cq[0, 2] + H[a, 1] * Cq[1, 2] + H[a, 2] * Cq[2, 2])
-                            H[a, 20] = -(H[a, 0] * Cq[0, 0] + H[a, 1] * Cq[1, 0] + H[a, 2] * Cq[2, 0])
-                            H[a, 21] = -(H[a, 0] * Cq[0, 1] + H[a, 1] * Cq[1, 1] + H[a, 2] * Cq[2, 1])
+                        for a in range(3):
+                            _card_frame_row(H, a, Cq)
                             for b in range(3):
                                 R[a, b] = (r_m + nn * nn * tv) if a == b else 0.0
                         _nis, rej_m = _joseph(P, H, R, rv, 3, gate_m, dx, W, frz_none, nx)
@@ -624,10 +631,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                         H[0, 0] = -mn2 * mn0 / mh2
                         H[0, 1] = -mn2 * mn1 / mh2
                         H[0, 2] = 1.0
-                        # the card frame's columns (ekf.card_frame_columns)
-                        H[0, 19] = -(H[0, 0] * Cq[0, 2] + H[0, 1] * Cq[1, 2] + Cq[2, 2])
-                        H[0, 20] = -(H[0, 0] * Cq[0, 0] + H[0, 1] * Cq[1, 0] + Cq[2, 0])
-                        H[0, 21] = -(H[0, 0] * Cq[0, 1] + H[0, 1] * Cq[1, 1] + Cq[2, 1])
+                        _card_frame_row(H, 0, Cq)
                         R[0, 0] = r_m / mh2 + r_hfl + tv
                         o_rh[k] = rv[0]
                         _nis, rej_m = _joseph(P, H, R, rv, 1, gate_m, dx, W, frz_head, nx)
