@@ -20,6 +20,31 @@ every ``loop``, ...) say where the sigmas are wrong: the NEES inside the band, a
 ratio ``mean eps^2 / mean P`` (above 1: the filter claims too little) and the common share.  A kind whose
 NEES sits above the band while its ratios are near 1 is held out by a common error, not by a wrong ``P``.
 
+Per-axis ratios cannot see a ``P`` of the right size and the wrong shape: one that claims a correlation (the
+heading error following the north tilt) the errors do not have.  :attr:`ManeuverConsistency.principal_ratio`
+takes the ratio along the principal axes of each sample's ``P`` instead, ``mean (v_i^T eps)^2 / lambda_i``
+for its smallest, middle and largest eigenvalue: all near 1 for a right ``P``; above 1 along the smallest
+and below along the largest when ``P`` claims a combination of the axes is known better than it is.
+
+Two figures say how far one set of seeds decides the NEES figure.  Errors nearly constant over a sortie give
+each seed few independent draws: with ``k`` of them its time-mean NEES scatters over the seeds like
+``c chi2(3 k) / k`` (``c`` 1 for a consistent filter), with mean ``3 c`` and variance ``6 c^2 / k``, so
+:attr:`MonteCarloConsistency.draws_per_seed` is ``2 mean^2 / (3 variance)`` over the seeds (1 for errors
+constant over the flight, large for white errors, whatever the size of ``P``).
+:attr:`MonteCarloConsistency.frac_inside_by_block` is the share inside the band for each consecutive block
+of ``block`` seeds, each against its own band (a 60-seed run: three sets of 20).
+
+What share a *consistent* filter would reach on these errors is :func:`consistent_pass_rate`: each seed's
+error whitened by its own ``P`` (``w = L^-1 eps``, ``L L^T = P``) is, for a consistent filter, ``N(0, I)`` at
+every time, correlated over time as the errors are.  The M seeds' ``w`` are taken as draws of a zero-mean
+Gaussian process (its covariance over time and axes the seeds' second moment, of rank M); new seeds drawn
+from it are whitened again per time, so that each sample is exactly ``N(0, I)``, and the share of time the
+mean NEES of a block of them is inside its band is counted.  The rate is the fraction of drawn blocks whose
+share reaches the target.  It depends on how the errors are correlated over time, not on how well ``P``
+sizes them (whitening removes the size).  Measured on flights 1-3 (paper9_sf and airdata_ins, 2026-12-22):
+0.82-0.88 per flight for a target of 0.90 with blocks of 20, from any 20 of 60 seeds as from all 60
+(docs/consistency.md).  The draws are Gaussian; the errors' own tails are not in the rate.
+
 A campaign row carries the decimated series of its seed (:func:`consistency_series`: scored samples, one
 per ``every_s``), so this works the same for rows computed in another process or on a Dask worker.
 """
@@ -31,10 +56,13 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from runner.scoring import ErrorSeries, NeesSummary, monte_carlo_nees
+from runner.scoring import ErrorSeries, NeesSummary, monte_carlo_nees, nees_bounds
 
 DEG = np.pi / 180.0
 AXES_N = ("north", "east", "down")
+PRINCIPAL = ("smallest", "middle", "largest")  # principal axes of P, by eigenvalue
+#: the off-diagonal entries of P that a series carries (``cov_n``): NE, ND, ED
+_OFF = ((0, 1), (0, 2), (1, 2))
 
 
 def maneuver_kind(segment_name: str) -> str:
@@ -64,8 +92,12 @@ def consistency_series(err: ErrorSeries, every_s: float = 1.0) -> dict[str, list
     seg_kind = [maneuver_kind(names[i]) if 0 <= i < len(names) else "?" for i in segs]
     kinds = sorted(set(seg_kind))
     kind = np.array([kinds.index(k) for k in seg_kind], dtype=int)[inv].tolist()
-    return {"t_s": err.t_s[keep].tolist(), "nees": _digits(err.nees[keep]), "eps_n": _digits(err.eps_n[keep]),
-            "var_n": _digits(err.sigma_att_n[keep] ** 2), "kind": kind, "kinds": kinds}
+    out = {"t_s": err.t_s[keep].tolist(), "nees": _digits(err.nees[keep]), "eps_n": _digits(err.eps_n[keep]),
+           "var_n": _digits(err.sigma_att_n[keep] ** 2), "kind": kind, "kinds": kinds}
+    if err.P_att_n is not None:
+        P = np.asarray(err.P_att_n, float)[keep]
+        out["cov_n"] = _digits(np.stack([P[:, i, j] for i, j in _OFF], axis=1))
+    return out
 
 
 def _digits(x: np.ndarray, sig: int = 7) -> list:
@@ -88,6 +120,10 @@ class ManeuverConsistency:
         variance_ratio: per NED axis ``mean eps^2 / mean P`` over seeds and samples (1 when the sigma is
             right on average; above 1 the filter claims too little).
         common_share: per NED axis, as :attr:`MonteCarloConsistency.common_share` over these samples.
+        principal_ratio: ``mean (v_i^T eps)^2 / lambda_i`` over seeds and samples along each sample's
+            principal axes of ``P`` (``smallest``, ``middle``, ``largest`` eigenvalue; module docstring); NaN
+            for series without the covariance's off-diagonal terms.
+        principal_sigma_deg: the mean ``sqrt(lambda_i)`` of those axes, deg.
     """
 
     kind: str
@@ -99,6 +135,9 @@ class ManeuverConsistency:
     mean_nees: float
     variance_ratio: dict[str, float]
     common_share: dict[str, float]
+    principal_ratio: dict[str, float] = dataclasses.field(default_factory=lambda: dict.fromkeys(PRINCIPAL, np.nan))
+    principal_sigma_deg: dict[str, float] = dataclasses.field(
+        default_factory=lambda: dict.fromkeys(PRINCIPAL, np.nan))
 
 
 @dataclasses.dataclass
@@ -117,6 +156,14 @@ class MonteCarloConsistency:
             ``sqrt(2) / M`` from one set of seeds to the next: compare shares with this in mind.
         by_maneuver: the same per maneuver kind (:class:`ManeuverConsistency`), largest time share first;
             empty for series without ``var_n`` / ``kind`` (rows of an older campaign).
+        seed_nees_sd: the standard deviation over the seeds of each seed's time-mean NEES.
+        draws_per_seed: ``2 m^2 / (3 seed_nees_sd^2)`` with ``m`` the mean of the seeds' time-mean NEES: the
+            independent draws of the error one seed's flight holds (module docstring; NaN below three seeds).
+        block: seeds per block of ``frac_inside_by_block``; frac_inside_by_block: the NEES share inside its
+            band for each whole block of consecutive seeds (empty with fewer than two blocks).
+        consistent_pass_rate: :func:`consistent_pass_rate` for ``block`` seeds and a share of 0.90 (NaN for
+            series without the covariance's off-diagonal terms, and below ``MIN_SEEDS_PASS_RATE`` seeds, too
+            few to estimate how the errors are correlated).
     """
 
     nees: NeesSummary
@@ -126,10 +173,58 @@ class MonteCarloConsistency:
     common_share: dict[str, float]
     common_share_se: dict[str, float]
     by_maneuver: list[ManeuverConsistency] = dataclasses.field(default_factory=list)
+    seed_nees_sd: float = float("nan")
+    draws_per_seed: float = float("nan")
+    block: int = 20
+    frac_inside_by_block: list[float] = dataclasses.field(default_factory=list)
+    consistent_pass_rate: float = float("nan")
 
 
-def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 0.95) -> MonteCarloConsistency:
-    """Consistency of M >= 2 seeds of one flight from their :func:`consistency_series`.
+#: the issue's figure: the Monte Carlo NEES inside its band at least this share of the time
+TARGET_INSIDE = 0.90
+#: the fewest seeds from which :func:`consistent_pass_rate` is reported in a run (the rate of 20 of flight 1's
+#: seeds is within 0.04 of that of 60)
+MIN_SEEDS_PASS_RATE = 10
+
+
+def consistent_pass_rate(eps: np.ndarray, cov: np.ndarray, block: int = 20, target: float = TARGET_INSIDE,
+                         prob: float = 0.95, draws: int = 200, rng: np.random.Generator | None = None) -> float:
+    """The probability that a consistent filter, whose errors are correlated over time as ``eps`` are, has
+    its Monte Carlo NEES over ``block`` seeds inside the ``prob`` band at least ``target`` of the time (module
+    docstring).  ``eps`` (M, N, 3) and ``cov`` (M, N, 3, 3) on a common time grid, M >= 2; ``draws`` blocks
+    drawn with ``rng`` (seeded: 0 unless given).  NaN when a covariance is not positive definite."""
+    eps = np.asarray(eps, float)
+    cov = np.asarray(cov, float)
+    m, n = eps.shape[:2]
+    if m < 2 or n == 0:
+        raise ValueError(f"consistent_pass_rate needs at least 2 seeds and one time, got {m} x {n}")
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        return float("nan")
+    w = np.linalg.solve(chol, eps[..., None])[..., 0]  # (M, N, 3): N(0, I) per sample when consistent
+    _, sv, vt = np.linalg.svd(w.reshape(m, -1), full_matrices=False)
+    basis = (sv[:, None] * vt / np.sqrt(m)).reshape(-1, n, 3)  # a draw is z @ basis, z ~ N(0, I_M)
+    c = np.einsum("kti,ktj->tij", basis, basis)  # the draws' covariance per time
+    lam, vec = np.linalg.eigh(c)
+    if np.any(lam <= 0.0):
+        return float("nan")
+    rewhite = np.einsum("tij,tj,tkj->tik", vec, 1.0 / np.sqrt(lam), vec)  # c^-1/2
+    lo, hi = nees_bounds(block, 3, prob)
+    rng = np.random.default_rng(0) if rng is None else rng
+    hits = 0
+    for _ in range(draws):
+        x = np.einsum("sk,kti->sti", rng.standard_normal((block, basis.shape[0])), basis)
+        x = np.einsum("tij,stj->sti", rewhite, x)
+        mean = np.sum(x**2, axis=2).mean(axis=0)
+        hits += np.mean((mean >= lo) & (mean <= hi)) >= target
+    return hits / draws
+
+
+def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 0.95,
+                            block: int = 20) -> MonteCarloConsistency:
+    """Consistency of M >= 2 seeds of one flight from their :func:`consistency_series`; ``block`` seeds per
+    set of :attr:`MonteCarloConsistency.frac_inside_by_block` (the issue's sets of 20).
 
     The seeds are aligned on the sample times they all have (they share the truth's time grid); times where
     any seed's NEES or error is not finite are left out.  Raises ``ValueError`` with fewer than two series
@@ -147,11 +242,18 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
     eps = np.empty((len(series), common.size, 3))
     detail = all("var_n" in s and "kind" in s and "kinds" in s for s in series)
     var = np.empty((len(series), common.size, 3)) if detail else None
+    with_cov = detail and all("cov_n" in s for s in series)
+    cov = np.empty((len(series), common.size, 3, 3)) if with_cov else None
     kind = None
     for m, (s, t) in enumerate(zip(series, times, strict=True)):
         pos = np.searchsorted(t, common)
         nees[m] = np.asarray(s["nees"], float)[pos]
         eps[m] = np.asarray(s["eps_n"], float).reshape(-1, 3)[pos]
+        if with_cov:
+            off = np.asarray(s["cov_n"], float).reshape(-1, 3)[pos]
+            cov[m] = np.asarray(s["var_n"], float).reshape(-1, 3)[pos][:, :, None] * np.eye(3)
+            for c, (i, j) in enumerate(_OFF):
+                cov[m][:, i, j] = cov[m][:, j, i] = off[:, c]
         if detail:
             var[m] = np.asarray(s["var_n"], float).reshape(-1, 3)[pos]
             names = np.asarray(s["kinds"], dtype=object)[np.asarray(s["kind"], int)[pos]]
@@ -164,7 +266,11 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
         raise ValueError("Monte Carlo consistency: no time where every seed has a finite error and NEES")
     nees, eps = nees[:, good], eps[:, good]
     m = eps.shape[0]
-    by_maneuver = _by_maneuver(nees, eps, var[:, good], kind[good], prob) if detail else []
+    by_maneuver = _by_maneuver(nees, eps, var[:, good], kind[good], prob,
+                               cov[:, good] if with_cov else None) if detail else []
+    seed_sd = float(np.std(nees.mean(axis=1), ddof=1)) if m >= 3 else float("nan")
+    blocks = [monte_carlo_nees(nees[i:i + block], prob=prob).frac_inside
+              for i in range(0, m - block + 1, block)] if block >= 2 and m >= 2 * block else []
     common_var, total, share = _common_split(eps)
     if m >= 3:  # jackknife over the seeds: the share's spread from the seeds drawn
         loo = np.array([_common_split(np.delete(eps, i, axis=0))[2] for i in range(m)])
@@ -179,13 +285,36 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
         common_share={a: float(share[i]) for i, a in enumerate(AXES_N)},
         common_share_se={a: float(share_se[i]) for i, a in enumerate(AXES_N)},
         by_maneuver=by_maneuver,
+        seed_nees_sd=seed_sd,
+        draws_per_seed=2.0 * float(np.mean(nees)) ** 2 / (3.0 * seed_sd**2) if seed_sd > 0 else float("nan"),
+        block=int(block),
+        frac_inside_by_block=[float(f) for f in blocks],
+        consistent_pass_rate=consistent_pass_rate(eps, cov[:, good], block)
+        if with_cov and block >= 2 and m >= MIN_SEEDS_PASS_RATE else float("nan"),
     )
 
 
+def principal_ratios(eps: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(ratio, sigma)`` along the principal axes of ``cov`` (..., 3, 3) for errors ``eps`` (..., 3): the
+    mean over all samples of ``(v_i^T eps)^2 / lambda_i`` and of ``sqrt(lambda_i)``, smallest eigenvalue first
+    (rad).  Samples whose ``cov`` is not positive definite are left out; NaN when none is."""
+    C = np.asarray(cov, float).reshape(-1, 3, 3)
+    e = np.asarray(eps, float).reshape(-1, 3)
+    ok = np.all(np.isfinite(C), axis=(1, 2)) & np.all(np.isfinite(e), axis=1)
+    if not np.any(ok):
+        return np.full(3, np.nan), np.full(3, np.nan)
+    lam, vec = np.linalg.eigh(C[ok])
+    pos = np.all(lam > 0.0, axis=1)
+    if not np.any(pos):
+        return np.full(3, np.nan), np.full(3, np.nan)
+    z = np.einsum("nij,ni->nj", vec[pos], e[ok][pos])
+    return np.mean(z**2 / lam[pos], axis=0), np.mean(np.sqrt(lam[pos]), axis=0)
+
+
 def _by_maneuver(nees: np.ndarray, eps: np.ndarray, var: np.ndarray, kind: np.ndarray,
-                 prob: float) -> list[ManeuverConsistency]:
+                 prob: float, cov: np.ndarray | None = None) -> list[ManeuverConsistency]:
     """:class:`ManeuverConsistency` per kind from aligned (M, N) NEES, (M, N, 3) errors and variances and the
-    (N,) kind of each sample; largest time share first."""
+    (N,) kind of each sample (and the (M, N, 3, 3) covariances, if known); largest time share first."""
     out = []
     n = kind.size
     for k in sorted(set(kind.tolist())):
@@ -195,11 +324,14 @@ def _by_maneuver(nees: np.ndarray, eps: np.ndarray, var: np.ndarray, kind: np.nd
         e2 = np.mean(eps[:, sel] ** 2, axis=(0, 1))
         ratio = np.where(p > 0, e2 / np.where(p > 0, p, 1.0), np.nan)
         share = _common_split(eps[:, sel])[2]
+        pr, ps = principal_ratios(eps[:, sel], cov[:, sel]) if cov is not None else (np.full(3, np.nan),) * 2
         out.append(ManeuverConsistency(
             kind=str(k), n_samples=int(sel.sum()), time_share=float(sel.sum() / n), frac_inside=summ.frac_inside,
             frac_above=summ.frac_above, frac_below=summ.frac_below, mean_nees=summ.mean_nees,
             variance_ratio={a: float(ratio[i]) for i, a in enumerate(AXES_N)},
-            common_share={a: float(share[i]) for i, a in enumerate(AXES_N)}))
+            common_share={a: float(share[i]) for i, a in enumerate(AXES_N)},
+            principal_ratio={a: float(pr[i]) for i, a in enumerate(PRINCIPAL)},
+            principal_sigma_deg={a: float(ps[i] / DEG) for i, a in enumerate(PRINCIPAL)}))
     return sorted(out, key=lambda c: (-c.n_samples, c.kind))
 
 

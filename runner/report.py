@@ -504,8 +504,29 @@ def _consistency_section(c) -> str:
         "of the band whatever the covariance. Errors that are nearly constant in each seed (a mounting "
         "residual, an accelerometer bias) make the share scatter between sets of seeds; ± is its jackknife "
         "standard error over these seeds.</p>",
+        _seed_scatter(c),
         *_maneuver_consistency(c.by_maneuver),
     ])
+
+
+def _seed_scatter(c) -> str:
+    """The per-seed NEES scatter and, over several blocks of seeds, each block's share inside the band."""
+    blocks = (f" Per block of {c.block} seeds the share inside is "
+              + " / ".join(_fmt(f, 3) for f in c.frac_inside_by_block) + "." if c.frac_inside_by_block else "")
+    return ("<p class='note'>Each seed's time-mean NEES scatters over the seeds by "
+            f"{_fmt(c.seed_nees_sd, 2)}: one flight holds about {_fmt(c.draws_per_seed, 1)} independent draws "
+            "of its error (chi2(3k)/k has variance 6/k). The fewer the draws, the more one set of seeds decides "
+            f"the share inside the band.{blocks}{_pass_rate(c)}</p>")
+
+
+def _pass_rate(c) -> str:
+    """What a consistent filter would reach (:func:`runner.consistency.consistent_pass_rate`), if known."""
+    r = c.consistent_pass_rate
+    if r is None or not np.isfinite(r):
+        return ""
+    return (f" A consistent filter whose errors were correlated over time as these are would be inside the band "
+            f"at least 90 % of the time on {100 * r:.0f} % of sets of {c.block} seeds (a surrogate drawn from "
+            "these seeds' whitened errors).")
 
 
 def _maneuver_consistency(by_maneuver) -> list[str]:
@@ -513,13 +534,17 @@ def _maneuver_consistency(by_maneuver) -> list[str]:
     if not by_maneuver:
         return []
     rows = [[html.escape(g.kind), g.time_share, g.frac_inside, g.frac_above, g.frac_below, g.mean_nees,
-             *g.variance_ratio.values(), *g.common_share.values()] for g in by_maneuver]
+             *g.variance_ratio.values(), *g.principal_ratio.values(), *g.common_share.values()]
+            for g in by_maneuver]
     return [
         "<h3>Consistency by maneuver</h3>",
         _table(["maneuver", "time share", "inside", "above", "below", "mean NEES", "e²/P north", "e²/P east",
-                "e²/P down", "common north", "common east", "common down"], rows, nd=2),
+                "e²/P down", "e²/λ smallest", "e²/λ middle", "e²/λ largest", "common north", "common east",
+                "common down"], rows, nd=2),
         "<p class='note'>All segments of one kind together. e²/P is the mean squared error over the mean "
         "variance the filter claims, per NED axis: 1 when the sigma is right, above 1 when it claims too little. "
+        "e²/λ is the same along the principal axes of each sample's covariance: above 1 along the smallest and "
+        "below along the largest says the covariance claims a correlation the errors do not have. "
         "A kind above the band with ratios near 1 and a large common share is held out by the model error "
         "common to all seeds, not by its covariance.</p>",
     ]

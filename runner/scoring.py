@@ -544,6 +544,8 @@ class ErrorSeries:
         nees: ``eps_n^T P^-1 eps_n`` per sample (3 dof).
         segment: maneuver segment index per sample; scored: mask of samples used in statistics.
         omega_ib_b: true body rate at these times (for finding the largest maneuver), rad/s.
+        P_att_n: the filter's whole covariance of ``eps_n``, rad^2, (N, 3, 3) (None where only the sigmas are
+            known); the Monte Carlo consistency uses its principal axes (:mod:`runner.consistency`).
     """
 
     t_s: np.ndarray
@@ -562,6 +564,7 @@ class ErrorSeries:
     segment_names: list[str]
     scored: np.ndarray
     omega_ib_b: np.ndarray
+    P_att_n: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
@@ -662,6 +665,7 @@ def _compute_errors(truth: Truth, estimate: Estimate, method: str, heading_pitch
         segment_names=list(truth.segment_names),
         scored=tab.scored,
         omega_ib_b=np.asarray(tr.omega_ib_b, dtype=float),
+        P_att_n=np.asarray(estimate.P_att_n, dtype=float),
     )
     return err, tab
 

@@ -61,10 +61,13 @@ def monte_carlo(name: str):
           f"{[round(v, 4) for v in cons.rms_deg.values()]} deg of which common to all seeds "
           f"{[round(v, 4) for v in cons.common_rms_deg.values()]} "
           f"(share {[round(v, 2) for v in cons.common_share.values()]} "
-          f"+- {[round(v, 2) for v in cons.common_share_se.values()]})")
+          f"+- {[round(v, 2) for v in cons.common_share_se.values()]}); {cons.draws_per_seed:.1f} independent "
+          f"draws per seed; a consistent filter with errors this correlated passes 0.90 on "
+          f"{cons.consistent_pass_rate:.2f} of sets of 20 seeds")
     for g in cons.by_maneuver:  # where the sigmas are wrong
         print(f"  {g.kind:18s} time {g.time_share:.2f} inside {g.frac_inside:.2f} mean NEES {g.mean_nees:.2f} "
               f"e2/P N/E/D {[round(v, 2) for v in g.variance_ratio.values()]} "
+              f"principal {[round(v, 2) for v in g.principal_ratio.values()]} "
               f"common {[round(v, 2) for v in g.common_share.values()]}")
     return rms, ns, np.array(resid), (np.array(sf_err), np.array(sf_true), np.array(sf_z))
 

@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from runner.consistency import consistency_series, maneuver_kind, monte_carlo_consistency
+from runner.consistency import (
+    MIN_SEEDS_PASS_RATE,
+    consistency_series,
+    consistent_pass_rate,
+    maneuver_kind,
+    monte_carlo_consistency,
+    principal_ratios,
+)
 from runner.scoring import ErrorSeries, monte_carlo_nees
 
 DEG = np.pi / 180.0
@@ -172,3 +179,105 @@ def test_consistency_by_maneuver_says_which_kind_has_the_wrong_sigma(seed):
         monte_carlo_consistency(other)
     old = [{k: s[k] for k in ("t_s", "nees", "eps_n")} for s in series[:3]]  # rows of an older campaign
     assert monte_carlo_consistency(old).by_maneuver == [] and monte_carlo_consistency(old).nees.n_runs == 3
+
+
+def _err_cov(t, eps, P, segment=None, names=("a",)) -> ErrorSeries:
+    """An ErrorSeries carrying the whole covariance ``P`` (N, 3, 3) and the NEES it gives."""
+    e = _err(t, eps, np.einsum("ni,ni->n", eps, np.linalg.solve(P, eps[..., None])[..., 0]),
+             sigma=np.sqrt(np.einsum("nii->ni", P)), segment=segment, names=names)
+    e.P_att_n = P
+    return e
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_principal_ratios_see_a_covariance_of_the_wrong_shape(seed):
+    """The errors are independent per axis, sigma each, but P claims a 0.8 correlation of north and down (the
+    heading following the north tilt): every per-axis ratio is 1, while along P's principal axes (eigenvalues
+    0.2, 1, 1.8 sigma^2) the error variance is sigma^2, ratios 5 / 1 / 0.56.  In a second kind P is right."""
+    rng = np.random.default_rng(seed)
+    sig = 0.05 * DEG
+    t = np.arange(2000.0)
+    segment = np.repeat([0, 1], 1000)
+    P = np.tile(np.eye(3) * sig**2, (t.size, 1, 1))
+    P[segment == 0, 0, 2] = P[segment == 0, 2, 0] = 0.8 * sig**2
+    series = [consistency_series(_err_cov(t, rng.standard_normal((t.size, 3)) * sig, P, segment,
+                                          ["0:turn", "1:cruise"])) for _ in range(20)]
+    assert np.asarray(series[0]["cov_n"]).shape == (t.size, 3)
+    by = {g.kind: g for g in monte_carlo_consistency(series).by_maneuver}
+    wrong, right = by["turn"], by["cruise"]
+    assert all(v == pytest.approx(1.0, abs=0.05) for v in wrong.variance_ratio.values())
+    assert list(wrong.principal_ratio.values()) == pytest.approx([5.0, 1.0, 1 / 1.8], rel=0.06)
+    assert list(wrong.principal_sigma_deg.values()) == pytest.approx(np.sqrt([0.2, 1.0, 1.8]) * 0.05, rel=1e-6)
+    assert list(right.principal_ratio.values()) == pytest.approx([1.0, 1.0, 1.0], abs=0.06)
+    # series without the off-diagonal terms (an older campaign's rows): per-axis ratios only
+    old = [{k: v for k, v in s.items() if k != "cov_n"} for s in series]
+    assert all(np.isnan(v) for g in monte_carlo_consistency(old).by_maneuver for v in g.principal_ratio.values())
+
+
+def test_principal_ratios_leave_out_covariances_that_are_not_positive_definite():
+    """Eigenvalues 1 (y), 4 (x), 9 (z): an error of 2 along x is one sigma along the middle axis; the second
+    sample's singular covariance is left out."""
+    e = np.array([[2.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    C = np.array([np.diag([4.0, 1.0, 9.0]), np.diag([1.0, 1.0, 0.0])])
+    ratio, sigma = principal_ratios(e, C)
+    np.testing.assert_allclose(ratio, [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(sigma, [1.0, 2.0, 3.0])
+    assert np.all(np.isnan(principal_ratios(e, np.zeros((2, 3, 3)))[0]))
+
+
+@pytest.mark.parametrize("seed", [23, 24])
+def test_draws_per_seed_and_the_share_per_block_of_seeds(seed):
+    """Errors constant over each seed's flight give one draw per seed (chi2(3): mean 3, variance 6), whatever
+    the size of P; white errors give as many as samples.  Of 60 seeds in blocks of 20, a block whose errors
+    are 0.6 of the claimed sigma (NEES 0.36 x 3) is below its band all the time, the others near 0.95."""
+    rng = np.random.default_rng(seed)
+    sig = 0.05 * DEG
+    t = np.arange(300.0)
+
+    def seeds(m, const, scale=1.0):
+        out = []
+        for _ in range(m):
+            eps = (np.tile(rng.standard_normal(3), (t.size, 1)) if const else rng.standard_normal((t.size, 3)))
+            eps = eps * sig * scale
+            out.append(consistency_series(_err(t, eps, np.sum(eps**2, axis=1) / sig**2)))
+        return out
+
+    const = monte_carlo_consistency(seeds(200, True))
+    assert const.draws_per_seed == pytest.approx(1.0, rel=0.3)  # sd of 200 chi2(3) draws: a few % apart
+    big = monte_carlo_consistency(seeds(200, True, scale=5.0))  # P 25 times too small: the same draws
+    assert big.nees.mean_nees > 50 and big.draws_per_seed == pytest.approx(1.0, rel=0.3)
+    white = monte_carlo_consistency(seeds(20, False))
+    assert white.draws_per_seed > 100  # 300 independent samples per seed
+    c = monte_carlo_consistency(seeds(20, False) + seeds(20, False, scale=0.6) + seeds(20, False))
+    assert c.block == 20 and len(c.frac_inside_by_block) == 3
+    assert c.frac_inside_by_block[0] > 0.85 and c.frac_inside_by_block[2] > 0.85
+    assert c.frac_inside_by_block[1] == 0.0
+    assert monte_carlo_consistency(seeds(30, False)).frac_inside_by_block == []  # fewer than two blocks
+    assert np.isnan(monte_carlo_consistency(seeds(2, False)).draws_per_seed)
+
+
+@pytest.mark.parametrize("seed", [25, 26])
+def test_consistent_pass_rate_for_constant_and_for_white_errors(seed):
+    """Errors constant over each seed's flight: a block's mean NEES is one draw of chi2(60)/20 for the whole
+    flight, inside its band for all of it with probability 0.95 and never otherwise, so the rate is 0.95.
+    White errors put every block near 0.95 of the time inside: the rate is near 1.  The rate does not depend
+    on the size of P (whitening removes it), and the run's figure is the function's."""
+    rng = np.random.default_rng(seed)
+    sig = 0.05 * DEG
+    t = np.arange(200.0)
+    A = np.array([[1.0, 0.0, 0.3], [0.0, 0.8, 0.0], [0.3, 0.0, 1.5]]) * sig  # P = A A^T, correlated
+    P = np.tile(A @ A.T, (60, t.size, 1, 1))
+    const = np.tile((rng.standard_normal((60, 1, 3)) @ A.T), (1, t.size, 1))
+    rate = consistent_pass_rate(const, P, draws=800, rng=np.random.default_rng(seed))
+    assert rate == pytest.approx(0.95, abs=0.03)
+    white = rng.standard_normal((60, t.size, 3)) @ A.T
+    assert consistent_pass_rate(white, P, draws=200) > 0.97
+    # not the size of P: the same errors with a P four times too large give the same rate
+    assert consistent_pass_rate(const, 4.0 * P, draws=800, rng=np.random.default_rng(seed)) == rate
+    series = [consistency_series(_err_cov(t, e, p)) for e, p in zip(const, P, strict=True)]
+    assert monte_carlo_consistency(series).consistent_pass_rate == pytest.approx(
+        consistent_pass_rate(np.asarray([s["eps_n"] for s in series]), P, 20), abs=0.04)
+    assert np.isnan(monte_carlo_consistency(series[:MIN_SEEDS_PASS_RATE - 1]).consistent_pass_rate)  # too few
+    assert np.isnan(consistent_pass_rate(const, np.zeros_like(P)))  # not positive definite
+    with pytest.raises(ValueError, match="at least 2 seeds"):
+        consistent_pass_rate(const[:1], P[:1])
