@@ -40,16 +40,16 @@ with ``C_nb_est = exp([eps_n x]) C_nb_true`` as in :mod:`ahrs.ekf` (reset ``q_nb
 measured boresight, ``C_n,body = C_n,imu (I + [delta x])``, a constant drawn at installation (one-sigma
 ``imu_boresight_sigma_deg`` of the metadata, 0.03 deg on the F-16).  The strapdown and the accelerometers live
 in the IMU's axes; the flow angles are the airframe's, so they see it, ``v_body = v_imu + [v_imu x] delta``;
-the compass sees its heading part (:func:`heading_residual`).  Flying inverted turns it into twice its heading
-component (on flight 3 the heading error jumped by 0.04-0.15 deg at every entry into inverted flight before
-it was a state).  The output is the airframe's attitude ``q_nb exp(delta / 2)``, its error
-``eps_out = eps - C_nb ddelta`` (:func:`output_attitude`).  By default ``delta`` is a consider state
-(``InsSettings.misalignment_estimated`` False): no update corrects it, but every update and the output
-covariance account for it.  The flow-angle models' errors (0.1-1 deg, correlated over whole turns) are
-larger than ``delta`` (0.03 deg) and an estimated ``delta`` takes them in: measured before the flow-error
-and accelerometer-bias states (seeds 1000-1019, p95 of RMS roll / pitch / heading), flight 2 went from 0.086
-/ 0.070 / 0.065 to 0.107 / 0.127 / 0.153 deg with its Monte Carlo NEES inside its band 0.09 of the time,
-while flight 3, with its inverted passes, gained (heading 0.114 to 0.110, NEES 0.61 to 0.70).
+the compass sees ``delta_z``, the card's frame being the IMU's turned by it (:func:`heading_residual`).
+Flying inverted turns it into twice its heading error (on flight 3 the heading error jumped by 0.04-0.15 deg
+at every entry into inverted flight before it was a state).  The output is the airframe's attitude
+``q_nb exp(delta / 2)``, its error ``eps_out = eps - C_nb ddelta`` (:func:`output_attitude`).  By default ``delta``
+is a consider state (``InsSettings.misalignment_estimated`` False): no update corrects it, but every update
+and the output covariance account for it.  The flow-angle models' errors (0.1-1 deg, correlated over whole
+turns) are larger than ``delta`` (0.03 deg) and an estimated ``delta`` takes them in: measured before the
+flow-error and accelerometer-bias states (seeds 1000-1019, p95 of RMS roll / pitch / heading), flight 2 went
+from 0.086 / 0.070 / 0.065 to 0.107 / 0.127 / 0.153 deg with its Monte Carlo NEES inside its band 0.09 of the
+time, while flight 3, with its inverted passes, gained (heading 0.114 to 0.110, NEES 0.61 to 0.70).
 
 Strapdown, per IMU sample (increments over ``dt``)::
 
@@ -648,19 +648,24 @@ def update_heading(state: InsState, m_meas_b: np.ndarray, m_n: np.ndarray, model
 
 
 def heading_residual(state: InsState, m_meas_b: np.ndarray, m_n: np.ndarray) -> float:
-    """The calibrated compass's heading against the model's, ``psi(C_nb m_b) - psi(m_n) + (C_nb delta)_D``.
+    """The calibrated compass's heading against the model's, ``psi(C_nb m_b) - psi(m_n) - G delta``, with
+    ``G`` the harmonization residual's columns of :func:`heading_jacobian`.
 
     The deviation card's heading is the airframe's (the swing's reference is the surveyed heading of the
     airframe, turned with the gyros), its tilt the IMU's (the swing levels with the accelerometers): the
-    compass sees the heading part of the harmonization residual, ``(C_nb delta)_D``, and nothing else of it.
+    card's frame is the IMU's turned by ``delta_z`` about body z, and no other part of ``delta`` reaches the
+    compass.  As in :mod:`ahrs.ekf` (:func:`ahrs.ekf.card_frame_columns`), that turn is an attitude error
+    ``-C_nb (0, 0, delta_z)`` of what the compass sees: in a bank it tilts the field too, which the dip turns
+    into heading.
     """
-    return ekf.heading_residual(state.q_nb, m_meas_b, m_n) + float(dcm_from_quat(state.q_nb)[2] @ state.mis_b)
+    H = heading_jacobian(state, m_n)
+    return ekf.heading_residual(state.q_nb, m_meas_b, m_n) - float(H[I_MIS] @ state.mis_b)
 
 
 def heading_jacobian(state: InsState, m_n: np.ndarray) -> np.ndarray:
     """``d r / d dx`` of :func:`heading_residual`: :func:`ahrs.ekf.heading_jacobian` on the attitude and
-    ``-(C_nb)_D`` on the harmonization residual."""
+    ``-H_eps C_nb[:, 2]`` on ``delta_z`` (:func:`ahrs.ekf.card_frame_columns`)."""
     H = np.zeros(N)
     H[:3] = ekf.heading_jacobian(m_n)[0, :3]
-    H[I_MIS] = -dcm_from_quat(state.q_nb)[2]
+    H[I_MIS.start + 2] = -float(H[:3] @ dcm_from_quat(state.q_nb)[:, 2])
     return H

@@ -431,15 +431,15 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                     if abs(nm - nn) <= prm[Q_MTOL] * nn:
                         mm0, mm1, mm2 = mv(C, mb0, mb1, mb2)
                         dpsi = np.arctan2(mm1, mm0) - np.arctan2(mn1, mn0)
-                        rh = np.arctan2(np.sin(dpsi), np.cos(dpsi)) + C[2, 0] * mi0 + C[2, 1] * mi1 + C[2, 2] * mi2
                         mh2 = mn0 * mn0 + mn1 * mn1
                         for j in range(_N):
                             H[j] = 0.0
                         H[0] = -mn2 * mn0 / mh2
                         H[1] = -mn2 * mn1 / mh2
                         H[2] = 1.0
-                        for j in range(3):  # the card's heading is the airframe's (its tilt the IMU's)
-                            H[21 + j] = -C[2, j]
+                        # the card's frame is the IMU's turned by delta_z about body z (ahrs.ekf.card_frame_columns)
+                        H[23] = -(H[0] * C[0, 2] + H[1] * C[1, 2] + C[2, 2])
+                        rh = np.arctan2(np.sin(dpsi), np.cos(dpsi)) - H[23] * mi2
                         rv = prm[Q_RMAG] + prm[Q_RMAGT] * nn2 * 2.0 * (1.0 - C[2, 2])
                         Rh = rv / mh2 + prm[Q_RHFL] + (pend_w * mag_ts) ** 2
                         nis, rej_m = _update(P, H, rh, Rh, prm[Q_GATEM], 2, 3, dx, PH, IKH, A)

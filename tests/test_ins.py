@@ -50,10 +50,11 @@ def _measurements(st: ins.InsState) -> np.ndarray:
 
 
 def _compass(st: ins.InsState, m_n: np.ndarray) -> np.ndarray:
-    """What the calibrated compass reads in state ``st``: the field in the IMU's axes turned about the vertical
-    by the heading part of the harmonization residual (the deviation card's heading is the airframe's)."""
+    """What the calibrated compass reads in state ``st``: the field in the card's frame, the IMU's axes turned
+    about body z by the harmonization residual's ``delta_z`` (the deviation card's heading is the airframe's,
+    its tilt the IMU's): ``C_card,n m_n`` with ``C_n,card = C_nb R_z(delta_z)``."""
     C = dcm_from_quat(st.q_nb)
-    return C.T @ dcm_from_rotvec(np.array([0.0, 0.0, -float(C[2] @ st.mis_b)])) @ m_n
+    return (C @ dcm_from_rotvec(np.array([0.0, 0.0, float(st.mis_b[2])]))).T @ m_n
 
 
 def test_measurement_jacobians_against_finite_differences():
@@ -86,7 +87,10 @@ def test_measurement_jacobians_against_finite_differences():
         H_h = ins.heading_jacobian(est, m_n)
         assert r == pytest.approx(float(H_h @ dx), rel=5e-3, abs=1e-9)
         assert abs(float(H_h[ins.I_MIS] @ dx[ins.I_MIS])) > 1e-6  # the residual's part in the test
-        assert ins.heading_residual(true, _compass(true, m_n), m_n) == pytest.approx(0.0, abs=1e-12)
+        # what the true state reads, against the true state: zero to second order in delta (the card's turn is
+        # linearized), a hundredth of its first-order effect
+        first = abs(float(H_h[ins.I_MIS] @ true.mis_b))
+        assert abs(ins.heading_residual(true, _compass(true, m_n), m_n)) < 1e-2 * first
 
 
 def _propagated_error(est: ins.InsState, dx: np.ndarray):
