@@ -666,6 +666,8 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
                 p.add_row(k, *[_fmt(agg[k][a]) for a in ("p50", "p95", "max", "mean")])
         console.print(p)
     if consistency is not None:
+        from runner.consistency import scatter_summary
+
         n = consistency.nees
         c = Table(title=f"Monte Carlo consistency over {n.n_runs} seeds ({consistency.n_samples} samples): mean NEES "
                         f"{n.mean_nees:.2f}, inside the 95 % band [{n.bound_lo:.2f}, {n.bound_hi:.2f}] "
@@ -677,7 +679,8 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
             c.add_row(a, _fmt(consistency.rms_deg[a], 4), _fmt(consistency.common_rms_deg[a], 4),
                       _fmt(consistency.common_share[a], 2), _fmt(consistency.common_share_se[a], 2))
         console.print(c)
-        console.print(_seed_scatter_line(consistency))
+        if line := scatter_summary(consistency):
+            console.print(line)
         if consistency.by_maneuver:
             b = Table(title="consistency by maneuver (e2/P: error variance over claimed variance, N / E / D; "
                             "along P's principal axes, smallest / middle / largest eigenvalue)",
@@ -698,20 +701,6 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
         for x in gates:
             g.add_row(x.gate, _fmt(x.value, 4), f"{x.limit:g}", "[green]PASS[/]" if x.passed else "[red]FAIL[/]")
         console.print(g)
-
-
-def _seed_scatter_line(c) -> str:
-    """How far one set of seeds decides the NEES share (:class:`runner.consistency.MonteCarloConsistency`):
-    the independent draws per seed and, for a run of several blocks of seeds, each block's share."""
-    line = (f"per-seed mean NEES: sd {_fmt(c.seed_nees_sd, 2)} over the seeds, "
-            f"{_fmt(c.draws_per_seed, 1)} independent draws per seed")
-    if c.frac_inside_by_block:
-        line += (f"; inside the band per block of {c.block} seeds: "
-                 + " / ".join(_fmt(f, 3) for f in c.frac_inside_by_block))
-    if not _is_nan(c.consistent_pass_rate):
-        line += (f"; a consistent filter with errors this correlated would be inside >= 90 % of the time on "
-                 f"{_fmt(100 * c.consistent_pass_rate, 0)} % of sets of {c.block} seeds")
-    return line
 
 
 def _is_nan(v) -> bool:

@@ -34,15 +34,14 @@ constant over the flight, large for white errors, whatever the size of ``P``).
 :attr:`MonteCarloConsistency.frac_inside_by_block` is the share inside the band for each consecutive block
 of ``block`` seeds, each against its own band (a 60-seed run: three sets of 20).
 
-What share a *consistent* filter would reach on these errors is :func:`consistent_pass_rate`: each seed's
-error whitened by its own ``P`` (``w = L^-1 eps``, ``L L^T = P``) is, for a consistent filter, ``N(0, I)`` at
-every time, correlated over time as the errors are.  The M seeds' ``w`` are taken as draws of a zero-mean
+What share a *consistent* filter would reach on these errors is :func:`consistent_pass_rate`.  A consistent
+filter's ``P`` is its errors' covariance at each time.  The M seeds' errors are taken as draws of a zero-mean
 Gaussian process (its covariance over time and axes the seeds' second moment, of rank M); new seeds drawn
-from it are whitened again per time, so that each sample is exactly ``N(0, I)``, and the share of time the
-mean NEES of a block of them is inside its band is counted.  The rate is the fraction of drawn blocks whose
-share reaches the target.  It depends on how the errors are correlated over time, not on how well ``P``
-sizes them (whitening removes the size).  Measured on flights 1-3 (paper9_sf and airdata_ins, 2026-12-22):
-0.82-0.88 per flight for a target of 0.90 with blocks of 20, from any 20 of 60 seeds as from all 60
+from it are whitened per time by that covariance, so that each sample is exactly ``N(0, I)``, and the share
+of time the mean NEES of a block of them is inside its band is counted.  The rate is the fraction of drawn
+blocks whose share reaches the target.  It depends on how the errors are correlated over time, not on the
+filter's ``P`` at all.  Measured on flights 1-3 (paper9_sf and airdata_ins, 2026-12-22):
+0.83-0.89 per flight for a target of 0.90 with blocks of 20, from any 20 of 60 seeds as from all 60
 (docs/consistency.md).  The draws are Gaussian; the errors' own tails are not in the rate.
 
 A campaign row carries the decimated series of its seed (:func:`consistency_series`: scored samples, one
@@ -159,11 +158,11 @@ class MonteCarloConsistency:
         seed_nees_sd: the standard deviation over the seeds of each seed's time-mean NEES.
         draws_per_seed: ``2 m^2 / (3 seed_nees_sd^2)`` with ``m`` the mean of the seeds' time-mean NEES: the
             independent draws of the error one seed's flight holds (module docstring; NaN below three seeds).
+            An error common to all seeds narrows their spread and so raises it.
         block: seeds per block of ``frac_inside_by_block``; frac_inside_by_block: the NEES share inside its
             band for each whole block of consecutive seeds (empty with fewer than two blocks).
-        consistent_pass_rate: :func:`consistent_pass_rate` for ``block`` seeds and a share of 0.90 (NaN for
-            series without the covariance's off-diagonal terms, and below ``MIN_SEEDS_PASS_RATE`` seeds, too
-            few to estimate how the errors are correlated).
+        consistent_pass_rate: :func:`consistent_pass_rate` for ``block`` seeds and a share of 0.90 (NaN below
+            ``MIN_SEEDS_PASS_RATE`` seeds, too few to estimate how the errors are correlated).
     """
 
     nees: NeesSummary
@@ -182,43 +181,70 @@ class MonteCarloConsistency:
 
 #: the issue's figure: the Monte Carlo NEES inside its band at least this share of the time
 TARGET_INSIDE = 0.90
-#: the fewest seeds from which :func:`consistent_pass_rate` is reported in a run (the rate of 20 of flight 1's
-#: seeds is within 0.04 of that of 60)
-MIN_SEEDS_PASS_RATE = 10
+#: the fewest seeds from which a run reports :func:`consistent_pass_rate`: drawn from fewer, the surrogate's own
+#: correlation over time lowers it (white errors: 0.89 from 10 seeds, 0.94 from 20, 0.99 from 60)
+MIN_SEEDS_PASS_RATE = 20
 
 
-def consistent_pass_rate(eps: np.ndarray, cov: np.ndarray, block: int = 20, target: float = TARGET_INSIDE,
-                         prob: float = 0.95, draws: int = 200, rng: np.random.Generator | None = None) -> float:
+def consistent_pass_rate(eps: np.ndarray, block: int = 20, target: float = TARGET_INSIDE, prob: float = 0.95,
+                         draws: int = 400, rng: np.random.Generator | None = None) -> float:
     """The probability that a consistent filter, whose errors are correlated over time as ``eps`` are, has
     its Monte Carlo NEES over ``block`` seeds inside the ``prob`` band at least ``target`` of the time (module
-    docstring).  ``eps`` (M, N, 3) and ``cov`` (M, N, 3, 3) on a common time grid, M >= 2; ``draws`` blocks
-    drawn with ``rng`` (seeded: 0 unless given).  NaN when a covariance is not positive definite."""
+    docstring).  ``eps`` (M, N, 3) on a common time grid, M >= 3; ``draws`` blocks drawn with ``rng``
+    (seeded: 0 unless given; the rate's own scatter is about ``sqrt(r (1 - r) / draws)``, 0.017 at 0.85).
+
+    A consistent filter's ``P`` is the errors' covariance at each time; the draws are whitened with the
+    seeds' second moment per time, so the rate depends on the errors alone, not on the filter's ``P``.
+    Times where that moment is singular (every seed's error zero or in one direction) are left out; NaN
+    when no time is left.  Drawn from the span of M seeds, the surrogate carries spurious correlation over
+    time of order ``1 / sqrt(M)``: for white errors it reads 0.94 from 20 seeds and 0.99 from 60."""
     eps = np.asarray(eps, float)
-    cov = np.asarray(cov, float)
     m, n = eps.shape[:2]
-    if m < 2 or n == 0:
-        raise ValueError(f"consistent_pass_rate needs at least 2 seeds and one time, got {m} x {n}")
-    try:
-        chol = np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
+    if m < 3 or n == 0:
+        raise ValueError(f"consistent_pass_rate needs at least 3 seeds and one time, got {m} x {n}")
+    if not np.all(np.isfinite(eps)):
+        raise ValueError("consistent_pass_rate: the errors must be finite (leave out the times where they are not)")
+    _, sv, vt = np.linalg.svd(eps.reshape(m, -1), full_matrices=False)
+    rank = sv > 1e-10 * sv[0] if sv[0] > 0 else np.zeros(sv.size, bool)
+    if not np.any(rank):
         return float("nan")
-    w = np.linalg.solve(chol, eps[..., None])[..., 0]  # (M, N, 3): N(0, I) per sample when consistent
-    _, sv, vt = np.linalg.svd(w.reshape(m, -1), full_matrices=False)
-    basis = (sv[:, None] * vt / np.sqrt(m)).reshape(-1, n, 3)  # a draw is z @ basis, z ~ N(0, I_M)
-    c = np.einsum("kti,ktj->tij", basis, basis)  # the draws' covariance per time
+    # a draw is z @ basis, z ~ N(0, I_rank): the seeds' second moment over time and axes
+    basis = (sv[rank, None] * vt[rank] / np.sqrt(m)).reshape(-1, n, 3)
+    c = np.einsum("kti,ktj->tij", basis, basis)  # the seeds' second moment per time, the draws' covariance
     lam, vec = np.linalg.eigh(c)
-    if np.any(lam <= 0.0):
+    ok = lam[:, 0] > 1e-12 * np.maximum(lam[:, 2], np.finfo(float).tiny)
+    if not np.any(ok):
         return float("nan")
-    rewhite = np.einsum("tij,tj,tkj->tik", vec, 1.0 / np.sqrt(lam), vec)  # c^-1/2
+    basis, lam, vec = basis[:, ok], lam[ok], vec[ok]
+    whiten = np.einsum("tij,tj,tkj->tik", vec, 1.0 / np.sqrt(lam), vec)  # c^-1/2: each drawn sample N(0, I)
     lo, hi = nees_bounds(block, 3, prob)
     rng = np.random.default_rng(0) if rng is None else rng
+    k, n_ok = basis.shape[:2]
+    flat = basis.reshape(k, -1)
     hits = 0
     for _ in range(draws):
-        x = np.einsum("sk,kti->sti", rng.standard_normal((block, basis.shape[0])), basis)
-        x = np.einsum("tij,stj->sti", rewhite, x)
+        x = (rng.standard_normal((block, k)) @ flat).reshape(block, n_ok, 3)
+        x = np.matmul(whiten, x[..., None])[..., 0]
         mean = np.sum(x**2, axis=2).mean(axis=0)
         hits += np.mean((mean >= lo) & (mean <= hi)) >= target
     return hits / draws
+
+
+def scatter_summary(c: MonteCarloConsistency) -> str:
+    """One sentence on how far one set of seeds decides the share inside the band (the console's and the
+    report's): the independent draws per seed, each block's share, the rate of a consistent filter."""
+    parts = []
+    if np.isfinite(c.draws_per_seed):
+        parts.append(f"one flight holds about {c.draws_per_seed:.1f} independent draws of each seed's error "
+                     f"(its time-mean NEES scatters by {c.seed_nees_sd:.2f} over the seeds)")
+    if c.frac_inside_by_block:
+        parts.append(f"inside the band per block of {c.block} seeds: "
+                     + " / ".join(f"{f:.3f}" for f in c.frac_inside_by_block))
+    if np.isfinite(c.consistent_pass_rate):
+        parts.append(f"a consistent filter whose errors were correlated over time as these are would be inside "
+                     f"at least {100 * TARGET_INSIDE:.0f} % of the time on {100 * c.consistent_pass_rate:.0f} % of "
+                     f"sets of {c.block} seeds")
+    return "; ".join(parts)
 
 
 def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 0.95,
@@ -289,8 +315,8 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
         draws_per_seed=2.0 * float(np.mean(nees)) ** 2 / (3.0 * seed_sd**2) if seed_sd > 0 else float("nan"),
         block=int(block),
         frac_inside_by_block=[float(f) for f in blocks],
-        consistent_pass_rate=consistent_pass_rate(eps, cov[:, good], block)
-        if with_cov and block >= 2 and m >= MIN_SEEDS_PASS_RATE else float("nan"),
+        consistent_pass_rate=consistent_pass_rate(eps, block)
+        if block >= 2 and m >= MIN_SEEDS_PASS_RATE else float("nan"),
     )
 
 

@@ -32,6 +32,7 @@ import numpy as np  # noqa: E402
 
 from ahrs.estimate import campaign_warning  # noqa: E402
 from runner.calibration_table import calibration_rows  # noqa: E402
+from runner.consistency import scatter_summary  # noqa: E402
 from runner.output_files import chmod_default  # noqa: E402
 from runner.scoring import (  # noqa: E402
     DEG,
@@ -510,23 +511,12 @@ def _consistency_section(c) -> str:
 
 
 def _seed_scatter(c) -> str:
-    """The per-seed NEES scatter and, over several blocks of seeds, each block's share inside the band."""
-    blocks = (f" Per block of {c.block} seeds the share inside is "
-              + " / ".join(_fmt(f, 3) for f in c.frac_inside_by_block) + "." if c.frac_inside_by_block else "")
-    return ("<p class='note'>Each seed's time-mean NEES scatters over the seeds by "
-            f"{_fmt(c.seed_nees_sd, 2)}: one flight holds about {_fmt(c.draws_per_seed, 1)} independent draws "
-            "of its error (chi2(3k)/k has variance 6/k). The fewer the draws, the more one set of seeds decides "
-            f"the share inside the band.{blocks}{_pass_rate(c)}</p>")
-
-
-def _pass_rate(c) -> str:
-    """What a consistent filter would reach (:func:`runner.consistency.consistent_pass_rate`), if known."""
-    r = c.consistent_pass_rate
-    if r is None or not np.isfinite(r):
+    """:func:`runner.consistency.scatter_summary` as a note, if there is anything to say."""
+    line = scatter_summary(c)
+    if not line:
         return ""
-    return (f" A consistent filter whose errors were correlated over time as these are would be inside the band "
-            f"at least 90 % of the time on {100 * r:.0f} % of sets of {c.block} seeds (a surrogate drawn from "
-            "these seeds' whitened errors).")
+    return (f"<p class='note'>How far one set of seeds decides the share inside the band: {html.escape(line)}. "
+            "The fewer independent draws a flight holds, the more the seeds drawn decide that share.</p>")
 
 
 def _maneuver_consistency(by_maneuver) -> list[str]:

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from ahrs.rotations import dcm_from_rotvec
 from runner.consistency import (
     MIN_SEEDS_PASS_RATE,
     consistency_series,
@@ -214,6 +215,24 @@ def test_principal_ratios_see_a_covariance_of_the_wrong_shape(seed):
     assert all(np.isnan(v) for g in monte_carlo_consistency(old).by_maneuver for v in g.principal_ratio.values())
 
 
+def test_principal_ratios_project_on_the_right_axes():
+    """P with eigenvalues 1, 4, 9 sigma^2 along a rotated, non-symmetric set of axes, and errors drawn with
+    variances 2, 1, 0.5 sigma^2 along the same axes: ratios 2 / 0.25 / 0.056.  Every off-diagonal entry of P
+    differs, so a series that rebuilt P with two of them swapped, or projected on the rows of the eigenvector
+    matrix instead of its columns, would not give these."""
+    rng = np.random.default_rng(27)
+    sig = 0.05 * DEG
+    R = dcm_from_rotvec(np.array([0.4, -0.7, 0.3]))
+    P = R @ np.diag([1.0, 4.0, 9.0]) @ R.T * sig**2
+    assert len({round(P[i, j] / sig**2, 6) for i, j in ((0, 1), (0, 2), (1, 2))}) == 3
+    t = np.arange(4000.0)
+    series = [consistency_series(_err_cov(t, (rng.standard_normal((t.size, 3)) * np.sqrt([2.0, 1.0, 0.5]))
+                                          @ R.T * sig, np.tile(P, (t.size, 1, 1)))) for _ in range(10)]
+    (g,) = monte_carlo_consistency(series).by_maneuver
+    assert list(g.principal_ratio.values()) == pytest.approx([2.0, 0.25, 0.5 / 9.0], rel=0.05)
+    assert list(g.principal_sigma_deg.values()) == pytest.approx([0.05, 0.1, 0.15], rel=1e-6)
+
+
 def test_principal_ratios_leave_out_covariances_that_are_not_positive_definite():
     """Eigenvalues 1 (y), 4 (x), 9 (z): an error of 2 along x is one sigma along the middle axis; the second
     sample's singular covariance is left out."""
@@ -242,9 +261,9 @@ def test_draws_per_seed_and_the_share_per_block_of_seeds(seed):
             out.append(consistency_series(_err(t, eps, np.sum(eps**2, axis=1) / sig**2)))
         return out
 
-    const = monte_carlo_consistency(seeds(200, True))
-    assert const.draws_per_seed == pytest.approx(1.0, rel=0.3)  # sd of 200 chi2(3) draws: a few % apart
-    big = monte_carlo_consistency(seeds(200, True, scale=5.0))  # P 25 times too small: the same draws
+    const = monte_carlo_consistency(seeds(400, True))
+    assert const.draws_per_seed == pytest.approx(1.0, rel=0.3)  # from 400 chi2(3) draws: within 10 % (1 sd)
+    big = monte_carlo_consistency(seeds(400, True, scale=5.0))  # P 25 times too small: the same draws
     assert big.nees.mean_nees > 50 and big.draws_per_seed == pytest.approx(1.0, rel=0.3)
     white = monte_carlo_consistency(seeds(20, False))
     assert white.draws_per_seed > 100  # 300 independent samples per seed
@@ -257,27 +276,40 @@ def test_draws_per_seed_and_the_share_per_block_of_seeds(seed):
 
 
 @pytest.mark.parametrize("seed", [25, 26])
-def test_consistent_pass_rate_for_constant_and_for_white_errors(seed):
+def test_consistent_pass_rate_for_errors_of_known_structure(seed):
     """Errors constant over each seed's flight: a block's mean NEES is one draw of chi2(60)/20 for the whole
     flight, inside its band for all of it with probability 0.95 and never otherwise, so the rate is 0.95.
-    White errors put every block near 0.95 of the time inside: the rate is near 1.  The rate does not depend
-    on the size of P (whitening removes it), and the run's figure is the function's."""
+    Constant over each half of the flight, independently: both halves must be inside, 0.95^2 = 0.90.  White
+    errors put every block near 0.95 of the time inside: near 1.  The rate is the errors' alone: scaling every
+    seed's error by the same factor at each time (a consistent filter's P would follow it) changes nothing."""
     rng = np.random.default_rng(seed)
     sig = 0.05 * DEG
-    t = np.arange(200.0)
-    A = np.array([[1.0, 0.0, 0.3], [0.0, 0.8, 0.0], [0.3, 0.0, 1.5]]) * sig  # P = A A^T, correlated
-    P = np.tile(A @ A.T, (60, t.size, 1, 1))
-    const = np.tile((rng.standard_normal((60, 1, 3)) @ A.T), (1, t.size, 1))
-    rate = consistent_pass_rate(const, P, draws=800, rng=np.random.default_rng(seed))
-    assert rate == pytest.approx(0.95, abs=0.03)
-    white = rng.standard_normal((60, t.size, 3)) @ A.T
-    assert consistent_pass_rate(white, P, draws=200) > 0.97
-    # not the size of P: the same errors with a P four times too large give the same rate
-    assert consistent_pass_rate(const, 4.0 * P, draws=800, rng=np.random.default_rng(seed)) == rate
-    series = [consistency_series(_err_cov(t, e, p)) for e, p in zip(const, P, strict=True)]
-    assert monte_carlo_consistency(series).consistent_pass_rate == pytest.approx(
-        consistent_pass_rate(np.asarray([s["eps_n"] for s in series]), P, 20), abs=0.04)
+    n = 200
+    A = np.array([[1.0, 0.0, 0.3], [0.0, 0.8, 0.0], [0.3, 0.0, 1.5]]) * sig  # correlated axes
+
+    def pieces(k, m=60):
+        draws = rng.standard_normal((m, k, 3)) @ A.T
+        return np.repeat(draws, n // k, axis=1)
+
+    const = pieces(1)
+    rate = consistent_pass_rate(const, draws=1000, rng=np.random.default_rng(seed))
+    assert rate == pytest.approx(0.95, abs=0.025)
+    assert consistent_pass_rate(pieces(2), draws=1000) == pytest.approx(0.95**2, abs=0.035)
+    white = rng.standard_normal((60, n, 3)) @ A.T
+    assert consistent_pass_rate(white, draws=200) > 0.97
+    scale = np.exp(np.sin(np.arange(n) / 20.0))[None, :, None]
+    assert consistent_pass_rate(const * scale, draws=1000, rng=np.random.default_rng(seed)) == pytest.approx(
+        rate, abs=1e-12)
+    # the run's figure is the function's, from the series' errors
+    t = np.arange(float(n))
+    P = np.tile(A @ A.T, (n, 1, 1))
+    halves = pieces(2, m=MIN_SEEDS_PASS_RATE)
+    series = [consistency_series(_err_cov(t, e, P)) for e in halves]
+    c = monte_carlo_consistency(series)
+    assert c.consistent_pass_rate == consistent_pass_rate(np.asarray([s["eps_n"] for s in series]), c.block)
     assert np.isnan(monte_carlo_consistency(series[:MIN_SEEDS_PASS_RATE - 1]).consistent_pass_rate)  # too few
-    assert np.isnan(consistent_pass_rate(const, np.zeros_like(P)))  # not positive definite
-    with pytest.raises(ValueError, match="at least 2 seeds"):
-        consistent_pass_rate(const[:1], P[:1])
+    assert np.isnan(consistent_pass_rate(np.zeros((5, n, 3))))  # no time with errors in every direction
+    with pytest.raises(ValueError, match="at least 3 seeds"):
+        consistent_pass_rate(const[:2])
+    with pytest.raises(ValueError, match="finite"):
+        consistent_pass_rate(np.where(np.arange(n)[None, :, None] == 3, np.nan, const))

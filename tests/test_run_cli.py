@@ -204,13 +204,13 @@ def test_monte_carlo_table_parquet_and_seed_files(inputs, tmp_path, capsys):
     # the seed files carry the covariance's off-diagonal terms, so the ratios along P's principal axes exist
     assert len(json.loads((run / "seeds" / "7.json").read_text())["consistency"]["cov_n"]) == n_t
     assert all(0 < g["principal_ratio"][k] < 1e3 for g in by for k in ("smallest", "middle", "largest"))
-    assert all(g["principal_sigma_deg"]["smallest"] <= g["principal_sigma_deg"]["largest"] for g in by)
     assert cons["draws_per_seed"] > 0 and cons["frac_inside_by_block"] == []  # 3 seeds: no blocks of 20
+    assert cons["consistent_pass_rate"] is None  # NaN in JSON: too few seeds to say
     report = (run / "report.html").read_text()
     assert "Monte Carlo consistency (3 seeds)" in report and "Consistency by maneuver" in report
     assert "e²/λ smallest" in report and "independent draws" in report
     assert "Monte Carlo consistency over 3 seeds" in out and "consistency by maneuver" in out
-    assert "independent draws per seed" in out
+    assert "independent draws of each seed's error" in out
 
 
 def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
