@@ -135,8 +135,7 @@ class ManeuverConsistency:
     variance_ratio: dict[str, float]
     common_share: dict[str, float]
     principal_ratio: dict[str, float] = dataclasses.field(default_factory=lambda: dict.fromkeys(PRINCIPAL, np.nan))
-    principal_sigma_deg: dict[str, float] = dataclasses.field(
-        default_factory=lambda: dict.fromkeys(PRINCIPAL, np.nan))
+    principal_sigma_deg: dict[str, float] = dataclasses.field(default_factory=lambda: dict.fromkeys(PRINCIPAL, np.nan))
 
 
 @dataclasses.dataclass
@@ -275,11 +274,6 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
         pos = np.searchsorted(t, common)
         nees[m] = np.asarray(s["nees"], float)[pos]
         eps[m] = np.asarray(s["eps_n"], float).reshape(-1, 3)[pos]
-        if with_cov:
-            off = np.asarray(s["cov_n"], float).reshape(-1, 3)[pos]
-            cov[m] = np.asarray(s["var_n"], float).reshape(-1, 3)[pos][:, :, None] * np.eye(3)
-            for c, (i, j) in enumerate(_OFF):
-                cov[m][:, i, j] = cov[m][:, j, i] = off[:, c]
         if detail:
             var[m] = np.asarray(s["var_n"], float).reshape(-1, 3)[pos]
             names = np.asarray(s["kinds"], dtype=object)[np.asarray(s["kind"], int)[pos]]
@@ -287,6 +281,11 @@ def monte_carlo_consistency(series: Sequence[Mapping[str, list]], prob: float = 
                 kind = names
             elif not np.array_equal(kind, names):
                 raise ValueError("Monte Carlo consistency: the seeds' maneuver segments differ (not the same flight?)")
+        if with_cov:  # the variances on the diagonal, the series' off-diagonal terms either side of it
+            off = np.asarray(s["cov_n"], float).reshape(-1, 3)[pos]
+            cov[m] = var[m][:, :, None] * np.eye(3)
+            for c, (i, j) in enumerate(_OFF):
+                cov[m][:, i, j] = cov[m][:, j, i] = off[:, c]
     good = np.all(np.isfinite(nees), axis=0) & np.all(np.isfinite(eps), axis=(0, 2))
     if not np.any(good):
         raise ValueError("Monte Carlo consistency: no time where every seed has a finite error and NEES")
