@@ -74,7 +74,21 @@ def row_of(res: SeedResult, wall_s: float = float("nan")) -> Row:
         row["swing"] = {k: float(v) for k, v in summ.items()}
         row["metrics"]["swing_fixed_offset_deg"] = float(summ["fixed_offset_deg"])
         row["metrics"]["swing_max_relative_deg"] = float(summ["max_relative_deg"])
+        if res.mag_cal is not None:  # the card against the injected iron, at the sortie's start point
+            truth = card_truth(res)
+            row["swing"].update(truth)
+            row["metrics"].update({f"swing_{k}": v for k, v in truth.items()})
     return row
+
+
+def card_truth(res: SeedResult) -> dict[str, float]:
+    """:func:`runner.calibration_table.card_truth_summary` of the seed's card in the field at its log's start."""
+    from ahrs import geomag
+    from runner.calibration_table import card_truth_summary
+
+    m = res.meta
+    m_n = geomag.field_n(np.radians(m.lat_deg), np.radians(m.lon_deg), float(m.alt_m), geomag.decimal_year(m.date))
+    return card_truth_summary(res.mag_cal.A, res.mag_cal.c, res.realized.mag, m_n)
 
 
 def seed_row(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = DEFAULT_VARIANT,

@@ -163,6 +163,9 @@ def _metric_names(with_swing: bool) -> list[str]:
     names += [f"paper_{ax}_{s}_deg" for ax in ("roll", "pitch", "heading") for s in ("rms", "max")]
     if with_swing:
         names += ["swing_fixed_offset_deg", "swing_max_relative_deg"]
+        from runner.calibration_table import CARD_ATTITUDES
+
+        names += [f"swing_card_{a}_rms_deg" for a in CARD_ATTITUDES]
     return names
 
 
@@ -603,11 +606,14 @@ def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, compar
         "swing": plan.swing_scenario.name if plan.swing_scenario is not None else ("self" if sc.on_ground else "none"),
         "code": plan.state.get("code", ""),
     }
-    cal = None
+    cal, card = None, None
     if rep.swing is not None:
+        from runner.campaign import card_truth
+
         cal = list(zip(rep.swing.heading_compass_cal_deg.tolist(), rep.swing.heading_ahrs_deg.tolist(), strict=True))
+        card = card_truth(rep) if rep.mag_cal is not None else None
     title = f"{sc.name}: " + (f"Monte Carlo, {n} seeds (figures: seed {rep.seed})" if n > 1 else f"seed {rep.seed}")
-    text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=cal,
+    text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=cal, card_truth=card,
                        monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None,
                        peers=comparison.metrics if comparison is not None else None, consistency=consistency)
     write_report(path / "report.html", text)

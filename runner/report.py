@@ -425,7 +425,7 @@ def _segments_table(score: RunScore) -> str:
     return _table(hdr, rows, "seg")
 
 
-def _calibration_table(rows: Sequence[tuple[float, float]]) -> str:
+def _calibration_table(rows: Sequence[tuple[float, float]], card_truth: Mapping[str, float] | None = None) -> str:
     body, summ = calibration_rows(rows)
     t = _table(
         ["#", "compass heading (deg)", "AHRS heading (deg)", "AHRS - compass (deg)", "relative (deg)"],
@@ -436,6 +436,17 @@ def _calibration_table(rows: Sequence[tuple[float, float]]) -> str:
     return t + (
         f"<p>Fixed offset {_fmt(summ['fixed_offset_deg'], 2)} deg; largest relative error "
         f"{_fmt(summ['max_relative_deg'], 2)} deg (paper: about 0.2 deg fixed, below 0.1 deg relative).</p>"
+    ) + (_card_truth_note(card_truth) if card_truth else "")
+
+
+def _card_truth_note(t: Mapping[str, float]) -> str:
+    """What the card's heading error really is (against the injected iron, at the sortie's start point)."""
+    return (
+        f"<p>Against the injected iron and mounting (truth), the card's heading error is "
+        f"{_fmt(t['card_level_rms_deg'], 3)} deg RMS over the headings level, {_fmt(t['card_bank60_rms_deg'], 3)} "
+        f"in a 60-deg bank and {_fmt(t['card_inverted_rms_deg'], 3)} inverted. The table above cannot show "
+        "it: the card is fitted to the swing's own attitude reference (its leveling error included), and the "
+        "swing never banks.</p>"
     )
 
 
@@ -547,6 +558,7 @@ def render_html(
     title: str = "AHRS run report",
     meta: Mapping[str, Any] | None = None,
     calibration: Sequence[tuple[float, float]] | None = None,
+    card_truth: Mapping[str, float] | None = None,
     monte_carlo_rows: Sequence[Mapping[str, float]] | None = None,
     gates: Sequence[GateResult] | None = None,
     peers: Mapping[str, Mapping[str, float]] | None = None,
@@ -557,6 +569,7 @@ def render_html(
 
     ``meta``: free key/value lines for the header (scenario, seed, git revision...).
     ``calibration``: table 3 rows ``(compass_heading_deg, ahrs_heading_deg)`` for a swing run.
+    ``card_truth``: :func:`runner.calibration_table.card_truth_summary` of its card, shown under the table.
     ``monte_carlo_rows`` (per-run :meth:`RunScore.flat` dicts) and ``gates`` (from
     :func:`runner.scoring.evaluate_gates`): the Monte Carlo section.  ``peers``: name -> flat metrics.
     """
@@ -642,7 +655,7 @@ def render_html(
         parts.append(_consistency_section(consistency))
     if calibration:
         parts.append("<h2>Compass calibration (table 3 style)</h2>")
-        parts.append(_calibration_table(calibration))
+        parts.append(_calibration_table(calibration, card_truth))
     if monte_carlo_rows:
         parts.append(f"<h2>Monte Carlo ({len(monte_carlo_rows)} runs) and gates</h2>")
         parts.append("<p class='note'>The figures above are the representative run's (the first seed); this table "

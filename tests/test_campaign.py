@@ -74,6 +74,9 @@ def test_local_cluster_gives_identical_results(flights, client):
         assert rows_equal(local.rows[s], dist.rows[s]), s
     assert len({local.rows[s]["metrics"]["roll_rms_deg"] for s in seeds}) == len(seeds)  # seeds differ
     assert "swing_max_relative_deg" in dist.rows[11]["metrics"]
+    # the card against the injected iron: a few hundredths of a degree level, more inverted (never banked)
+    card = dist.rows[11]["metrics"]
+    assert 0.0 < card["swing_card_level_rms_deg"] < 0.3 and card["swing_card_inverted_rms_deg"] > 0.0
     # the same through --cluster ADDRESS (a Client of its own on the existing scheduler)
     address = client.scheduler.address
     remote = run_campaign(flight, seeds[:2], swing=swing, cluster=address)

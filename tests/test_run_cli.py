@@ -115,6 +115,10 @@ def test_single_run_writes_a_complete_run_directory(single):
     assert "Compass calibration (table 3 style)" in html and html.count("data:image/png;base64") >= 3
     assert (run / "recording.rrd").stat().st_size > 10_000
     assert m["calibration"]["max_relative_deg"] is not None
+    # the card against the injected iron (truth), which table 3 cannot show, in metrics.json and the report
+    assert 0.0 < m["calibration"]["card_level_rms_deg"] < 0.3
+    assert m["calibration"]["card_inverted_rms_deg"] > m["calibration"]["card_level_rms_deg"]
+    assert "Against the injected iron and mounting" in html
     # the up-front gate check knows every metric a run produces (a gate on any of them is accepted)
     row = json.loads((run / "seeds" / "0.json").read_text())
     assert set(row["metrics"]) == set(cmd_run._metric_names(with_swing=True))
