@@ -44,19 +44,16 @@ def card_heading_error_deg(A: np.ndarray, c: np.ndarray, mag, m_n: np.ndarray, r
     with the true attitude reads wrong.  The swing's table 3 compares the card with the swing's own attitude
     reference, which the card was fitted to, so it cannot show the reference's errors (its leveling above
     all) nor the iron terms that only act away from the swing's attitudes."""
+    from ahrs.rotations import Euler, dcm_from_euler
+    from sensors.magnetometer import apply_iron_and_sensor
+
     psi = np.radians(np.asarray(heading_deg, float))
-    r, p = np.radians(roll_deg), np.radians(pitch_deg)
-    cr, sr, cp, sp = np.cos(r), np.sin(r), np.cos(p), np.sin(p)
-    cy, sy = np.cos(psi), np.sin(psi)
-    one, zero = np.ones_like(psi), np.zeros_like(psi)
-    C_nb = np.stack([  # ZYX: C_nb = Rz(psi) Ry(pitch) Rx(roll), (K, 3, 3)
-        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        np.stack([-sp * one, cp * sr * one, cp * cr * one + zero], -1)], -2)
+    C_nb = dcm_from_euler(Euler(roll=np.full_like(psi, np.radians(roll_deg)),
+                                pitch=np.full_like(psi, np.radians(pitch_deg)), heading=psi))  # (K, 3, 3)
     m_b = np.einsum("kji,j->ki", C_nb, np.asarray(m_n, float))
-    K = np.eye(3) + np.asarray(mag.soft_iron, float)
-    M = (np.eye(3) + np.asarray(mag.nonorthogonality, float)) @ np.asarray(mag.C_sb, float)
-    raw = (m_b @ K.T + np.asarray(mag.hard_iron_b, float)) @ M.T
+    raw = apply_iron_and_sensor(m_b, np.zeros(len(psi)), np.asarray(mag.soft_iron, float),
+                                np.asarray(mag.hard_iron_b, float), [], np.asarray(mag.C_sb, float),
+                                np.asarray(mag.nonorthogonality, float))  # the sensor's own model, no steps
     m_card_n = np.einsum("kij,kj->ki", C_nb, raw @ np.asarray(A, float).T + np.asarray(c, float))
     d = np.arctan2(m_card_n[:, 1], m_card_n[:, 0]) - np.arctan2(m_n[1], m_n[0])
     return np.degrees(wrap_pi(d))
