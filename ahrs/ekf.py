@@ -271,8 +271,8 @@ class EkfSettings:
     zero-angle-of-attack model through a loop into the pitch scale factor: a -73 ppm error common to every
     seed, 2.8 of its sigma (1.98 at 0.03).  Measured again on 2026-12-22 with the present filter: over 100
     seeds per flight 0.015 puts more time inside the NEES band (0.805 against 0.758 on average), but on
-    seeds 1000-1019 flight 3's pitch scale factor ends at 2.75 sigma (p90; the gate is 2.5), and the mean
-    NEES is 3.7-3.8 on every flight (docs/consistency.md).
+    seeds 1000-1019 flight 3's pitch scale factor ends at 2.75 sigma (p90; the gate is 2.5), and on those
+    seeds the mean NEES is 3.7-3.8 on every flight (docs/consistency.md).
 
     The zero-flow-angle mean's deterministic error (``flow_sigma_wing_loading_kg_m2``, default 0: off).  With
     error-free sensors (flight 3, ``ideal_spec``) the zero-angle mean leaves 0.05 deg of tilt and 0.076 deg of

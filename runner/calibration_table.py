@@ -40,10 +40,12 @@ def card_heading_error_deg(A: np.ndarray, c: np.ndarray, mag, m_n: np.ndarray, r
     heading_k)`` (ZYX, deg) in the field ``m_n`` (T, NED), against the injected magnetometer errors ``mag``
     (:class:`sensors.errors.MagErrors`: ``m_raw = (I + N) C_sb ((I + S) m_b + h)``), noise-free.
 
-    The error is the heading of ``C_nb m_card`` less that of ``m_n`` (both horizontal): what a compass leveled
-    with the true attitude reads wrong.  The swing's table 3 compares the card with the swing's own attitude
-    reference, which the card was fitted to, so it cannot show the reference's errors (its leveling above
-    all) nor the iron terms that only act away from the swing's attitudes."""
+    The error is the compass's heading less the true one (estimate minus truth), with the compass leveled
+    by the true attitude: ``az(m_n) - az(C_nb m_card)``, ``az`` the azimuth of a field's horizontal part (a
+    card field turned east by ``d`` makes the compass read ``d`` west).  The swing's table 3 compares the
+    card with the swing's own attitude reference, which the card was fitted to, so it cannot show the
+    reference's errors (its leveling above all) nor the iron terms that only act away from the swing's
+    attitudes."""
     from ahrs.rotations import Euler, dcm_from_euler
     from sensors.magnetometer import apply_iron_and_sensor
 
@@ -55,7 +57,7 @@ def card_heading_error_deg(A: np.ndarray, c: np.ndarray, mag, m_n: np.ndarray, r
                                 np.asarray(mag.hard_iron_b, float), [], np.asarray(mag.C_sb, float),
                                 np.asarray(mag.nonorthogonality, float))  # the sensor's own model, no steps
     m_card_n = np.einsum("kij,kj->ki", C_nb, raw @ np.asarray(A, float).T + np.asarray(c, float))
-    d = np.arctan2(m_card_n[:, 1], m_card_n[:, 0]) - np.arctan2(m_n[1], m_n[0])
+    d = np.arctan2(m_n[1], m_n[0]) - np.arctan2(m_card_n[:, 1], m_card_n[:, 0])
     return np.degrees(wrap_pi(d))
 
 

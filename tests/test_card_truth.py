@@ -46,15 +46,39 @@ def test_a_card_fitted_to_the_sensor_model_reads_no_error_anywhere():
     assert card_truth_summary(np.eye(3), np.zeros(3), mag, M_N)["card_level_rms_deg"] > 0.5
 
 
+def test_the_error_is_what_a_tilt_compensated_compass_reads_wrong():
+    """Signed, at banked and pitched attitudes and headings across +-180 deg: the compass heading of the
+    card's body field (ahrs.compass_cal.tilt_compensated_heading_deg, leveled with the true roll and pitch)
+    less the true heading."""
+    from ahrs.compass_cal import tilt_compensated_heading_deg
+    from ahrs.rotations import Euler, dcm_from_euler
+
+    rng = np.random.default_rng(3)
+    mag = _errors(rng)
+    A, c = np.eye(3) + rng.normal(0.0, 0.01, (3, 3)), rng.normal(0.0, 0.5e-6, 3)  # a card that is off
+    heads = np.array([-179.5, -120.0, -30.0, 0.0, 45.0, 135.0, 179.5])
+    for roll, pitch in [(20.0, 40.0), (-120.0, -30.0), (75.0, 10.0), (0.0, 0.0)]:
+        e = card_heading_error_deg(A, c, mag, M_N, roll, pitch, heads)
+        C_nb = dcm_from_euler(Euler(roll=np.full(heads.size, np.radians(roll)),
+                                    pitch=np.full(heads.size, np.radians(pitch)), heading=np.radians(heads)))
+        m_b = np.einsum("kji,j->ki", C_nb, M_N)
+        raw = apply_iron_and_sensor(m_b, np.zeros(heads.size), mag.soft_iron, mag.hard_iron_b, [], mag.C_sb,
+                                    mag.nonorthogonality)
+        compass = tilt_compensated_heading_deg(raw @ A.T + c, np.radians(roll), np.radians(pitch), M_N)
+        ref = (compass - heads + 180.0) % 360.0 - 180.0
+        assert np.max(np.abs(e - ref)) < 1e-9, (roll, pitch)
+        assert np.max(np.abs(e)) > 0.1  # the card is off by tenths of a degree: a sign error would show
+
+
 def test_a_horizontal_hard_iron_left_in_is_a_first_harmonic_of_the_heading():
-    """A body-y offset ``h`` rotates with the heading: at level the error is ``atan(h cos psi / m_H)``-like,
-    RMS ``h / (m_H sqrt 2)`` over the headings, zero mean."""
+    """A body-y offset ``h`` turns the card's field with the aircraft: at level the compass errs by
+    ``-(h / m_H) cos(psi - D)`` (``D`` the declination: the field's azimuth), RMS ``h / (m_H sqrt 2)``."""
     h = 50e-9  # 50 nT
     e = card_heading_error_deg(np.eye(3), np.zeros(3), _errors(hard=(0.0, h, 0.0)), M_N, 0.0, 0.0, HEADINGS)
+    dec = np.arctan2(M_N[1], M_N[0])
+    expect = -np.degrees(h / M_H) * np.cos(np.radians(HEADINGS) - dec)
+    assert np.max(np.abs(e - expect)) < 1e-3 * np.degrees(h / M_H)  # second order in h / m_H
     assert np.sqrt(np.mean(e**2)) == pytest.approx(np.degrees(h / M_H) / np.sqrt(2.0), rel=0.01)
-    assert abs(np.mean(e)) < 1e-3 * np.degrees(h / M_H)
-    first = 2.0 * np.mean(e * np.cos(np.radians(HEADINGS)))  # the cos-psi coefficient carries it all
-    assert abs(first) == pytest.approx(np.degrees(h / M_H), rel=0.01)
 
 
 def test_a_vertical_coupling_cancelled_at_level_doubles_inverted():
