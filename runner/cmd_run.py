@@ -273,6 +273,11 @@ class _Plan:
             CampaignDir(Path("."), "x", resume=self.resume)  # validates the directory (raises CampaignDirError)
             self.state = json.loads((self.resume / "campaign.json").read_text())
             self.scenario_file = self.resume / "scenario.yaml"
+            started = self.state.get("scenario_sha256")
+            if started is not None and _sha256(self.scenario_file) != started:  # its rows were made by that file
+                raise RunError(f"{self.scenario_file}: changed since the campaign started (its sha256 is not "
+                               "campaign.json's scenario_sha256); allowed: the file as the campaign wrote it (start "
+                               "a new run for a changed scenario)")
             if args.scenario and Path(args.scenario).read_bytes() != self.scenario_file.read_bytes():
                 raise RunError(f"--resume {self.resume}: {args.scenario} differs from the scenario the campaign "
                                "started with (its scenario.yaml); resume without SCENARIO or with the same file")

@@ -342,7 +342,7 @@ def _counting(fn, calls):
     return wrapped
 
 
-def test_resume_rejects_a_different_scenario(inputs, tmp_path, monkeypatch):
+def test_resume_rejects_a_different_scenario(inputs, tmp_path, monkeypatch, capsys):
     import runner.campaign as campaign
 
     real = campaign.seed_row
@@ -362,6 +362,16 @@ def test_resume_rejects_a_different_scenario(inputs, tmp_path, monkeypatch):
     # nor a different filter or compass swing, which it would otherwise drop without a word
     assert main(["run", "--resume", str(partial), "--variant", "paper9", "--quiet"]) == 2
     assert main(["run", "--resume", str(partial), "--swing", str(inputs["swing"]), "--quiet"]) == 2
+    assert partial.is_dir() and complete_runs(tmp_path) == []
+    # nor its own scenario.yaml edited in place (a new gate would meet rows made without it)
+    own = partial / "scenario.yaml"
+    kept = own.read_bytes()
+    own.write_bytes(kept + b"gates: {swing_card_level_rms_p95_deg: 0.1}\n")
+    capsys.readouterr()
+    assert main(["run", "--resume", str(partial), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "scenario.yaml: changed since the campaign started" in err and "\n" not in err
+    own.write_bytes(kept)
     assert partial.is_dir() and complete_runs(tmp_path) == []
     # the same ones, spelled out, are the campaign's own
     monkeypatch.setattr(campaign, "seed_row", real)
