@@ -58,7 +58,9 @@ Row = dict[str, Any]
 
 
 def row_of(res: SeedResult, wall_s: float = float("nan")) -> Row:
-    """The campaign row of one seed: ``{'seed', 'metrics': flat metrics, 'wall_s', 'consistency', ['swing': ...]}``.
+    """The campaign row of one seed: ``{'seed', 'metrics': flat metrics, 'wall_s', 'consistency', ['swing': ...,
+    'card_truth': ...]}``: ``swing`` the swing's table-3 summary (the card against the swing's own attitude
+    reference), ``card_truth`` the card against the injected iron (:func:`card_truth`).
 
     ``consistency`` is the seed's 1 Hz error and NEES series (:func:`runner.consistency.consistency_series`)
     from which the run computes the Monte Carlo NEES over its seeds."""
@@ -74,9 +76,9 @@ def row_of(res: SeedResult, wall_s: float = float("nan")) -> Row:
         row["swing"] = {k: float(v) for k, v in summ.items()}
         row["metrics"]["swing_fixed_offset_deg"] = float(summ["fixed_offset_deg"])
         row["metrics"]["swing_max_relative_deg"] = float(summ["max_relative_deg"])
-        if res.mag_cal is not None:  # the card against the injected iron, at the sortie's start point
-            truth = card_truth(res)
-            row["swing"].update(truth)
+        if res.mag_cal is not None:  # the card against the injected iron, at the sortie's start point: truth-side,
+            truth = card_truth(res)  # so kept apart from the swing's own table-3 figures
+            row["card_truth"] = truth
             row["metrics"].update({f"swing_{k}": v for k, v in truth.items()})
     return row
 

@@ -428,7 +428,7 @@ def _tell_partial(run, plan: _Plan, what: str) -> None:
 
 def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stages, quiet: bool) -> int:
     from runner.campaign import row_of, run_campaign
-    from runner.pipeline import run_seed, sensor_spec
+    from runner.pipeline import run_seed, scenario_ahrs_settings, sensor_spec
     from runner.run_outputs import SeedStore, write_json
     from runner.scoring import aggregate_runs, evaluate_gates, to_jsonable
     from runner.truth_io import write_truth
@@ -512,6 +512,13 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
 
         with stages("compare", f"seed {rep_seed}: ablation variants and imufusion on the same log"):
             comparison = compare(flight, rep, spec)
+    cal, card = None, None
+    if rep.swing is not None:
+        from runner.campaign import card_truth
+
+        cal = list(zip(rep.swing.heading_compass_cal_deg.tolist(), rep.swing.heading_ahrs_deg.tolist(), strict=True))
+        # recomputed (microseconds) rather than read from the row: a resumed row may predate the figure
+        card = card_truth(rep) if rep.mag_cal is not None else None
     metrics = {
         "scenario": sc.name,
         "variant": plan.variant,
@@ -519,7 +526,10 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "seeds": plan.seeds,
         "engine": engine,
         "score": rep.score.to_dict(),
-        "calibration": rep_row.get("swing"),
+        "calibration": rep_row.get("swing"),  # the swing's own table 3
+        "card_truth": card,  # the card against the injected iron (truth-side; runner.calibration_table)
+        # what the filter assumed (runner.filter_config; before the log's temperatures and the card adjust it)
+        "filter_settings": to_jsonable(scenario_ahrs_settings(flight, spec)),
         "monte_carlo": {"n_runs": len(rows), "aggregate": to_jsonable(agg), "consistency": to_jsonable(consistency)},
         "gates": [to_jsonable(g) for g in gates],
         "gates_passed": all(g.passed for g in gates),
@@ -532,7 +542,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         _print_tables(rows, agg, gates, consistency)
 
     with stages("report", "report.html"):
-        _write_report(path, plan, rep, rows, gates, engine, comparison, consistency)
+        _write_report(path, plan, rep, rows, gates, engine, comparison, consistency, cal, card)
     if plan.rerun is not None:
         with stages("rerun", f"Rerun recording ({plan.rerun.mode})"):
             _log_rerun(path, plan, flight, rep, gates)
@@ -598,7 +608,7 @@ def _consistency(rows):
 
 
 def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, comparison=None,
-                  consistency=None) -> None:
+                  consistency=None, calibration=None, card=None) -> None:
     from runner.report import render_html, write_report
 
     sc = plan.scenario
@@ -611,14 +621,8 @@ def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, compar
         "swing": plan.swing_scenario.name if plan.swing_scenario is not None else ("self" if sc.on_ground else "none"),
         "code": plan.state.get("code", ""),
     }
-    cal, card = None, None
-    if rep.swing is not None:
-        from runner.campaign import card_truth
-
-        cal = list(zip(rep.swing.heading_compass_cal_deg.tolist(), rep.swing.heading_ahrs_deg.tolist(), strict=True))
-        card = card_truth(rep) if rep.mag_cal is not None else None
     title = f"{sc.name}: " + (f"Monte Carlo, {n} seeds (figures: seed {rep.seed})" if n > 1 else f"seed {rep.seed}")
-    text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=cal, card_truth=card,
+    text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=calibration, card_truth=card,
                        monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None,
                        peers=comparison.metrics if comparison is not None else None, consistency=consistency)
     write_report(path / "report.html", text)

@@ -17,7 +17,7 @@ import dataclasses
 
 from ahrs.run import run_ahrs
 from runner.peers import DEFAULT_GAINS, run_imufusion, sweep_gain
-from runner.pipeline import SeedResult, ahrs_settings
+from runner.pipeline import SeedResult, scenario_ahrs_settings
 from runner.scoring import ScoreConfig, score_run, truth_at
 
 ABLATIONS = ("paper9_sf", "paper9", "no_maneuver_states", "no_airdata_mean", "gyro_only", "airdata_ins")
@@ -46,7 +46,7 @@ def compare(flight, rep: SeedResult, spec, score_config: ScoreConfig | None = No
             variants=ABLATIONS, gains=DEFAULT_GAINS) -> Comparison:
     """Score the ablation variants and imufusion on ``rep``'s log against ``flight.truth``."""
     metrics = {f"{rep.estimate.variant} (this run)": rep.score.flat()}
-    settings = ahrs_settings(spec)
+    settings = scenario_ahrs_settings(flight, spec)
     for v in variants:
         if v == rep.estimate.variant:
             continue

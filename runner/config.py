@@ -8,6 +8,7 @@ line ``FILE:LINE: key.path: what is wrong (what is allowed)``.
 from __future__ import annotations
 
 import datetime as _dt
+import difflib
 import json
 import re
 from pathlib import Path
@@ -181,7 +182,22 @@ def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: s
         loc = tuple(prefix) + loc
         line = _line_for(loc, lines)
         where = f":{line}" if line else ""
-        raise ConfigError(f"{file}{where}: {_path_str(loc)}: {_describe(err)}") from None
+        raise ConfigError(f"{file}{where}: {_path_str(loc)}: {_describe(err)}{_unknown_key_hint(model, err)}") from None
+
+
+def _unknown_key_hint(model: type[BaseModel], err: dict) -> str:
+    """For an unknown top-level key: the closest allowed keys, or the allowed keys when they are few."""
+    loc = err.get("loc", ())
+    if err.get("type") != "extra_forbidden" or len(loc) != 1:
+        return ""
+    names = sorted(model.model_fields)
+    close = difflib.get_close_matches(str(loc[0]), names, n=1, cutoff=0.6)
+    if close:
+        return f"; did you mean {close[0]!r}?"
+    hint = getattr(model, "keys_hint", None)
+    if hint:
+        return f"; allowed: {hint}"
+    return "; allowed: " + ", ".join(names) if len(names) <= 20 else ""
 
 
 # discriminator tags that pydantic inserts into error locations (the maneuver type names)

@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +25,7 @@ from ahrs.run import FieldGrid, field_grid, run_ahrs
 from ahrs.sensor_log import SensorLog, SensorMeta
 from ahrs.variants import DEFAULT_VARIANT
 from runner import jsbsim_units as u
+from runner.filter_config import apply_overrides, datasheet_settings
 from runner.flight import FlightResult
 from runner.scenario import Aircraft, Scenario
 from runner.scoring import ErrorSeries, RunScore, ScoreConfig, score_run
@@ -120,18 +123,27 @@ def calibrate_on_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tupl
     return run_swing(log, meta), realized
 
 
-def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:
-    """The AHRS's settings for an installation: the IMU lever arm of the aircraft (what the installer
-    measured on the drawings), the fluxgate's serial latency and the air-data computer's TAS and altitude
-    lags (their interface documents) and the IMU's gyro and accelerometer bandwidths (its datasheet) over the
-    given or default settings.  Sensor errors are not passed: the filter
-    knows only its datasheet figures (:class:`ahrs.ekf.EkfSettings`)."""
-    base = settings or EkfSettings()
-    return dataclasses.replace(base, lever_arm_m=tuple(float(x) for x in spec.installation.imu_lever_arm_m),
+def ahrs_settings(spec: SensorSpec, settings: EkfSettings | None = None,
+                  overrides: Mapping[str, Any] | None = None) -> EkfSettings:
+    """The AHRS's settings for a run (:mod:`runner.filter_config`): the given or default settings, with the
+    datasheet figures the spec changes (:func:`runner.filter_config.datasheet_settings`), then the
+    installation: the IMU lever arm of the aircraft (what the installer measured on the drawings), the
+    fluxgate's serial latency and the air-data computer's TAS and altitude lags (their interface documents)
+    and the IMU's gyro and accelerometer bandwidths (its datasheet), then a scenario's ``ahrs:`` block
+    (``overrides``).  Sensor errors are not passed: the filter knows only its datasheet figures
+    (:class:`ahrs.ekf.EkfSettings`), never the errors a seed drew."""
+    base = datasheet_settings(spec, settings)
+    base = dataclasses.replace(base, lever_arm_m=tuple(float(x) for x in spec.installation.imu_lever_arm_m),
                                mag_latency_s=float(spec.mag.latency_s), tas_lag_s=float(spec.airdata.tas_lag_s),
                                alt_lag_s=float(spec.airdata.alt_lag_s),
                                gyro_bandwidth_hz=float(spec.gyro.bandwidth_hz or 0.0),
                                accel_bandwidth_hz=float(spec.accel.bandwidth_hz or 0.0))
+    return apply_overrides(base, overrides)
+
+
+def scenario_ahrs_settings(flight: FlightResult, spec: SensorSpec, settings: EkfSettings | None = None) -> EkfSettings:
+    """:func:`ahrs_settings` with the flight's scenario's ``ahrs:`` block."""
+    return ahrs_settings(spec, settings, getattr(flight.scenario, "ahrs", None))
 
 
 def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None, variant: str = DEFAULT_VARIANT,
@@ -139,7 +151,8 @@ def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None,
              settings: EkfSettings | None = None, grid=None, detail: bool = True) -> SeedResult:
     """Sense, calibrate (when a swing is given), estimate and score one seed of a flight.
 
-    ``settings`` overrides the AHRS's assumptions (the lever arm always comes from the installation);
+    ``settings`` replaces the default AHRS assumptions (:func:`ahrs_settings` puts the datasheet, the
+    installation and the scenario's ``ahrs:`` block over them);
     ``grid`` reuses a WMM grid (:func:`ahrs.run.field_grid`) across seeds of one site (by default the one
     of the flight's start point, built once per process).  ``detail=False``: score only what a Monte Carlo
     row needs (:func:`runner.scoring.score_run`).
@@ -155,6 +168,7 @@ def run_seed(flight: FlightResult, seed: int, swing: FlightResult | None = None,
     meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
     if grid is None:
         grid = _site_grid(meta.lat_deg, meta.lon_deg, meta.date)
-    estimate = run_ahrs(log, meta, ahrs_settings(spec, settings), variant=variant, mag_cal=mag_cal, grid=grid)
+    estimate = run_ahrs(log, meta, scenario_ahrs_settings(flight, spec, settings), variant=variant, mag_cal=mag_cal,
+                        grid=grid)
     score, errors = score_run(flight.truth, estimate, score_config, detail=detail)
     return SeedResult(seed, log, meta, realized, swing_result, mag_cal, estimate, score, errors)

@@ -351,6 +351,9 @@ class Scenario(_Strict):
     atmosphere: Atmosphere = Atmosphere()
     segments: list[Segment] = Field(min_length=1, max_length=500)
     sensors: dict[str, Any] = Field(default_factory=dict)
+    # what the filter assumes beyond the datasheet and the installation: ahrs.ekf.EkfSettings fields
+    # (runner.filter_config), validated at load time like the sensors
+    ahrs: dict[str, Any] = Field(default_factory=dict)
     monte_carlo: MonteCarlo | None = None
     gates: dict[str, float] = Field(default_factory=dict)
     # the ground-swing scenario whose calibration the run uses: a file relative to this one, or "none"
@@ -408,6 +411,10 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
         from sensors.spec import SensorSpec
 
         validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",), strict_json=True)
+    if scenario.ahrs:
+        from runner.filter_config import AhrsOverrides
+
+        validate(AhrsOverrides, dict(scenario.ahrs), lines, file, prefix=("ahrs",), strict_json=True)
     return scenario, aircraft
 
 

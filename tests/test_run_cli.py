@@ -92,7 +92,7 @@ def test_single_run_writes_a_complete_run_directory(single):
     run = runs[0]
     assert {p.name for p in run.iterdir()} == RUN_FILES
     m = json.loads((run / "metrics.json").read_text())
-    for key in ("scenario", "variant", "seed", "seeds", "score", "calibration", "monte_carlo", "gates",
+    for key in ("scenario", "variant", "seed", "seeds", "score", "calibration", "card_truth", "monte_carlo", "gates",
                 "gates_passed", "stage_wall_s"):
         assert key in m, key
     assert m["scenario"] == "short" and m["seeds"] == [0] and m["monte_carlo"]["n_runs"] == 1
@@ -116,8 +116,16 @@ def test_single_run_writes_a_complete_run_directory(single):
     assert (run / "recording.rrd").stat().st_size > 10_000
     assert m["calibration"]["max_relative_deg"] is not None
     # the card against the injected iron (truth), which table 3 cannot show, in metrics.json and the report
-    assert 0.0 < m["calibration"]["card_level_rms_deg"] < 0.3
-    assert m["calibration"]["card_inverted_rms_deg"] > m["calibration"]["card_level_rms_deg"]
+    assert 0.0 < m["card_truth"]["card_level_rms_deg"] < 0.3
+    assert m["card_truth"]["card_inverted_rms_deg"] > m["card_truth"]["card_level_rms_deg"]
+    assert not any(k.startswith("card_") for k in m["calibration"])  # truth-side figures kept apart
+    # what the filter assumed: the defaults with the installation's lever arm (runner.filter_config)
+    fs = m["filter_settings"]
+    from runner.pipeline import installation_spec
+    from runner.scenario import load_aircraft
+
+    arm = list(installation_spec(load_aircraft("f16")).imu_lever_arm_m)
+    assert fs["heading_floor_deg"] == 0.03 and fs["lever_arm_m"] == pytest.approx(arm, abs=1e-9) and arm[0] > 1.0
     assert "Against the injected iron and mounting" in html
     # the up-front gate check knows every metric a run produces (a gate on any of them is accepted)
     row = json.loads((run / "seeds" / "0.json").read_text())

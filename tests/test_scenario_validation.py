@@ -65,6 +65,16 @@ BAD = [
     (GOOD.replace("name: t1", "name: t1\nsensors: [1, 2]"), r":2: sensors: "),
     (GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: true}"), r":2: sensors\.imu_rate_hz: True: Input"),
     (GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: '200'}"), r":2: sensors\.imu_rate_hz: '200': Input"),
+    # the ahrs block (what the filter assumes) likewise, with the closest field for a misspelt key
+    (GOOD.replace("name: t1", "name: t1\nahrs: {maneuver_sigma_bsae_mps2: 0.01}"),
+     r":2: ahrs\.maneuver_sigma_bsae_mps2: unknown key; did you mean 'maneuver_sigma_base_mps2'\?"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {zzz: 1}"), r":2: ahrs\.zzz: unknown key; allowed: a field of ahrs"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {filter_rate_hz: 0}"), r":2: ahrs\.filter_rate_hz: 0 is out of range"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {accel_noise_mps2: -0.1}"), r"accel_noise_mps2: -0\.1 is out of"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {mag_measurement: magnetic}"),
+     r"ahrs\.mag_measurement: 'magnetic' is not allowed; allowed: 'heading' or 'vector'"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {heading_floor_deg: .nan}"), r"ahrs\.heading_floor_deg: .*finite"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {heading_floor_deg: '0.1'}"), r"ahrs\.heading_floor_deg: '0\.1'"),
     # JSBSim takes a turbulence seed of 0 for 1: two seeds that fly the same field are refused, not averaged
     (GOOD.replace("name: t1", "name: t1\natmosphere: {turbulence: {severity: light, seed: 0}}"),
      r":2: atmosphere\.turbulence\.seed: 0 is out of range; allowed >= 1"),
