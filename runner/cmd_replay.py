@@ -22,6 +22,7 @@ from ahrs.estimate import airdata_warning, model_warning
 from ahrs.rotations import euler_from_quat
 from ahrs.variants import DEFAULT_VARIANT, VARIANTS
 from runner import log_import
+from runner.filter_config import apply_overrides, read_settings_file
 from runner.output_files import OutputError, check_new_file, write_new_file
 
 
@@ -59,6 +60,8 @@ def add_parser(sub) -> None:
     p.add_argument("--variant", default=DEFAULT_VARIANT, choices=VARIANTS)
     p.add_argument("--lever-arm", nargs=3, type=float, metavar=("X", "Y", "Z"), default=(0.0, 0.0, 0.0),
                    help="IMU position from the CG, body FRD, m")
+    p.add_argument("--settings", help="YAML mapping of ahrs.ekf.EkfSettings fields over the defaults, as a "
+                   "scenario's ahrs: block (docs/scenarios.md, \"What the filter assumes\")")
     p.add_argument("--out", required=True, help="estimate CSV (must not exist)")
     log_import.add_replay_args(p)
     p.set_defaults(func=main)
@@ -239,6 +242,7 @@ def main(args) -> int:
     check_lever_arm(args.lever_arm)
     from ahrs.run import run_ahrs
 
+    overrides = read_settings_file(args.settings) if getattr(args, "settings", None) else None
     out, log, meta, increments = read_log_inputs(args.log, args.meta, args.out)
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
@@ -250,6 +254,7 @@ def main(args) -> int:
     settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm),
                                    mag_latency_s=meta.mag_latency_s, tas_lag_s=meta.tas_lag_s,
                                    gyro_bandwidth_hz=meta.gyro_bandwidth_hz, accel_bandwidth_hz=meta.accel_bandwidth_hz)
+    settings = apply_overrides(settings, overrides)
     gaps = np.diff(log.t_s) > 2.5 / meta.imu_rate_hz
     if np.any(gaps):
         print(f"replay: {int(gaps.sum())} time gaps longer than 2.5 IMU periods; increments are taken to cover "

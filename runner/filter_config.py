@@ -13,6 +13,10 @@ The filter's settings for a run are built here, in this order, each step over th
 4. the scenario's ``ahrs:`` block, explicit settings of any :class:`ahrs.ekf.EkfSettings` field
    (:class:`AhrsOverrides` validates it; a lever arm there is a mis-measured one, what-if studies).
 
+``replay`` of a recorded log has no scenario: its settings come from the metadata (timing, lever arm) or the
+sensor class of an autopilot log, and ``--settings FILE.yaml`` (:func:`read_settings_file`) is the same
+mapping as the ``ahrs:`` block, over them.
+
 Only this module and :mod:`runner.pipeline` build run settings; ``ahrs/`` stays pure computation.
 """
 
@@ -29,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 from ahrs.ekf import HEADING_CONSIDER, EkfSettings
 from sensors.spec import SensorSpec
 
-__all__ = ["AhrsOverrides", "apply_overrides", "datasheet_figures", "datasheet_settings"]
+__all__ = ["AhrsOverrides", "apply_overrides", "datasheet_figures", "datasheet_settings", "read_settings_file"]
 
 #: settings that may be negative (every other number must be >= 0)
 _SIGNED = frozenset({"sideforce_slope_per_rad", "alpha_zero_lift_deg", "temp_ref_c", "lever_arm_m",
@@ -123,3 +127,13 @@ def apply_overrides(settings: EkfSettings, overrides: Mapping[str, Any] | None) 
         if isinstance(v, list):
             given[k] = tuple(float(x) for x in v)
     return dataclasses.replace(settings, **given)
+
+
+def read_settings_file(path) -> dict[str, Any]:
+    """The ``EkfSettings`` fields of a settings YAML (a mapping, as a scenario's ``ahrs:`` block); a bad file,
+    key or value is a one-line :class:`runner.config.ConfigError` naming the file, line and key."""
+    from runner.config import load_yaml, validate
+
+    data, lines = load_yaml(path)
+    validate(AhrsOverrides, data, lines, str(path), strict_json=True)
+    return dict(data)

@@ -967,14 +967,18 @@ def replay_log(
     variant: str = DEFAULT_VARIANT,
     lever_arm_m=(0.0, 0.0, 0.0),
     mag_cal=None,
+    overrides=None,
 ) -> LogReplay:
-    """Import a log, run the AHRS with the sensor class's settings, compare with the autopilot's attitude."""
+    """Import a log, run the AHRS with the sensor class's settings (and ``overrides``, a mapping of
+    ``EkfSettings`` fields over them: ``replay --settings``), compare with the autopilot's attitude."""
     from ahrs.run import run_ahrs
+    from runner.filter_config import apply_overrides
 
     imp = import_log(path, meta)
     settings = dataclasses.replace(
         sensor_class_settings(sensor_class), lever_arm_m=tuple(lever_arm_m), coning_compensation=True
     )
+    settings = apply_overrides(settings, overrides)
     try:
         est = run_ahrs(imp.log, imp.meta, settings, variant, mag_cal)
     except ValueError as exc:
@@ -1018,6 +1022,9 @@ def replay_main(args) -> int:
     except OutputError as exc:
         raise LogImportError(str(exc)) from None
     check_lever_arm(args.lever_arm)
+    from runner.filter_config import read_settings_file
+
+    overrides = read_settings_file(args.settings) if getattr(args, "settings", None) else None
     meta = None
     if args.meta:
         try:
@@ -1026,7 +1033,8 @@ def replay_main(args) -> int:
             raise LogImportError(str(exc)) from None
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
-    r = replay_log(args.log, meta, getattr(args, "sensor_class", "mems"), args.variant, args.lever_arm, cal)
+    r = replay_log(args.log, meta, getattr(args, "sensor_class", "mems"), args.variant, args.lever_arm, cal,
+                   overrides)
     if truth is not None:
         check_truth_overlap(args.truth, truth, float(r.estimate.t_s[0]), float(r.estimate.t_s[-1]))
     for line in r.imported.report.lines():

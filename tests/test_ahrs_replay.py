@@ -258,3 +258,25 @@ def test_replay_prints_the_self_check_and_warns_above_its_threshold(tmp_path, ru
     assert cmd_replay.main(_args(tmp_path, log, out=str(tmp_path / "est2.csv"))) == 0
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith("replay: warning: the innovation gate rejected")
+
+
+def test_replay_settings_file_reaches_the_filter_and_a_bad_one_is_one_line(tmp_path, run, capsys):
+    """``--settings FILE.yaml`` (EkfSettings fields, as a scenario's ahrs: block) over the metadata's: a 2-deg
+    heading floor shows in every heading sigma; a misspelt key is one line naming the file, line and key,
+    exit 2, and no EST.csv."""
+    from runner.cli import main
+
+    log = _write(tmp_path, run)
+    (tmp_path / "s.yaml").write_text("# what this unit's filter assumes\nheading_floor_deg: 2.0\n")
+    assert cmd_replay.main(_args(tmp_path, log, settings=str(tmp_path / "s.yaml"))) == 0
+    est = np.genfromtxt(tmp_path / "est.csv", delimiter=",", names=True)
+    assert est["sigma_d_deg"].min() >= 1.999
+    assert cmd_replay.main(_args(tmp_path, log, out=str(tmp_path / "plain.csv"))) == 0
+    assert np.genfromtxt(tmp_path / "plain.csv", delimiter=",", names=True)["sigma_d_deg"].max() < 1.0
+    (tmp_path / "bad.yaml").write_text("heading_floor_deg: 0.1\nheding_floor_deg: 2.0\n")
+    capsys.readouterr()
+    code = main(["replay", str(log), "--meta", str(tmp_path / "m.yaml"), "--settings", str(tmp_path / "bad.yaml"),
+                 "--out", str(tmp_path / "never.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and not (tmp_path / "never.csv").exists()
+    assert "bad.yaml:2: heding_floor_deg: unknown key; did you mean 'heading_floor_deg'?" in err[0]

@@ -225,6 +225,13 @@ def test_replay_command_on_bin(tmp_path, capsys):
     assert rows.shape[1] == 9 and np.all(np.isfinite(rows)) and rows[0, 0] > 11.0
     # never overwrites
     assert cli.main(["replay", str(BIN), "--out", str(out)]) == 2
+    # --settings over the sensor class: a 3-deg heading floor reaches every heading sigma of the estimate
+    (tmp_path / "s.yaml").write_text("heading_floor_deg: 3.0\n")
+    out2 = tmp_path / "EST2.csv"
+    assert cli.main(["replay", str(BIN), "--out", str(out2), "--variant", "no_maneuver_states",
+                     "--settings", str(tmp_path / "s.yaml")]) == 0
+    sig_d = np.loadtxt(out2, delimiter=",", skiprows=1)[:, 6]
+    assert sig_d.min() >= 2.999 and np.loadtxt(out, delimiter=",", skiprows=1)[:, 6].min() < 2.999
 
 
 def test_replay_csv_still_requires_meta(tmp_path, capsys):
