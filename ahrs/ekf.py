@@ -120,6 +120,8 @@ CONSIDER = (17, 18, 19, 20, 21)
 HEADING_FROZEN = {"tilt": (0, 1, 14, 15, 16), "tilt_sf": (0, 1, 9, 10, 11, 12, 13, 14, 15, 16),
                   "tilt_sf_bias": (0, 1, 3, 4, 5, 9, 10, 11, 12, 13, 14, 15, 16)}
 HEADING_CONSIDER = tuple(HEADING_FROZEN)  # the names, in the order the kernel's parameter encodes them
+#: the magnetometer measurement forms (``EkfSettings.mag_measurement``): the heading form and eq. 8's vector
+MAG_MEASUREMENTS = ("heading", "vector")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -323,7 +325,7 @@ class EkfSettings:
     alpha_zero_lift_deg: float = -1.5
     aero_filter_s: float = 0.05
     flow_sigma_wing_loading_kg_m2: float = 0.0  # the airframe's, for the zero-angle model's sigma (docstring)
-    mag_measurement: str = "heading"  # "heading" (default) or "vector" (eq. 8)
+    mag_measurement: str = "heading"  # one of MAG_MEASUREMENTS: "heading" (default) or "vector" (eq. 8)
     mag_heading_consider: str = "tilt_sf"  # what the heading update leaves alone: one of HEADING_CONSIDER
     mag_noise_nT: float = 500.0  # one-sigma per axis after calibration, level flight (see the docstring)
     mag_tilt_noise_rel: float = 0.03  # growth with the tilt from level, relative to |m| (see the docstring)
@@ -475,6 +477,8 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
     use_sf = use_sf and s.gyro_sf_init_ppm > 0.0
     if s.mag_heading_consider not in HEADING_CONSIDER:
         raise ValueError(f"mag_heading_consider: {s.mag_heading_consider!r}; allowed: {', '.join(HEADING_CONSIDER)}")
+    if s.mag_measurement not in MAG_MEASUREMENTS:
+        raise ValueError(f"mag_measurement: {s.mag_measurement!r}; allowed: {', '.join(MAG_MEASUREMENTS)}")
     use_ba = use_accel_bias and use_accel
     # the flow angles of the lift model size the zero-angle mean's error; with the lift model in the mean, its
     # residual is the rel term's

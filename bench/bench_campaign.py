@@ -38,7 +38,7 @@ def _components(flight, swing, spec, seed: int, variant: str) -> dict[str, float
     import numpy as np
 
     from ahrs.run import run_ahrs
-    from runner.pipeline import _site_grid, ahrs_settings, calibrate_on_swing
+    from runner.pipeline import _site_grid, calibrate_on_swing, scenario_ahrs_settings
     from runner.scoring import score_run
     from sensors.synthesize import sensor_meta, synthesize
 
@@ -54,7 +54,7 @@ def _components(flight, swing, spec, seed: int, variant: str) -> dict[str, float
     meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
     out["sense (synthesize)"] = time.perf_counter() - t
     t = time.perf_counter()
-    est = run_ahrs(log, meta, ahrs_settings(spec), variant=variant, mag_cal=cal,
+    est = run_ahrs(log, meta, scenario_ahrs_settings(flight, spec), variant=variant, mag_cal=cal,
                    grid=_site_grid(meta.lat_deg, meta.lon_deg, meta.date))
     out["estimate (run_ahrs)"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -72,7 +72,7 @@ def _breakdown(flight, swing, spec, seed: int, variant: str) -> dict[str, float]
     from ahrs.compass_cal import run_swing
     from ahrs.kernel import kernel_loop
     from ahrs.variants import model_for, without_airdata
-    from runner.pipeline import _site_grid, ahrs_settings, sense_swing
+    from runner.pipeline import _site_grid, scenario_ahrs_settings, sense_swing
     from sensors.synthesize import sensor_meta, synthesize
 
     out = {}
@@ -84,7 +84,7 @@ def _breakdown(flight, swing, spec, seed: int, variant: str) -> dict[str, float]
         out["swing: run_swing"] = time.perf_counter() - t
     log, _ = synthesize(flight.truth, spec, flight.scenario.start.date, np.random.default_rng(seed))
     meta = sensor_meta(flight.truth, spec, flight.scenario.start.date)
-    settings = ahrs_settings(spec)
+    settings = scenario_ahrs_settings(flight, spec)
     grid = _site_grid(meta.lat_deg, meta.lon_deg, meta.date)
     model = model_for(variant, settings)
     t = time.perf_counter()

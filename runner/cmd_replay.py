@@ -121,7 +121,7 @@ def check_units(log_path, log, meta) -> None:
 
 
 #: keys of a deviation card (written by ``calibrate``)
-CARD_KEYS = {"A", "c_nT", "s", "note"}
+CARD_KEYS = {"A", "c_nT", "s", "note", "table"}  # "table": the heading table a run directory's card carries
 #: the singular values a deviation card's A may have: soft iron changes gains by tens of percent, not 5x
 CARD_GAIN = (0.2, 5.0)
 CARD_MAX_OFFSET_NT = 130000.0

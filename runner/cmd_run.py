@@ -58,7 +58,7 @@ TABLE_COLUMNS = (
     ("air_rejected_frac", "air rej"),
     ("swing_max_relative_deg", "swing"),
 )
-DERIVED = ("runs.parquet", "metrics.json", "report.html", "recording.rrd")
+DERIVED = ("runs.parquet", "metrics.json", "filter_settings.yaml", "report.html", "recording.rrd")
 
 
 class RunError(Exception):
@@ -223,6 +223,13 @@ def _truth_fingerprint(truth) -> str:
     return h.hexdigest()
 
 
+def _settings_fingerprint(settings) -> str:
+    """sha256 of what the filter assumes (:func:`runner.pipeline.scenario_ahrs_settings`), for ``--resume``."""
+    from runner.scoring import to_jsonable
+
+    return hashlib.sha256(json.dumps(to_jsonable(settings), sort_keys=True).encode()).hexdigest()
+
+
 def _code_version() -> str:
     repo = Path(__file__).resolve().parents[1]
     try:
@@ -266,6 +273,7 @@ class _Plan:
         if args.scenario is None and args.rerun and len(args.rerun) > 1 and args.rerun[-1].endswith((".yaml", ".yml")):
             args.scenario = args.rerun.pop()  # `run --rerun save x.rrd SCENARIO.yaml`: nargs took the scenario
         self.resume = Path(args.resume) if args.resume else None
+        self.filter_sha256: str | None = None  # set once the aircraft and sensors are known (run())
         self.state: dict[str, Any] = {}
         if self.resume is not None:
             from runner.run_outputs import CampaignDir
@@ -388,6 +396,13 @@ def _run(plan: _Plan, quiet: bool) -> int:
     if plan.resume is not None and plan.state.get("truth_sha256") not in (None, fingerprint):
         raise RunError(f"--resume {plan.resume}: the flight flown now differs from the one the campaign started "
                        "with (JSBSim or the flight code changed); start a new run")
+    from runner.pipeline import scenario_ahrs_settings, sensor_spec
+
+    plan.filter_sha256 = _settings_fingerprint(scenario_ahrs_settings(flight, sensor_spec(sc, plan.aircraft)))
+    if plan.resume is not None and plan.state.get("filter_settings_sha256") not in (None, plan.filter_sha256):
+        raise RunError(f"--resume {plan.resume}: what the filter assumes differs from what the campaign's rows "
+                       "were made with (campaign.json's filter_settings_sha256; the code that builds the settings "
+                       "changed); start a new run")
 
     run = CampaignDir(plan.results, sc.name, resume=plan.resume)
     try:
@@ -429,7 +444,7 @@ def _tell_partial(run, plan: _Plan, what: str) -> None:
 def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stages, quiet: bool) -> int:
     from runner.campaign import row_of, run_campaign
     from runner.pipeline import run_seed, scenario_ahrs_settings, sensor_spec
-    from runner.run_outputs import SeedStore, write_json
+    from runner.run_outputs import SeedStore, write_json, write_settings
     from runner.scoring import aggregate_runs, evaluate_gates, to_jsonable
     from runner.truth_io import write_truth
 
@@ -446,6 +461,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
             "swing": plan.swing_scenario.name if plan.swing_scenario is not None else None,
             "scenario_sha256": _sha256(plan.scenario_file),
             "truth_sha256": fingerprint,
+            "filter_settings_sha256": plan.filter_sha256,
             "code": _code_version(),
             "resumable": len(plan.seeds) > 1,
         }
@@ -512,13 +528,12 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
 
         with stages("compare", f"seed {rep_seed}: ablation variants and imufusion on the same log"):
             comparison = compare(flight, rep, spec)
+    filter_settings = to_jsonable(scenario_ahrs_settings(flight, spec))
+    write_settings(path / "filter_settings.yaml", filter_settings)
     cal, card = None, None
     if rep.swing is not None:
-        from runner.campaign import card_truth
-
         cal = list(zip(rep.swing.heading_compass_cal_deg.tolist(), rep.swing.heading_ahrs_deg.tolist(), strict=True))
-        # recomputed (microseconds) rather than read from the row: a resumed row may predate the figure
-        card = card_truth(rep) if rep.mag_cal is not None else None
+        card = rep_row.get("card_truth")  # the representative seed's row is always made in this run
     metrics = {
         "scenario": sc.name,
         "variant": plan.variant,
@@ -529,7 +544,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "calibration": rep_row.get("swing"),  # the swing's own table 3
         "card_truth": card,  # the card against the injected iron (truth-side; runner.calibration_table)
         # what the filter assumed (runner.filter_config; before the log's temperatures and the card adjust it)
-        "filter_settings": to_jsonable(scenario_ahrs_settings(flight, spec)),
+        "filter_settings": filter_settings,
         "monte_carlo": {"n_runs": len(rows), "aggregate": to_jsonable(agg), "consistency": to_jsonable(consistency)},
         "gates": [to_jsonable(g) for g in gates],
         "gates_passed": all(g.passed for g in gates),

@@ -30,7 +30,7 @@ from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from ahrs.ekf import HEADING_CONSIDER, EkfSettings
+from ahrs.ekf import HEADING_CONSIDER, MAG_MEASUREMENTS, EkfSettings
 from sensors.spec import SensorSpec
 
 __all__ = ["AhrsOverrides", "apply_overrides", "datasheet_figures", "datasheet_settings", "read_settings_file"]
@@ -43,15 +43,17 @@ _POSITIVE = frozenset({"filter_rate_hz", "gyro_range_deg_s", "accel_range_g", "m
                        "airdata_bandwidth_rad_s", "align_duration_s", "gyro_sf_coherence_s", "aero_filter_s",
                        "temp_span_c", "lift_curve_slope_per_rad", "mag_norm_tolerance", "gate_accel_chi2",
                        "gate_mag_chi2", "gate_tas_chi2"})
-_CHOICES = {"mag_measurement": ("heading", "vector"), "mag_heading_consider": tuple(HEADING_CONSIDER)}
+_CHOICES = {"mag_measurement": tuple(MAG_MEASUREMENTS), "mag_heading_consider": tuple(HEADING_CONSIDER)}
 
 
 def _override_field(name: str, hint) -> tuple[Any, Any]:
+    """The field of a key that may be left out but, when given, must hold a value of the setting's own type
+    (``null`` only where the setting itself takes None: pydantic does not validate the None default)."""
     if name in _CHOICES:
-        return (Literal[_CHOICES[name]] | None, None)  # type: ignore[valid-type]
+        return (Literal[_CHOICES[name]], None)  # type: ignore[valid-type]
     if hint is float and name not in _SIGNED:
-        return (float | None, Field(None, gt=0) if name in _POSITIVE else Field(None, ge=0))
-    return (hint | None, None)  # bools, signed numbers, the three-number tuples
+        return (float, Field(None, gt=0) if name in _POSITIVE else Field(None, ge=0))
+    return (hint, None)  # bools, signed numbers, the three-number tuples, coning_compensation (bool | None)
 
 
 class _OverridesBase(BaseModel):
@@ -81,22 +83,30 @@ def datasheet_figures(spec: SensorSpec) -> dict[str, float]:
       bias); the scale-factor repeatability (the states' prior) and nonlinearity; the misalignment as a scale
       error (1 mrad = 1000 ppm); the rate range;
     * accelerometer: the turn-on bias (room and repeatability in quadrature), its stability over temperature,
-      the room part every turn-on shares, the range;
+      the room part every turn-on shares, the repeatability as the swing's leveling error the card keeps
+      (``swing_level_mg``: the swing is another turn-on), the range;
+    * a unit without temperature compensation (``temperature.compensated`` false): the raw thermal bias
+      (``temp_raw_deg_hr``, ``temp_raw_mg``) in quadrature with the compensation residual;
     * air data: the TAS and altitude noise;
     * temperature: the compensation's reference and the largest departure from it in the unit's range.
     """
     g, a, air, temp = spec.gyro, spec.accel, spec.airdata, spec.temperature
+    gyro_temp = math.sqrt(max(g.bias_full_temp_deg_hr**2 - g.bias_room_deg_hr**2, 0.0))
+    accel_temp = a.bias_stability_mg
+    if not temp.compensated:  # the log carries the raw thermal bias: the table the unit would remove, and more
+        gyro_temp, accel_temp = math.hypot(g.temp_raw_deg_hr, gyro_temp), math.hypot(a.temp_raw_mg, accel_temp)
     return {
         "gyro_arw_deg_rthr": g.arw_deg_rthr,
         "gyro_bias_init_deg_hr": math.hypot(g.bias_room_deg_hr, g.bias_repeatability_deg_hr),
-        "gyro_bias_temp_deg_hr": math.sqrt(max(g.bias_full_temp_deg_hr**2 - g.bias_room_deg_hr**2, 0.0)),
+        "gyro_bias_temp_deg_hr": gyro_temp,
         "gyro_sf_init_ppm": g.sf_repeatability_ppm,
         "gyro_sf_nonlinearity_ppm": g.sf_nonlinearity_ppm,
         "gyro_scale_factor_ppm": 1000.0 * g.misalignment_mrad,
         "gyro_range_deg_s": g.range_deg_s,
         "accel_bias_mg": math.hypot(a.bias_room_mg, a.bias_repeatability_mg),
-        "accel_bias_temp_mg": a.bias_stability_mg,
+        "accel_bias_temp_mg": accel_temp,
         "accel_bias_room_mg": a.bias_room_mg,
+        "swing_level_mg": a.bias_repeatability_mg,
         "accel_range_g": a.range_g,
         "tas_noise_mps": air.tas_noise_mps,
         "alt_noise_m": air.alt_noise_m,
@@ -122,11 +132,7 @@ def apply_overrides(settings: EkfSettings, overrides: Mapping[str, Any] | None) 
     if not overrides:
         return settings
     model = AhrsOverrides.model_validate(dict(overrides))
-    given = {k: v for k, v in model.model_dump().items() if k in overrides}
-    for k, v in given.items():
-        if isinstance(v, list):
-            given[k] = tuple(float(x) for x in v)
-    return dataclasses.replace(settings, **given)
+    return dataclasses.replace(settings, **model.model_dump(exclude_unset=True))
 
 
 def read_settings_file(path) -> dict[str, Any]:

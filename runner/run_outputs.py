@@ -16,6 +16,9 @@ Files (all written to a temporary name and renamed, never over an existing file)
     every seed's row, sorted by seed.
 ``mag_cal.yaml``
     the deviation card calibrated on the compass swing (representative seed).
+``filter_settings.yaml``
+    what the filter assumed (:mod:`runner.filter_config`), the form ``replay --settings`` reads: with
+    ``sensor_log.parquet``, ``sensor_meta.yaml`` and ``mag_cal.yaml`` it replays the run as ``run`` made it.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ __all__ = [
     "write_json",
     "write_mag_cal",
     "write_parquet",
+    "write_settings",
 ]
 
 DPH = math.pi / 180.0 / 3600.0  # rad/s per deg/h
@@ -143,6 +147,13 @@ def write_mag_cal(path: Path, swing) -> None:
         ],
     }
     text = yaml.safe_dump(card, sort_keys=False)
+    atomic_write(Path(path), lambda tmp: tmp.write_text(text))
+
+
+def write_settings(path: Path, settings: Mapping[str, Any]) -> None:
+    """Filter settings (a JSON-able mapping of ``EkfSettings`` fields) as the YAML ``replay --settings`` reads."""
+    text = "# what the filter assumed in this run (ahrs.ekf.EkfSettings; replay --settings reads it)\n" \
+        + yaml.safe_dump(dict(settings), sort_keys=False)
     atomic_write(Path(path), lambda tmp: tmp.write_text(text))
 
 

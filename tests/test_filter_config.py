@@ -10,7 +10,7 @@ import pytest
 from flights import flown
 
 from ahrs.ekf import EkfSettings
-from runner.filter_config import apply_overrides, datasheet_settings
+from runner.filter_config import apply_overrides, datasheet_figures, datasheet_settings
 from runner.pipeline import ahrs_settings, run_seed, scenario_ahrs_settings, sensor_spec
 from sensors.spec import SensorSpec
 
@@ -21,7 +21,12 @@ def _changed(settings: EkfSettings) -> dict:
 
 
 def test_the_papers_unit_runs_with_the_documented_defaults():
-    assert datasheet_settings(SensorSpec()) == EkfSettings()
+    """The defaults are the paper's datasheet figures as EkfSettings documents them, rounded to two decimals
+    (0.71 for hypot(0.5, 0.5) deg/h, ...): the figures computed from the default spec round to every one."""
+    d = EkfSettings()
+    for k, v in datasheet_figures(SensorSpec()).items():
+        assert getattr(d, k) == pytest.approx(v, abs=0.005), k
+    assert datasheet_settings(SensorSpec()) == d  # and the paper's unit keeps the documented values
 
 
 @pytest.mark.parametrize("sensors,expected", [
@@ -33,6 +38,12 @@ def test_the_papers_unit_runs_with_the_documented_defaults():
     ({"gyro": {"misalignment_mrad": 0.5, "range_deg_s": 400.0}},
      {"gyro_scale_factor_ppm": 500.0, "gyro_range_deg_s": 400.0}),
     ({"accel": {"bias_room_mg": 1.0}}, {"accel_bias_mg": math.hypot(1.0, 0.5), "accel_bias_room_mg": 1.0}),
+    # the repeatability is also the swing's leveling error that the card keeps (the swing is another turn-on)
+    ({"accel": {"bias_repeatability_mg": 2.0}}, {"accel_bias_mg": math.hypot(0.3, 2.0), "swing_level_mg": 2.0}),
+    # without temperature compensation the log carries the raw thermal bias too
+    ({"temperature": {"compensated": False}},
+     {"gyro_bias_temp_deg_hr": math.hypot(10.0, math.sqrt(1.2**2 - 0.5**2)),
+      "accel_bias_temp_mg": math.hypot(2.0, 0.5)}),
     ({"accel": {"bias_stability_mg": 2.0, "range_g": 20.0}}, {"accel_bias_temp_mg": 2.0, "accel_range_g": 20.0}),
     ({"airdata": {"tas_noise_mps": 1.0, "alt_noise_m": 5.0}}, {"tas_noise_mps": 1.0, "alt_noise_m": 5.0}),
     ({"temperature": {"ref_c": 20.0, "range_c": [-20.0, 60.0]}}, {"temp_ref_c": 20.0, "temp_span_c": 40.0}),
@@ -53,8 +64,10 @@ def test_installation_then_the_ahrs_block_come_last():
                                        "mag_heading_consider": "tilt"})
     assert o.lever_arm_m == (1.0, -2.0, 3.0)  # a mis-measured lever arm wins over the drawings
     assert _changed(o).keys() - _changed(s).keys() == {"gyro_arw_deg_rthr", "mag_heading_consider"}
+    assert ahrs_settings(spec, overrides={"coning_compensation": None}).coning_compensation is None  # its own None
     for bad in ({"nope": 1.0}, {"filter_rate_hz": 0.0}, {"accel_noise_mps2": -1.0}, {"heading_floor_deg": math.inf},
-                {"mag_measurement": "both"}):
+                {"mag_measurement": "both"}, {"heading_floor_deg": None}, {"lever_arm_m": None},
+                {"airspeed_states": None}, {"lever_arm_m": [1.0, 2.0]}):
         with pytest.raises(ValueError):
             apply_overrides(EkfSettings(), bad)
 

@@ -44,7 +44,7 @@ segments:
 RUN_FILES = {
     "scenario.yaml", "swing.yaml", "campaign.json", "truth.parquet", "sensor_log.parquet", "sensor_meta.yaml",
     "realized_errors.yaml", "realized_series.parquet", "estimate.parquet", "errors.parquet", "mag_cal.yaml",
-    "metrics.json", "runs.parquet", "report.html", "recording.rrd", "seeds",
+    "metrics.json", "filter_settings.yaml", "runs.parquet", "report.html", "recording.rrd", "seeds",
 }
 
 
@@ -381,6 +381,17 @@ def test_resume_rejects_a_different_scenario(inputs, tmp_path, monkeypatch, caps
     assert "scenario.yaml: changed since the campaign started" in err and "\n" not in err
     own.write_bytes(kept)
     assert partial.is_dir() and complete_runs(tmp_path) == []
+    # nor rows made under other filter settings (the code that builds them changed in between)
+    state_file = partial / "campaign.json"
+    state = json.loads(state_file.read_text())
+    assert len(state["filter_settings_sha256"]) == 64
+    state_file.write_text(json.dumps({**state, "filter_settings_sha256": "0" * 64}))
+    capsys.readouterr()
+    assert main(["run", "--resume", str(partial), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "what the filter assumes differs" in err and "\n" not in err
+    state_file.write_text(json.dumps(state))
+    assert partial.is_dir() and complete_runs(tmp_path) == []
     # the same ones, spelled out, are the campaign's own
     monkeypatch.setattr(campaign, "seed_row", real)
     assert main(["run", "--resume", str(partial), "--swing", "none", "--variant", DEFAULT_VARIANT, "--workers", "1",
@@ -447,3 +458,21 @@ def test_mavlink_without_the_module_is_bad_input(inputs, tmp_path, monkeypatch, 
     rc = main(["run", str(inputs["short"]), "--results", str(tmp_path), "--mavlink", "udpout:127.0.0.1:14550"])
     assert rc == 2 and "--mavlink" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_the_run_directory_replays_as_run_made_it(single, tmp_path):
+    """``replay`` on the run directory's own log, metadata, deviation card and filter_settings.yaml gives the
+    estimate.parquet of the run (the representative seed), sample for sample."""
+    _, results = single
+    run = complete_runs(results)[0]  # the fixture's (the earliest; later tests may add runs beside it)
+    est = tmp_path / "est.csv"
+    assert main(["replay", str(run / "sensor_log.parquet"), "--meta", str(run / "sensor_meta.yaml"),
+                 "--mag-cal", str(run / "mag_cal.yaml"), "--settings", str(run / "filter_settings.yaml"),
+                 "--variant", DEFAULT_VARIANT, "--out", str(est)]) == 0
+    got = np.genfromtxt(est, delimiter=",", names=True)
+    ref = pq.read_table(run / "estimate.parquet").to_pydict()
+    assert got.size == len(ref["t_s"])
+    for col in ("roll_deg", "pitch_deg", "sigma_d_deg"):
+        assert np.max(np.abs(got[col] - np.asarray(ref[col]))) < 1e-6, col
+    dh = (got["heading_deg"] - np.asarray(ref["heading_deg"]) + 180.0) % 360.0 - 180.0
+    assert np.max(np.abs(dh)) < 1e-6
