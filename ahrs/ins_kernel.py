@@ -65,7 +65,7 @@ from ahrs.ins_loop import (
     first_good_accel_row,
 )
 from ahrs.kernel import _density, _field, _gravity
-from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
+from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs  # HIST 4096 (numba caches on this source)
 from ahrs.scalar_ops import attitude_reset, attitude_step, cross3, dcm_into, mtv, mv, qexp, qmul, qnorm, tilt_floor_2x2
 
 _N = 24

@@ -29,7 +29,7 @@ from ahrs.scalar_ops import tilt_floor_2x2 as _tilt_floor_2x2
 
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
-_HIST = HIST
+_HIST = HIST  # 4096 samples; numba caches on this file's source, so a change of HIST must touch it
 _N = 22  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b, dV, dVd, dba_b; consider ddelta_b, dbeta_b
 
 

@@ -160,7 +160,7 @@ P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P
     P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
     P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET, P_SFNL, P_RANGE, \
     P_RMAGT, P_QBA, P_KAS, P_KBS, P_A0S, P_NX = range(55)
-HIST = 64  # attitude ring buffer (samples) for the magnetometer latency
+HIST = 4096  # attitude ring buffer (samples) for the magnetometer latency: the spec's 1 s at its 4 kHz IMU rate
 
 
 def active_states(model: Model) -> int:
@@ -172,7 +172,10 @@ def active_states(model: Model) -> int:
 def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bool = True) -> np.ndarray:
     """The flat float64 parameter vector shared by the numpy loop and the numba kernel (indices ``P_*``)."""
     dec = max(int(round(imu_rate_hz / settings.filter_rate_hz)), 1)
-    lag = min(max(settings.mag_latency_s * imu_rate_hz + 0.5, 0.0), HIST - 1.0)
+    lag = max(settings.mag_latency_s * imu_rate_hz + 0.5, 0.0)
+    if not lag <= HIST - 1.0:  # never clamped silently: the compass would meet the wrong attitude
+        raise ValueError(f"mag_latency_s: {settings.mag_latency_s} s is {lag:.0f} IMU samples at {imu_rate_hz} Hz; "
+                         f"allowed: up to {HIST - 1} samples")
     return np.array([
         dec, model.q_arw, model.q_bias_rw, model.sf, model.alpha, model.sigma_man_base, model.sigma_man_rel,
         model.r_accel, model.r_mag, model.r_heading_floor, model.gate_accel, model.gate_mag, model.mag_norm_tol,

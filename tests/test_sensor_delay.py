@@ -87,3 +87,19 @@ def test_sensor_bandwidth_is_undone_in_a_roll_and_a_turn():
     assert lagged.max() > 0.06 and lagged[:, 2].max() > 0.01
     assert np.all(np.percentile(compensated, 99.9, axis=0) < 3e-3)
     assert compensated.max() < 0.02
+
+
+def test_fluxgate_latency_is_held_beyond_a_few_samples_and_refused_beyond_the_buffer():
+    """The attitude history covers the spec's whole latency range (1 s at its fastest 4 kHz IMU): 0.5 s at
+    200 Hz is 100 samples, which the buffer used to clamp to 63 without a word; beyond the buffer the
+    settings are refused, naming the field."""
+    import pytest
+
+    from ahrs.run import HIST, loop_params
+    from ahrs.variants import model_for
+
+    s = dataclasses.replace(EkfSettings(), mag_latency_s=0.5)
+    assert loop_params(s, model_for("paper9_sf", s), 200.0)[31] == 100.0  # P_MAGLAG
+    assert 1.0 * 4000.0 + 0.5 <= HIST - 1
+    with pytest.raises(ValueError, match="mag_latency_s: 1.1 s is 4400 IMU samples"):
+        loop_params(dataclasses.replace(s, mag_latency_s=1.1), model_for("paper9_sf", s), 4000.0)
