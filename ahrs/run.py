@@ -171,6 +171,9 @@ def active_states(model: Model) -> int:
 
 def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bool = True) -> np.ndarray:
     """The flat float64 parameter vector shared by the numpy loop and the numba kernel (indices ``P_*``)."""
+    if not settings.filter_rate_hz <= imu_rate_hz * (1.0 + 1e-9):
+        raise ValueError(f"filter_rate_hz: {settings.filter_rate_hz} Hz is above the IMU's {imu_rate_hz} Hz; allowed: "
+                         "up to the IMU rate (an update needs at least one increment)")
     dec = max(int(round(imu_rate_hz / settings.filter_rate_hz)), 1)
     lag = max(settings.mag_latency_s * imu_rate_hz + 0.5, 0.0)
     if not lag <= HIST - 1.0:  # never clamped silently: the compass would meet the wrong attitude

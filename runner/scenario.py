@@ -407,14 +407,20 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
     line = lines.get(("aircraft",))
     aircraft = load_aircraft(scenario.aircraft, f"{file}:{line}" if line else file)
     _check_against_envelope(scenario, aircraft, file, lines)
-    if scenario.sensors:  # checked here, before anything is flown (runner.pipeline.sensor_spec uses it)
-        from sensors.spec import SensorSpec
+    from sensors.spec import SensorSpec
 
-        validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",), strict_json=True)
+    spec = SensorSpec()
+    if scenario.sensors:  # checked here, before anything is flown (runner.pipeline.sensor_spec uses it)
+        spec = validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",), strict_json=True)
     if scenario.ahrs:
         from runner.filter_config import AhrsOverrides
 
         validate(AhrsOverrides, dict(scenario.ahrs), lines, file, prefix=("ahrs",), strict_json=True)
+        rate, imu = scenario.ahrs.get("filter_rate_hz"), spec.imu_rate_hz
+        if rate is not None and rate > imu:
+            line = lines.get(("ahrs", "filter_rate_hz"), "")
+            raise ConfigError(f"{file}:{line}: ahrs.filter_rate_hz: {rate} is above the IMU rate ({imu:g} Hz); "
+                              "allowed: up to the IMU rate")
     return scenario, aircraft
 
 
