@@ -93,6 +93,15 @@ def build_spec(
     return validate(SensorSpec, data, lines, file, strict_json=True)  # type: ignore[return-value]
 
 
+def _filter_settings(spec: SensorSpec, ahrs_block: dict | None) -> dict:
+    """What the filter assumes for this unit (:func:`runner.pipeline.ahrs_settings`: the datasheet, the
+    installation and the scenario's ``ahrs:`` block), JSON-able, for ``filter_settings.yaml``."""
+    from runner.pipeline import ahrs_settings
+    from runner.scoring import to_jsonable
+
+    return to_jsonable(ahrs_settings(spec, None, ahrs_block))
+
+
 def _load_input(args):
     """(truth, date, scenario sensors dict, installation, start heading, source description)."""
     src = Path(args.source)
@@ -144,6 +153,7 @@ def _load_input(args):
         inst,
         heading,
         str(beside if scenario is not None and src.suffix == ".parquet" else src),
+        dict(scenario.ahrs) if scenario is not None else None,
     )
 
 
@@ -162,7 +172,7 @@ def main(args) -> int:
         raise SenseError(f"--turn-on: {args.turn_on} is negative; allowed: an integer >= 0")
     check_results_root(args.out, "--out")  # a directory, made if missing: before the work, not after
     try:
-        truth, date, sensors, inst, heading, source = _load_input(args)
+        truth, date, sensors, inst, heading, source, ahrs_block = _load_input(args)
         spec = build_spec(sensors, args.sensors, inst, source)
     except ConfigError as exc:
         raise SenseError(str(exc)) from None
@@ -174,7 +184,7 @@ def main(args) -> int:
     wall = time.perf_counter() - t0
     meta = sensor_meta(truth, spec, date, start_heading_deg=heading)
     try:
-        paths = write_sense_outputs(args.out, log, meta, realized, formats)
+        paths = write_sense_outputs(args.out, log, meta, realized, formats, settings=_filter_settings(spec, ahrs_block))
     except (SensorLogError, FileExistsError) as exc:
         raise SenseError(str(exc)) from None
     if not args.quiet:

@@ -33,7 +33,8 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 from ahrs.ekf import HEADING_CONSIDER, MAG_MEASUREMENTS, EkfSettings
 from sensors.spec import SensorSpec
 
-__all__ = ["AhrsOverrides", "apply_overrides", "datasheet_figures", "datasheet_settings", "read_settings_file"]
+__all__ = ["AhrsOverrides", "apply_overrides", "datasheet_figures", "datasheet_settings", "read_settings_file",
+           "settings_yaml"]
 
 #: settings that may be negative (every other number must be >= 0)
 _SIGNED = frozenset({"sideforce_slope_per_rad", "alpha_zero_lift_deg", "temp_ref_c", "lever_arm_m",
@@ -143,3 +144,12 @@ def read_settings_file(path) -> dict[str, Any]:
     data, lines = load_yaml(path)
     validate(AhrsOverrides, data, lines, str(path), strict_json=True)
     return dict(data)
+
+
+def settings_yaml(settings: Mapping[str, Any]) -> str:
+    """Filter settings (a JSON-able mapping of ``EkfSettings`` fields) as the YAML :func:`read_settings_file`
+    and ``replay --settings`` read (``filter_settings.yaml`` of a run or a ``sense`` directory)."""
+    import yaml
+
+    return "# what the filter assumes for this unit (ahrs.ekf.EkfSettings; replay --settings reads it)\n" \
+        + yaml.safe_dump(dict(settings), sort_keys=False)

@@ -152,8 +152,9 @@ def write_mag_cal(path: Path, swing) -> None:
 
 def write_settings(path: Path, settings: Mapping[str, Any]) -> None:
     """Filter settings (a JSON-able mapping of ``EkfSettings`` fields) as the YAML ``replay --settings`` reads."""
-    text = "# what the filter assumed in this run (ahrs.ekf.EkfSettings; replay --settings reads it)\n" \
-        + yaml.safe_dump(dict(settings), sort_keys=False)
+    from runner.filter_config import settings_yaml
+
+    text = settings_yaml(settings)
     atomic_write(Path(path), lambda tmp: tmp.write_text(text))
 
 

@@ -395,19 +395,23 @@ SENSE_FILES = {
     "meta": "sensor_meta.yaml",
     "errors": "realized_errors.yaml",
     "series": "realized_series.parquet",
+    "settings": "filter_settings.yaml",  # what the filter assumes for this unit (runner.filter_config)
 }
 
 
 def write_sense_outputs(
-    out_dir: str | Path, log: SensorLog, meta: SensorMeta, realized, formats: tuple[str, ...] = ("parquet", "csv")
+    out_dir: str | Path, log: SensorLog, meta: SensorMeta, realized, formats: tuple[str, ...] = ("parquet", "csv"),
+    settings=None,
 ) -> dict[str, Path]:
-    """Write log (each format), metadata, realized errors and their series into ``out_dir``, all or nothing.
+    """Write log (each format), metadata, realized errors and their series into ``out_dir``, all or nothing;
+    with ``settings`` (a JSON-able mapping of ``EkfSettings`` fields) also ``filter_settings.yaml``.
 
     Every target is checked first: if any exists nothing is written.  Each file is written to a
     temporary name and all are renamed only after every write succeeded.
     """
     out = Path(out_dir)
-    targets = {k: out / SENSE_FILES[k] for k in (*formats, "meta", "errors", "series")}
+    keys = (*formats, "meta", "errors", "series") + (("settings",) if settings is not None else ())
+    targets = {k: out / SENSE_FILES[k] for k in keys}
     for p in targets.values():
         if p.exists():
             raise SensorLogError(f"{p}: already exists; not overwriting it (choose another --out)")
@@ -419,6 +423,11 @@ def write_sense_outputs(
     writers["errors"] = lambda tmp: tmp.write_text(err_text)
     st = series_table(realized)
     writers["series"] = lambda tmp: pq.write_table(st, tmp, compression="zstd")
+    if settings is not None:
+        from runner.filter_config import settings_yaml
+
+        settings_text = settings_yaml(settings)
+        writers["settings"] = lambda tmp: tmp.write_text(settings_text)
     out.mkdir(parents=True, exist_ok=True)
     staged: list[tuple[Path, Path]] = []
     try:

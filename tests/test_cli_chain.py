@@ -42,7 +42,7 @@ def test_sense_calibrate_replay(tmp_path, capsys):
 
     est = tmp_path / "est.csv"
     assert main(["replay", str(fl / "sensor_log.csv"), "--meta", str(fl / "sensor_meta.yaml"), "--mag-cal", str(cal),
-                 "--out", str(est)]) == 0
+                 "--settings", str(fl / "filter_settings.yaml"), "--out", str(est)]) == 0
     rows = list(csv.DictReader(est.open()))
     assert {"t_s", "roll_deg", "pitch_deg", "heading_deg"} <= set(rows[0])
     assert len(rows) > 200 * 200 and all(math.isfinite(float(r["heading_deg"])) for r in rows[::500])

@@ -176,6 +176,13 @@ def test_sense_command_is_deterministic_and_never_overwrites(tmp_path, synth):
     for name in sensor_io.SENSE_FILES.values():
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     assert (tmp_path / "a" / "sensor_log.csv").read_bytes() != (tmp_path / "c" / "sensor_log.csv").read_bytes()
+    # what the filter assumes for the unit goes beside the log: the datasheet's figures, here a noisier gyro
+    (tmp_path / "s.yaml").write_text("gyro: {arw_deg_rthr: 0.1}\n")
+    assert cmd_sense.main(_args(truth_path, tmp_path / "e", 5, sensors=str(tmp_path / "s.yaml"))) == 0
+    from runner.filter_config import read_settings_file
+
+    assert read_settings_file(tmp_path / "e" / "filter_settings.yaml")["gyro_arw_deg_rthr"] == 0.1
+    assert read_settings_file(tmp_path / "a" / "filter_settings.yaml")["gyro_arw_deg_rthr"] == 0.02
     before = (tmp_path / "a" / "sensor_log.csv").read_bytes()
     with pytest.raises(cmd_sense.SenseError, match="already exists"):
         cmd_sense.main(_args(truth_path, tmp_path / "a", 9))
