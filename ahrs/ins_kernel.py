@@ -65,7 +65,7 @@ from ahrs.ins_loop import (
     first_good_accel_row,
 )
 from ahrs.kernel import _density, _field, _gravity
-from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs  # HIST 4096 (numba caches on this source)
+from ahrs.run import FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
 from ahrs.scalar_ops import attitude_reset, attitude_step, cross3, dcm_into, mtv, mv, qexp, qmul, qnorm, tilt_floor_2x2
 
 _N = 24
@@ -152,8 +152,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
     PH = np.zeros(_N)
     IKH = np.zeros((_N, _N))
     A = np.zeros((_N, _N))
-    hist = np.empty((HIST, 4))
-    for i in range(HIST):
+    nhist = mag_lag + 1  # the attitude ring buffer: the magnetometer's latency in IMU samples, and this one
+    hist = np.empty((nhist, 4))
+    for i in range(nhist):
         hist[i, 0], hist[i, 1], hist[i, 2], hist[i, 3] = qw, qx, qy, qz
     T = tsat = tbad = pmax = amax = 0.0
     cnt = 0
@@ -252,10 +253,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts, q_in, v_in, h
                 tbad += dt
             pmax = max(pmax, abs(w0))
             amax = max(amax, abs(np.sqrt(u0 * u0 + u1 * u1 + u2 * u2) / dt - _G0))
-            hk = k % HIST
+            hk = k % nhist
             hist[hk, 0], hist[hk, 1], hist[hk, 2], hist[hk, 3] = qw, qx, qy, qz
             if np.isfinite(mags[k, 0]) and np.isfinite(mags[k, 1]) and np.isfinite(mags[k, 2]):
-                hx = (k - mag_lag) % HIST
+                hx = (k - mag_lag) % nhist
                 dcm_into(C, hist[hx, 0], hist[hx, 1], hist[hx, 2], hist[hx, 3])
                 pm0, pm1, pm2 = mv(C, mags[k, 0], mags[k, 1], mags[k, 2])
                 pend_w = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ahrs import earth
 from ahrs.ekf import EkfState
-from ahrs.run import HIST, FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
+from ahrs.run import FieldGrid, LoopInputs, LoopOutputs, _alloc_outputs
 from ahrs.scalar_ops import attitude_reset as _attitude_reset
 from ahrs.scalar_ops import attitude_step as _attitude_step
 from ahrs.scalar_ops import cross3 as _cross
@@ -29,7 +29,6 @@ from ahrs.scalar_ops import tilt_floor_2x2 as _tilt_floor_2x2
 
 _A, _E2, _OM = earth.A_M, earth.E2, earth.OMEGA_IE
 _GE, _KS, _F, _GM, _B = earth.G_EQUATOR, earth.K_SOMIGLIANA, earth.F, earth.GM, earth.B_M
-_HIST = HIST  # 4096 samples; numba caches on this file's source, so a change of HIST must touch it
 _N = 22  # error states (ahrs.ekf.N_STATES): eps_n, db_b, da_b, ds_b, dV, dVd, dba_b; consider ddelta_b, dbeta_b
 
 
@@ -286,12 +285,13 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     W = (np.zeros((_N, 3)), np.zeros((3, 3)), np.zeros((_N, 3)), np.zeros((_N, _N)), np.zeros((_N, _N)), np.zeros(3))
     C_int = np.zeros((3, 3))
     C_phi = np.zeros((3, 3))
-    hist = np.empty((_HIST, 4))
+    nhist = mag_lag + 1  # the attitude ring buffer: the magnetometer's latency in IMU samples, and this one
+    hist = np.empty((nhist, 4))
     qw, qx, qy, qz = q_in[0], q_in[1], q_in[2], q_in[3]
     b0, b1, b2 = bias_in[0], bias_in[1], bias_in[2]
     c0, c1, c2 = acc_in[0], acc_in[1], acc_in[2]
     s0, s1, s2 = sf_in[0], sf_in[1], sf_in[2]
-    for i in range(_HIST):
+    for i in range(nhist):
         hist[i, 0], hist[i, 1], hist[i, 2], hist[i, 3] = qw, qx, qy, qz
     V, Vdot, h, hdot = aid0[0], aid0[1], aid0[2], aid0[3]
     t_tas = 0.0
@@ -454,7 +454,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
         if sat:
             sat_s += dt
         bad_f = bad_f or bad_accel[k]
-        kh = k % _HIST
+        kh = k % nhist
         hist[kh, 0], hist[kh, 1], hist[kh, 2], hist[kh, 3] = qw, qx, qy, qz
         c00 = qw * qw + qx * qx - qy * qy - qz * qz
         c10 = 2.0 * (qx * qy + qw * qz)
@@ -468,7 +468,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
         pv0, pv1, pv2 = v0, v1, v2
         m0, m1, m2 = mags[k, 0], mags[k, 1], mags[k, 2]
         if np.isfinite(m0) and np.isfinite(m1) and np.isfinite(m2):
-            kl = (k - mag_lag) % _HIST
+            kl = (k - mag_lag) % nhist
             _dcm_into(Cm, hist[kl, 0], hist[kl, 1], hist[kl, 2], hist[kl, 3])
             pm0, pm1, pm2 = _mv(Cm, m0, m1, m2)
             pend_w = np.sqrt(om0 * om0 + om1 * om1 + om2 * om2)

@@ -160,7 +160,17 @@ P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P
     P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
     P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET, P_SFNL, P_RANGE, \
     P_RMAGT, P_QBA, P_KAS, P_KBS, P_A0S, P_NX = range(55)
-HIST = 4096  # attitude ring buffer (samples) for the magnetometer latency: the spec's 1 s at its 4 kHz IMU rate
+HIST = 4096  # longest magnetometer latency (IMU samples) the loops take: the spec's 1 s at its 4 kHz IMU rate
+
+
+def mag_latency_samples(latency_s: float, imu_rate_hz: float) -> float:
+    """The fluxgate's latency in whole IMU samples; ValueError beyond :data:`HIST` - 1 (never clamped: the
+    compass would meet the wrong attitude)."""
+    lag = float(round(max(latency_s * imu_rate_hz + 0.5, 0.0)))  # (as the loops have always rounded it)
+    if not lag <= HIST - 1.0:
+        raise ValueError(f"mag_latency_s: {latency_s} s is {lag:.0f} IMU samples at {imu_rate_hz} Hz; "
+                         f"allowed: up to {HIST - 1} samples")
+    return lag
 
 
 def active_states(model: Model) -> int:
@@ -171,14 +181,8 @@ def active_states(model: Model) -> int:
 
 def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bool = True) -> np.ndarray:
     """The flat float64 parameter vector shared by the numpy loop and the numba kernel (indices ``P_*``)."""
-    if not settings.filter_rate_hz <= imu_rate_hz * (1.0 + 1e-9):
-        raise ValueError(f"filter_rate_hz: {settings.filter_rate_hz} Hz is above the IMU's {imu_rate_hz} Hz; allowed: "
-                         "up to the IMU rate (an update needs at least one increment)")
-    dec = max(int(round(imu_rate_hz / settings.filter_rate_hz)), 1)
-    lag = max(settings.mag_latency_s * imu_rate_hz + 0.5, 0.0)
-    if not lag <= HIST - 1.0:  # never clamped silently: the compass would meet the wrong attitude
-        raise ValueError(f"mag_latency_s: {settings.mag_latency_s} s is {lag:.0f} IMU samples at {imu_rate_hz} Hz; "
-                         f"allowed: up to {HIST - 1} samples")
+    dec = max(int(round(imu_rate_hz / settings.filter_rate_hz)), 1)  # at most one update per IMU sample
+    lag = mag_latency_samples(settings.mag_latency_s, imu_rate_hz)
     return np.array([
         dec, model.q_arw, model.q_bias_rw, model.sf, model.alpha, model.sigma_man_base, model.sigma_man_rel,
         model.r_accel, model.r_mag, model.r_heading_floor, model.gate_accel, model.gate_mag, model.mag_norm_tol,
@@ -186,7 +190,7 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         float(model.use_maneuver), float(model.use_airdata_mean), float(model.mag_vector),
         settings.airdata_bandwidth_rad_s, 1.0 / 12.0 if raw else 0.0, 0.5 if raw else 0.0,
         1.0 / 12.0 if raw else 0.0, model.alpha0, model.k_alpha, model.k_beta, model.tau_aero,
-        model.sigma_man_vdot, model.sigma_man_udot, float(round(lag)), 0.5 / imu_rate_hz, model.tilt_floor,
+        model.sigma_man_vdot, model.sigma_man_udot, lag, 0.5 / imu_rate_hz, model.tilt_floor,
         model.heading_floor, model.sf_tau, float(model.use_sf), model.q_sf_rw,
         float(ekf.HEADING_CONSIDER.index(model.heading_consider)), float(model.mag_lockout_n),
         float(model.use_air_states), model.r_tas, model.tas_lag, model.jerk_base, model.jerk_rel, model.jerk_tau,

@@ -58,8 +58,9 @@ def add_parser(sub) -> None:
     p.add_argument("--mag-cal", help="deviation card YAML written by `calibrate`")
     p.add_argument("--truth", help="CSV with t_s, roll_deg, pitch_deg, heading_deg")
     p.add_argument("--variant", default=DEFAULT_VARIANT, choices=VARIANTS)
-    p.add_argument("--lever-arm", nargs=3, type=float, metavar=("X", "Y", "Z"), default=(0.0, 0.0, 0.0),
-                   help="IMU position from the CG, body FRD, m")
+    p.add_argument("--lever-arm", nargs=3, type=float, metavar=("X", "Y", "Z"), default=None,
+                   help="IMU position from the CG, body FRD, m (default: --settings' lever_arm_m, else 0 0 0; "
+                   "given, it wins over --settings)")
     p.add_argument("--settings", help="YAML mapping of ahrs.ekf.EkfSettings fields over the defaults, as a "
                    "scenario's ahrs: block (docs/scenarios.md, \"What the filter assumes\")")
     p.add_argument("--out", required=True, help="estimate CSV (must not exist)")
@@ -84,6 +85,18 @@ def read_log_inputs(log_path, meta_path, out_path):
         raise ReplayError(str(exc)) from None
     check_units(log_path, log, meta)
     return out, log, meta, increments
+
+
+def lever_arm_and_settings(args) -> tuple[tuple[float, float, float], dict | None]:
+    """The ``--lever-arm`` (checked; 0 0 0 when not given) and the ``--settings`` file's fields; an explicit
+    ``--lever-arm`` wins over the file's ``lever_arm_m`` (a run's or sense's file always carries one)."""
+    given = getattr(args, "lever_arm", None)
+    arm = tuple(float(v) for v in given) if given is not None else (0.0, 0.0, 0.0)
+    check_lever_arm(arm)
+    overrides = read_settings_file(args.settings) if getattr(args, "settings", None) else None
+    if overrides and given is not None:
+        overrides = {k: v for k, v in overrides.items() if k != "lever_arm_m"}
+    return arm, overrides  # type: ignore[return-value]
 
 
 def check_lever_arm(lever_arm) -> None:
@@ -239,10 +252,9 @@ def main(args) -> int:
         return log_import.replay_main(args)
     if not args.meta:
         raise ReplayError(f"{args.log}: --meta META.yaml is required for a CSV/Parquet sensor log")
-    check_lever_arm(args.lever_arm)
+    arm, overrides = lever_arm_and_settings(args)
     from ahrs.run import run_ahrs
 
-    overrides = read_settings_file(args.settings) if getattr(args, "settings", None) else None
     out, log, meta, increments = read_log_inputs(args.log, args.meta, args.out)
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
@@ -251,7 +263,7 @@ def main(args) -> int:
     # the metadata's increments convention decides coning/sculling (ahrs.run.increments_raw)
     meta = dataclasses.replace(meta, increments=increments)
     # the interface timing of the magnetometer and the air data travels in the metadata
-    settings = dataclasses.replace(EkfSettings(), lever_arm_m=tuple(args.lever_arm),
+    settings = dataclasses.replace(EkfSettings(), lever_arm_m=arm,
                                    mag_latency_s=meta.mag_latency_s, tas_lag_s=meta.tas_lag_s,
                                    gyro_bandwidth_hz=meta.gyro_bandwidth_hz, accel_bandwidth_hz=meta.accel_bandwidth_hz)
     settings = apply_overrides(settings, overrides)

@@ -273,7 +273,7 @@ class _Plan:
         if args.scenario is None and args.rerun and len(args.rerun) > 1 and args.rerun[-1].endswith((".yaml", ".yml")):
             args.scenario = args.rerun.pop()  # `run --rerun save x.rrd SCENARIO.yaml`: nargs took the scenario
         self.resume = Path(args.resume) if args.resume else None
-        self.filter_sha256: str | None = None  # set once the aircraft and sensors are known (run())
+        self.filter_sha256: str | None = None  # what the filter assumes, hashed (set in _run, before flying)
         self.state: dict[str, Any] = {}
         if self.resume is not None:
             from runner.run_outputs import CampaignDir
@@ -380,10 +380,17 @@ def main(args) -> int:
 
 def _run(plan: _Plan, quiet: bool) -> int:
     from runner.flight import fly
+    from runner.pipeline import ahrs_settings, sensor_spec
     from runner.run_outputs import CampaignDir
 
     stages = Stages(quiet)
     sc = plan.scenario
+    # what the filter will assume (as scenario_ahrs_settings of the flight): checked before anything is flown
+    plan.filter_sha256 = _settings_fingerprint(ahrs_settings(sensor_spec(sc, plan.aircraft), None, sc.ahrs))
+    if plan.resume is not None and plan.state.get("filter_settings_sha256") not in (None, plan.filter_sha256):
+        raise RunError(f"--resume {plan.resume}: what the filter assumes differs from what the campaign's rows "
+                       "were made with (campaign.json's filter_settings_sha256; the code that builds the settings "
+                       "changed); start a new run")
     flight = fly(sc, plan.aircraft, source=str(plan.scenario_file), progress=not quiet)
     stages.times["fly"] = flight.wall_s
     swing = None
@@ -396,13 +403,6 @@ def _run(plan: _Plan, quiet: bool) -> int:
     if plan.resume is not None and plan.state.get("truth_sha256") not in (None, fingerprint):
         raise RunError(f"--resume {plan.resume}: the flight flown now differs from the one the campaign started "
                        "with (JSBSim or the flight code changed); start a new run")
-    from runner.pipeline import scenario_ahrs_settings, sensor_spec
-
-    plan.filter_sha256 = _settings_fingerprint(scenario_ahrs_settings(flight, sensor_spec(sc, plan.aircraft)))
-    if plan.resume is not None and plan.state.get("filter_settings_sha256") not in (None, plan.filter_sha256):
-        raise RunError(f"--resume {plan.resume}: what the filter assumes differs from what the campaign's rows "
-                       "were made with (campaign.json's filter_settings_sha256; the code that builds the settings "
-                       "changed); start a new run")
 
     run = CampaignDir(plan.results, sc.name, resume=plan.resume)
     try:

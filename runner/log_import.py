@@ -1007,9 +1007,9 @@ def add_replay_args(p) -> None:
 def replay_main(args) -> int:
     """``replay`` for ``.bin`` / ``.tlog`` / ``.ulg``: import, run, write EST.csv, print the comparison."""
     from runner.cmd_replay import (
-        check_lever_arm,
         check_truth_overlap,
         error_table,
+        lever_arm_and_settings,
         read_mag_cal,
         read_truth_angles,
         write_csv_atomic,
@@ -1021,10 +1021,7 @@ def replay_main(args) -> int:
         out = check_new_file(args.out)
     except OutputError as exc:
         raise LogImportError(str(exc)) from None
-    check_lever_arm(args.lever_arm)
-    from runner.filter_config import read_settings_file
-
-    overrides = read_settings_file(args.settings) if getattr(args, "settings", None) else None
+    arm, overrides = lever_arm_and_settings(args)
     meta = None
     if args.meta:
         try:
@@ -1033,8 +1030,7 @@ def replay_main(args) -> int:
             raise LogImportError(str(exc)) from None
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
-    r = replay_log(args.log, meta, getattr(args, "sensor_class", "mems"), args.variant, args.lever_arm, cal,
-                   overrides)
+    r = replay_log(args.log, meta, getattr(args, "sensor_class", "mems"), args.variant, arm, cal, overrides)
     if truth is not None:
         check_truth_overlap(args.truth, truth, float(r.estimate.t_s[0]), float(r.estimate.t_s[-1]))
     for line in r.imported.report.lines():

@@ -421,6 +421,14 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
             line = lines.get(("ahrs", "filter_rate_hz"), "")
             raise ConfigError(f"{file}:{line}: ahrs.filter_rate_hz: {rate} is above the IMU rate ({imu:g} Hz); "
                               "allowed: up to the IMU rate")
+        if "mag_latency_s" in scenario.ahrs:
+            from ahrs.run import mag_latency_samples
+
+            try:
+                mag_latency_samples(scenario.ahrs["mag_latency_s"], imu)
+            except ValueError as exc:
+                line = lines.get(("ahrs", "mag_latency_s"), "")
+                raise ConfigError(f"{file}:{line}: ahrs.{exc}") from None
     return scenario, aircraft
 
 

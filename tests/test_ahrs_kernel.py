@@ -20,14 +20,15 @@ PROFILE = [(0, 4.0), (1, 2.3, 180.0), (2, 8.0, 6.0), (3, 4.0, 4.0), (0, 2.0)]
     ("paper9_sf_ba", "heading", "full"), ("paper9_sf", "heading", "flow"),
     ("paper9", "heading", "full"), ("paper9", "vector", "full"), ("no_maneuver_states", "heading", "full"),
     ("no_maneuver_states", "heading", "none"), ("no_airdata_mean", "heading", "full"),
-    ("gyro_only", "heading", "full")])
+    ("gyro_only", "heading", "full"), ("paper9_sf", "heading", "latency")])
 def test_kernel_equals_numpy_reference(variant, mag, tas):
     """``tas``: "gap" drops the airspeed for 2 s (the airspeed states coast), "none" has no airspeed at all
     (the no-air-data model, ahrs.variants.without_airdata), "floor" a 5 mg accelerometer-bias prior, whose
     tilt floor (ahrs.ekf.attitude_floor) binds on most intervals, so that its lifted-eigenvalue branch is
     compared too (at the datasheet's 0.58 mg only no_maneuver_states reaches it on this profile), "card" a
     deviation card from a swing, which gives paper9_sf_ba's swing-leveling states their prior (without one
-    they stay zero), "flow" the flow-angle sigma (``flow_sigma_wing_loading_kg_m2``)."""
+    they stay zero), "flow" the flow-angle sigma (``flow_sigma_wing_loading_kg_m2``), "latency" a 0.5-s fluxgate
+    latency (100 IMU samples: the kernel's attitude history is sized from it, the reference's is fixed)."""
     r = synth(profile=PROFILE, errors=TABLE12, seed=3)
     log = r.log
     log.mag_b[3000:3500] = np.nan  # a magnetometer outage
@@ -37,7 +38,8 @@ def test_kernel_equals_numpy_reference(variant, mag, tas):
         log.tas[:] = np.nan
     settings = dataclasses.replace(EkfSettings(), mag_measurement=mag, lever_arm_m=(4.0, 0.1, 0.3),
                                    accel_bias_mg=5.0 if tas == "floor" else EkfSettings.accel_bias_mg,
-                                   flow_sigma_wing_loading_kg_m2=416.0 if tas == "flow" else 0.0)
+                                   flow_sigma_wing_loading_kg_m2=416.0 if tas == "flow" else 0.0,
+                                   mag_latency_s=0.5 if tas == "latency" else 0.0)
     meta = dataclasses.replace(r.meta, imu_boresight_sigma_deg=0.03) if tas == "card" else r.meta
     ctx = prepare(log, meta, settings, variant, mag_cal=MagCal() if tas == "card" else None, grid=r.grid)
     if tas == "card":

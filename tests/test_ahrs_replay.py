@@ -273,6 +273,23 @@ def test_replay_settings_file_reaches_the_filter_and_a_bad_one_is_one_line(tmp_p
     assert est["sigma_d_deg"].min() >= 1.999
     assert cmd_replay.main(_args(tmp_path, log, out=str(tmp_path / "plain.csv"))) == 0
     assert np.genfromtxt(tmp_path / "plain.csv", delimiter=",", names=True)["sigma_d_deg"].max() < 1.0
+    # an explicit --lever-arm wins over the file's lever_arm_m; without it the file's holds
+    import ahrs.run
+
+    seen, real = [], ahrs.run.run_ahrs
+
+    def spy(log, meta, settings=None, *a, **kw):
+        seen.append(settings.lever_arm_m)
+        return real(log, meta, settings, *a, **kw)
+
+    (tmp_path / "arm.yaml").write_text("lever_arm_m: [1.0, 2.0, 3.0]\n")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ahrs.run, "run_ahrs", spy)
+        assert cmd_replay.main(_args(tmp_path, log, settings=str(tmp_path / "arm.yaml"), lever_arm=None,
+                                     out=str(tmp_path / "a1.csv"))) == 0
+        assert cmd_replay.main(_args(tmp_path, log, settings=str(tmp_path / "arm.yaml"), lever_arm=(0.5, 0.0, 0.0),
+                                     out=str(tmp_path / "a2.csv"))) == 0
+    assert seen == [(1.0, 2.0, 3.0), (0.5, 0.0, 0.0)]
     (tmp_path / "bad.yaml").write_text("heading_floor_deg: 0.1\nheding_floor_deg: 2.0\n")
     capsys.readouterr()
     code = main(["replay", str(log), "--meta", str(tmp_path / "m.yaml"), "--settings", str(tmp_path / "bad.yaml"),

@@ -47,5 +47,11 @@ def test_sense_calibrate_replay(tmp_path, capsys):
     assert {"t_s", "roll_deg", "pitch_deg", "heading_deg"} <= set(rows[0])
     assert len(rows) > 200 * 200 and all(math.isfinite(float(r["heading_deg"])) for r in rows[::500])
     assert all(0.0 <= float(r["heading_deg"]) < 360.0 for r in rows[::500])
+    # without the unit's filter_settings.yaml the filter assumes no lever arm: another estimate
+    plain = tmp_path / "plain.csv"
+    assert main(["replay", str(fl / "sensor_log.csv"), "--meta", str(fl / "sensor_meta.yaml"), "--mag-cal", str(cal),
+                 "--out", str(plain)]) == 0
+    other = list(csv.DictReader(plain.open()))
+    assert max(abs(float(a["pitch_deg"]) - float(b["pitch_deg"])) for a, b in zip(rows, other, strict=True)) > 1e-3
     # nothing is overwritten
     assert main(["replay", str(fl / "sensor_log.csv"), "--meta", str(fl / "sensor_meta.yaml"), "--out", str(est)]) == 2

@@ -79,6 +79,8 @@ BAD = [
     (GOOD.replace("name: t1", "name: t1\nahrs: {lever_arm_m: null}"), r"ahrs\.lever_arm_m: None: Input"),
     (GOOD.replace("name: t1", "name: t1\nahrs: {filter_rate_hz: 400}"),
      r":2: ahrs\.filter_rate_hz: 400 is above the IMU rate \(200 Hz\)"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {mag_latency_s: 25}"),
+     r":2: ahrs\.mag_latency_s: 25 s is 5000 IMU samples at 200\.0 Hz; allowed: up to 4095"),
     # JSBSim takes a turbulence seed of 0 for 1: two seeds that fly the same field are refused, not averaged
     (GOOD.replace("name: t1", "name: t1\natmosphere: {turbulence: {severity: light, seed: 0}}"),
      r":2: atmosphere\.turbulence\.seed: 0 is out of range; allowed >= 1"),

@@ -95,13 +95,13 @@ def test_fluxgate_latency_is_held_beyond_a_few_samples_and_refused_beyond_the_bu
     settings are refused, naming the field."""
     import pytest
 
-    from ahrs.run import HIST, loop_params
+    from ahrs.run import HIST, P_MAGLAG, loop_params
     from ahrs.variants import model_for
 
     s = dataclasses.replace(EkfSettings(), mag_latency_s=0.5)
-    assert loop_params(s, model_for("paper9_sf", s), 200.0)[31] == 100.0  # P_MAGLAG
+    assert loop_params(s, model_for("paper9_sf", s), 200.0)[P_MAGLAG] == 100.0
     assert 1.0 * 4000.0 + 0.5 <= HIST - 1
     with pytest.raises(ValueError, match="mag_latency_s: 1.1 s is 4400 IMU samples"):
         loop_params(dataclasses.replace(s, mag_latency_s=1.1), model_for("paper9_sf", s), 4000.0)
-    with pytest.raises(ValueError, match="filter_rate_hz: 400.0 Hz is above the IMU's 200.0 Hz"):
-        loop_params(dataclasses.replace(s, filter_rate_hz=400.0), model_for("paper9_sf", s), 200.0)
+    # a filter rate above the IMU's runs one update per IMU sample
+    assert loop_params(dataclasses.replace(s, filter_rate_hz=400.0), model_for("paper9_sf", s), 200.0)[0] == 1.0
