@@ -273,7 +273,7 @@ class _Plan:
         if args.scenario is None and args.rerun and len(args.rerun) > 1 and args.rerun[-1].endswith((".yaml", ".yml")):
             args.scenario = args.rerun.pop()  # `run --rerun save x.rrd SCENARIO.yaml`: nargs took the scenario
         self.resume = Path(args.resume) if args.resume else None
-        self.filter_sha256: str | None = None  # what the filter assumes, hashed (set in _run, before flying)
+        self.filter_settings = None  # what the filter assumes (runner.filter_config; set in _run, before flying)
         self.state: dict[str, Any] = {}
         if self.resume is not None:
             from runner.run_outputs import CampaignDir
@@ -385,9 +385,11 @@ def _run(plan: _Plan, quiet: bool) -> int:
 
     stages = Stages(quiet)
     sc = plan.scenario
-    # what the filter will assume (as scenario_ahrs_settings of the flight): checked before anything is flown
-    plan.filter_sha256 = _settings_fingerprint(ahrs_settings(sensor_spec(sc, plan.aircraft), None, sc.ahrs))
-    if plan.resume is not None and plan.state.get("filter_settings_sha256") not in (None, plan.filter_sha256):
+    # what the filter will assume (runner.filter_config; every seed's run_seed builds the same): the resume
+    # check runs before anything is flown, and metrics.json and filter_settings.yaml record it
+    plan.filter_settings = ahrs_settings(sensor_spec(sc, plan.aircraft), None, sc.ahrs)
+    if plan.resume is not None and plan.state.get("filter_settings_sha256") not in (
+            None, _settings_fingerprint(plan.filter_settings)):
         raise RunError(f"--resume {plan.resume}: what the filter assumes differs from what the campaign's rows "
                        "were made with (campaign.json's filter_settings_sha256; the code that builds the settings "
                        "changed); start a new run")
@@ -443,7 +445,7 @@ def _tell_partial(run, plan: _Plan, what: str) -> None:
 
 def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stages, quiet: bool) -> int:
     from runner.campaign import row_of, run_campaign
-    from runner.pipeline import run_seed, scenario_ahrs_settings, sensor_spec
+    from runner.pipeline import run_seed, sensor_spec
     from runner.run_outputs import SeedStore, write_json, write_settings
     from runner.scoring import aggregate_runs, evaluate_gates, to_jsonable
     from runner.truth_io import write_truth
@@ -461,7 +463,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
             "swing": plan.swing_scenario.name if plan.swing_scenario is not None else None,
             "scenario_sha256": _sha256(plan.scenario_file),
             "truth_sha256": fingerprint,
-            "filter_settings_sha256": plan.filter_sha256,
+            "filter_settings_sha256": _settings_fingerprint(plan.filter_settings),
             "code": _code_version(),
             "resumable": len(plan.seeds) > 1,
         }
@@ -528,8 +530,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
 
         with stages("compare", f"seed {rep_seed}: ablation variants and imufusion on the same log"):
             comparison = compare(flight, rep, spec)
-    filter_settings = to_jsonable(scenario_ahrs_settings(flight, spec))
-    write_settings(path / "filter_settings.yaml", filter_settings)
+    write_settings(path / "filter_settings.yaml", plan.filter_settings)
     cal, card = None, None
     if rep.swing is not None:
         cal = list(zip(rep.swing.heading_compass_cal_deg.tolist(), rep.swing.heading_ahrs_deg.tolist(), strict=True))
@@ -544,7 +545,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "calibration": rep_row.get("swing"),  # the swing's own table 3
         "card_truth": card,  # the card against the injected iron (truth-side; runner.calibration_table)
         # what the filter assumed (runner.filter_config; before the log's temperatures and the card adjust it)
-        "filter_settings": filter_settings,
+        "filter_settings": to_jsonable(plan.filter_settings),
         "monte_carlo": {"n_runs": len(rows), "aggregate": to_jsonable(agg), "consistency": to_jsonable(consistency)},
         "gates": [to_jsonable(g) for g in gates],
         "gates_passed": all(g.passed for g in gates),

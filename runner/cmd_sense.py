@@ -93,15 +93,6 @@ def build_spec(
     return validate(SensorSpec, data, lines, file, strict_json=True)  # type: ignore[return-value]
 
 
-def _filter_settings(spec: SensorSpec, ahrs_block: dict | None) -> dict:
-    """What the filter assumes for this unit (:func:`runner.pipeline.ahrs_settings`: the datasheet, the
-    installation and the scenario's ``ahrs:`` block), JSON-able, for ``filter_settings.yaml``."""
-    from runner.pipeline import ahrs_settings
-    from runner.scoring import to_jsonable
-
-    return to_jsonable(ahrs_settings(spec, None, ahrs_block))
-
-
 def _load_input(args):
     """(truth, date, scenario sensors dict, installation, start heading, source description)."""
     src = Path(args.source)
@@ -158,6 +149,7 @@ def _load_input(args):
 
 
 def main(args) -> int:
+    from runner.pipeline import ahrs_settings
     from sensors.synthesize import SynthesisError, sensor_meta, synthesize
 
     formats = tuple(f.strip() for f in args.format.split(",") if f.strip())
@@ -183,8 +175,10 @@ def main(args) -> int:
         raise SenseError(f"{args.source}: {exc}") from None
     wall = time.perf_counter() - t0
     meta = sensor_meta(truth, spec, date, start_heading_deg=heading)
+    # what the filter assumes for this unit: the datasheet, the installation and the scenario's ahrs: block
+    settings = ahrs_settings(spec, None, ahrs_block)
     try:
-        paths = write_sense_outputs(args.out, log, meta, realized, formats, settings=_filter_settings(spec, ahrs_block))
+        paths = write_sense_outputs(args.out, log, meta, realized, formats, settings=settings)
     except (SensorLogError, FileExistsError) as exc:
         raise SenseError(str(exc)) from None
     if not args.quiet:

@@ -124,7 +124,7 @@ def datasheet_settings(spec: SensorSpec, base: EkfSettings | None = None) -> Ekf
     base = base or EkfSettings()
     mine, paper = datasheet_figures(spec), datasheet_figures(SensorSpec())
     changed = {k: float(v) for k, v in mine.items() if v != paper[k]}
-    return dataclasses.replace(base, **changed) if changed else base
+    return dataclasses.replace(base, **changed)
 
 
 def apply_overrides(settings: EkfSettings, overrides: Mapping[str, Any] | None) -> EkfSettings:
@@ -146,10 +146,12 @@ def read_settings_file(path) -> dict[str, Any]:
     return dict(data)
 
 
-def settings_yaml(settings: Mapping[str, Any]) -> str:
-    """Filter settings (a JSON-able mapping of ``EkfSettings`` fields) as the YAML :func:`read_settings_file`
-    and ``replay --settings`` read (``filter_settings.yaml`` of a run or a ``sense`` directory)."""
+def settings_yaml(settings: EkfSettings) -> str:
+    """Filter settings as the YAML :func:`read_settings_file` and ``replay --settings`` read
+    (``filter_settings.yaml`` of a run or a ``sense`` directory)."""
     import yaml
 
+    from runner.scoring import to_jsonable
+
     return "# what the filter assumes for this unit (ahrs.ekf.EkfSettings; replay --settings reads it)\n" \
-        + yaml.safe_dump(dict(settings), sort_keys=False)
+        + yaml.safe_dump(to_jsonable(settings), sort_keys=False)

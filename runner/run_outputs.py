@@ -150,8 +150,8 @@ def write_mag_cal(path: Path, swing) -> None:
     atomic_write(Path(path), lambda tmp: tmp.write_text(text))
 
 
-def write_settings(path: Path, settings: Mapping[str, Any]) -> None:
-    """Filter settings (a JSON-able mapping of ``EkfSettings`` fields) as the YAML ``replay --settings`` reads."""
+def write_settings(path: Path, settings) -> None:
+    """Filter settings (:class:`ahrs.ekf.EkfSettings`) as the YAML ``replay --settings`` reads."""
     from runner.filter_config import settings_yaml
 
     text = settings_yaml(settings)

@@ -404,7 +404,7 @@ def write_sense_outputs(
     settings=None,
 ) -> dict[str, Path]:
     """Write log (each format), metadata, realized errors and their series into ``out_dir``, all or nothing;
-    with ``settings`` (a JSON-able mapping of ``EkfSettings`` fields) also ``filter_settings.yaml``.
+    with ``settings`` (:class:`ahrs.ekf.EkfSettings`) also ``filter_settings.yaml``.
 
     Every target is checked first: if any exists nothing is written.  Each file is written to a
     temporary name and all are renamed only after every write succeeded.
