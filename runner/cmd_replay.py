@@ -71,8 +71,10 @@ def add_parser(sub) -> None:
 def read_log_inputs(log_path, meta_path, out_path):
     """Refuse an existing output, then read a sensor log and its metadata; one-line errors.
 
-    Returns ``(out, log, meta, increments)`` (the increments convention the metadata declares)."""
-    from runner.sensor_io import SensorLogError, read_meta_full, read_sensor_log
+    Returns ``(out, log, meta, increments)`` (the increments convention the metadata declares).  The
+    metadata's ``imu_rate_hz`` must agree with the log's timestamps (:func:`runner.sensor_io.check_imu_rate`);
+    a date outside the geomagnetic model's life is a warning on stderr (:func:`runner.sensor_io.date_warning`)."""
+    from runner.sensor_io import SensorLogError, check_imu_rate, date_warning, read_meta_full, read_sensor_log
 
     try:
         out = check_new_file(out_path)
@@ -81,9 +83,13 @@ def read_log_inputs(log_path, meta_path, out_path):
     try:
         log = read_sensor_log(log_path)
         meta, increments = read_meta_full(meta_path)
+        check_imu_rate(meta_path, meta.imu_rate_hz, log_path, log.t_s)
     except SensorLogError as exc:
         raise ReplayError(str(exc)) from None
     check_units(log_path, log, meta)
+    warn = date_warning(meta_path, meta.date)
+    if warn:
+        print(warn, file=sys.stderr)
     return out, log, meta, increments
 
 
@@ -97,6 +103,33 @@ def lever_arm_and_settings(args) -> tuple[tuple[float, float, float], dict | Non
     if overrides and given is not None:
         overrides = {k: v for k, v in overrides.items() if k != "lever_arm_m"}
     return arm, overrides  # type: ignore[return-value]
+
+
+def check_settings(settings_path, overrides, settings: EkfSettings, imu_rate_hz: float, timing_source) -> None:
+    """The ``--settings`` file against the log, as a scenario's ``ahrs:`` block is checked against its IMU rate
+    (:func:`runner.scenario.load_scenario`): an explicit ``filter_rate_hz`` above the log's IMU rate, or a
+    ``mag_latency_s`` beyond what the loops hold (:func:`ahrs.run.mag_latency_samples`), is one line naming
+    the settings file, its line and the field (``timing_source``, the metadata or the log, when the latency
+    came from there)."""
+    from ahrs.run import mag_latency_samples
+    from runner.config import load_yaml
+
+    given = overrides or {}
+    lines = load_yaml(settings_path)[1] if settings_path and given else {}
+
+    def where(key):
+        line = lines.get((key,))
+        return f"{settings_path}:{line}" if line else str(settings_path)
+
+    rate = given.get("filter_rate_hz")
+    if rate is not None and rate > imu_rate_hz:
+        raise ReplayError(f"{where('filter_rate_hz')}: filter_rate_hz: {rate:g} Hz is above the log's IMU rate "
+                          f"({imu_rate_hz:g} Hz); allowed: up to the IMU rate")
+    try:
+        mag_latency_samples(settings.mag_latency_s, imu_rate_hz)
+    except ValueError as exc:
+        src = where("mag_latency_s") if "mag_latency_s" in given else timing_source
+        raise ReplayError(f"{src}: {exc}") from None
 
 
 def check_lever_arm(lever_arm) -> None:
@@ -226,23 +259,33 @@ def check_truth_overlap(path, truth: dict, t0: float, t1: float) -> None:
 
 
 def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
-    """RMS and max roll/pitch/heading errors (deg) at the truth times; heading where |pitch| < 80 deg."""
+    """RMS and max roll/pitch/heading errors (deg) at the truth times, scored as ``run`` scores them
+    (:mod:`runner.scoring`: the estimate slerped to the truth times, errors wrapped, :func:`error_stats`):
+    roll and heading only where the true ``|pitch|`` is below ``ScoreConfig.heading_pitch_limit`` (80 deg;
+    near gimbal lock only their sum or difference is defined).  The last line says how much was masked."""
+    from ahrs.rotations import Euler, quat_from_euler
+    from runner.scoring import ScoreConfig, error_stats, slerp_quat, wrap_pi
+
+    limit = ScoreConfig().heading_pitch_limit
     tt = truth["t_s"]
     sel = (tt >= t_s[0]) & (tt <= t_s[-1])
     tt = tt[sel]
+    q = quat_from_euler(Euler(roll=np.radians(roll), pitch=np.radians(pitch), heading=np.radians(heading)))
+    e = euler_from_quat(slerp_quat(np.asarray(t_s, float), q, tt))
+    ok = np.abs(np.radians(truth["pitch_deg"][sel])) < limit
     lines = ["error   rms_deg   max_deg       n"]
-    for name, est, tru in (("roll", roll, truth["roll_deg"]), ("pitch", pitch, truth["pitch_deg"]),
-                           ("heading", heading, truth["heading_deg"])):
-        e_rad = np.radians(est)
-        ei = np.degrees(np.arctan2(np.interp(tt, t_s, np.sin(e_rad)),
-                                   np.interp(tt, t_s, np.cos(e_rad))))
-        d = (ei - tru[sel] + 180.0) % 360.0 - 180.0
-        if name == "heading":
-            d = d[np.abs(truth["pitch_deg"][sel]) < 80.0]
-        if d.size == 0:
+    for name, est, tru in (("roll", e.roll, truth["roll_deg"]), ("pitch", e.pitch, truth["pitch_deg"]),
+                           ("heading", e.heading, truth["heading_deg"])):
+        d = wrap_pi(est - np.radians(tru[sel]))
+        if name != "pitch":
+            d = np.where(ok, d, np.nan)
+        st = error_stats(d)
+        if st.n == 0:
             lines.append(f"{name:8s}      n/a       n/a       0")
             continue
-        lines.append(f"{name:8s}{np.sqrt(np.mean(d**2)):9.4f}{np.max(np.abs(d)):10.4f}{d.size:8d}")
+        lines.append(f"{name:8s}{st.rms_deg:9.4f}{st.max_deg:10.4f}{st.n:8d}")
+    lines.append(f"roll and heading scored where the true |pitch| < {np.degrees(limit):g} deg (as run): "
+                 f"{int(np.sum(~ok))} of {ok.size} truth samples masked")
     return "\n".join(lines)
 
 
@@ -252,6 +295,9 @@ def main(args) -> int:
         return log_import.replay_main(args)
     if not args.meta:
         raise ReplayError(f"{args.log}: --meta META.yaml is required for a CSV/Parquet sensor log")
+    if getattr(args, "sensor_class", None) is not None:
+        raise ReplayError(f"--sensor-class: applies to autopilot logs (.bin/.tlog/.ulg) only; allowed for "
+                          f"{args.log}: its metadata and --settings S.yaml describe the unit")
     arm, overrides = lever_arm_and_settings(args)
     from ahrs.run import run_ahrs
 
@@ -267,6 +313,7 @@ def main(args) -> int:
                                    mag_latency_s=meta.mag_latency_s, tas_lag_s=meta.tas_lag_s,
                                    gyro_bandwidth_hz=meta.gyro_bandwidth_hz, accel_bandwidth_hz=meta.accel_bandwidth_hz)
     settings = apply_overrides(settings, overrides)
+    check_settings(getattr(args, "settings", None), overrides, settings, meta.imu_rate_hz, args.meta)
     gaps = np.diff(log.t_s) > 2.5 / meta.imu_rate_hz
     if np.any(gaps):
         print(f"replay: {int(gaps.sum())} time gaps longer than 2.5 IMU periods; increments are taken to cover "

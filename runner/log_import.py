@@ -40,6 +40,7 @@ import dataclasses
 import datetime as _dt
 import io
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -701,8 +702,14 @@ def _read_tlog(path: Path) -> _Raw:
 
 # ------------------------------------------------------------------------------------------------
 # assembly
+#: the median |f| an IMU in m/s^2 may have: a fighter pulling g for much of a log reaches a few g, while an IMU
+#: read in g (median about 1) or milli-g (about 1000) falls outside (the unit errors this check is for)
+ACCEL_MEDIAN_RANGE_MPS2 = (0.3 * G0, 10.0 * G0)
+
+
 def imu_health(imu: _Imu) -> str:
-    """``"healthy"`` or why not: finite, changing, about 1 g at rest, error counters not climbing."""
+    """``"healthy"`` or why not: finite, changing, median |f| in :data:`ACCEL_MEDIAN_RANGE_MPS2` (m/s^2, not g or
+    milli-g), error counters not climbing."""
     n = imu.t.size
     if n < 10:
         return f"unhealthy: {n} samples"
@@ -713,8 +720,9 @@ def imu_health(imu: _Imu) -> str:
     if np.any(np.nanstd(imu.gyro, axis=0) == 0.0) or np.any(np.nanstd(imu.accel, axis=0) == 0.0):
         return "unhealthy: an axis never changes (stuck)"
     fmed = float(np.nanmedian(np.linalg.norm(imu.accel, axis=1)))
-    if not 0.7 * G0 < fmed < 1.3 * G0:
-        return f"unhealthy: median |f| = {fmed:.2f} m/s^2 (expected about 9.8)"
+    lo, hi = ACCEL_MEDIAN_RANGE_MPS2
+    if not lo < fmed < hi:
+        return f"unhealthy: median |f| = {fmed:.4g} m/s^2 (allowed {lo:.3g} to {hi:.3g}: m/s^2, not g or milli-g)"
     if imu.errors is not None and imu.errors.size and imu.errors[-1] - imu.errors[0] > 0.01 * n:
         return f"unhealthy: error counter rose by {int(imu.errors[-1] - imu.errors[0])}"
     return "healthy"
@@ -780,12 +788,17 @@ def detect_overrange(t: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> tupl
     return bits.astype(np.uint8), events
 
 
-def import_log(path: str | Path, meta: SensorMeta | None = None) -> ImportedLog:
+def import_log(path: str | Path, meta: SensorMeta | None = None, meta_file: str | Path | None = None) -> ImportedLog:
     """Read a ``.bin`` / ``.tlog`` / ``.ulg`` log into the AHRS input model (module docstring).
 
-    ``meta`` overrides position and date; without it they come from the log's first good GPS fix (and its
-    date), and a log without one raises :class:`LogImportError` asking for ``--meta``.
+    ``meta`` (read from ``meta_file``, named in errors) overrides position and date; its ``imu_rate_hz`` must
+    agree with the log's timestamps (:func:`runner.sensor_io.check_imu_rate`).  Without it position and date
+    come from the log's first good GPS fix (and its date), and a log without one raises
+    :class:`LogImportError` asking for ``--meta``; a GPS date outside
+    :data:`runner.sensor_io.DATE_RANGE` is refused.
     """
+    from runner.sensor_io import DATE_RANGE, SensorLogError, check_imu_rate
+
     path = Path(path)
     fmt = detect_format(path)
     reader = {"dataflash": _read_dataflash, "tlog": _read_tlog, "ulog": _read_ulog}[fmt]
@@ -850,6 +863,10 @@ def import_log(path: str | Path, meta: SensorMeta | None = None) -> ImportedLog:
     temp = np.where((chosen.temp > -100) & (chosen.temp < 200), chosen.temp, np.nan)
     log = SensorLog(t_s=t, dtheta_b=dth, dv_b=dv, mag_b=mag, tas=tas, alt=alt, temp_c=temp)
     if meta is not None:
+        try:
+            check_imu_rate(meta_file or "--meta", meta.imu_rate_hz, path, t)
+        except SensorLogError as exc:
+            raise LogImportError(str(exc)) from None
         meta = dataclasses.replace(meta, imu_rate_hz=meta.imu_rate_hz or rate)
         rep.position = f"from --meta: {meta.lat_deg:.5f}, {meta.lon_deg:.5f}, {meta.date}"
     else:
@@ -863,6 +880,9 @@ def import_log(path: str | Path, meta: SensorMeta | None = None) -> ImportedLog:
             date, src = raw.date_hint[1], src + f"; date from {raw.date_hint[0]}"
         if date is None:
             raise LogImportError(f"{path}: the log's GPS gives no date; give --meta META.yaml with the flight date")
+        if not DATE_RANGE[0] <= date <= DATE_RANGE[1]:
+            raise LogImportError(f"{path}: the log's date {date} ({src}) is implausible; allowed: "
+                                 f"{DATE_RANGE[0]} to {DATE_RANGE[1]}: give --meta META.yaml with the flight date")
         meta = SensorMeta(lat_deg=lat, lon_deg=lon, date=date, imu_rate_hz=rate, alt_m=alt0)
         rep.position = f"{lat:.6f}, {lon:.6f}, {alt0:.0f} m, {date} ({src})"
     if raw.ref is not None and len(raw.ref) >= 2:
@@ -894,8 +914,9 @@ def compare_attitude(
 ) -> dict[str, AxisError]:
     """RMS / max / mean of (estimate - reference) roll, pitch, heading (deg) at the reference times.
 
-    The estimate is slerped to each reference time inside ``[t_from, t_to]`` (default: its span); heading
-    only where ``|reference pitch| < heading_pitch_limit_deg`` (gimbal lock).
+    The estimate is slerped to each reference time inside ``[t_from, t_to]`` (default: its span); roll and
+    heading only where ``|reference pitch| < heading_pitch_limit_deg`` (gimbal lock; as ``run`` scores them,
+    :mod:`runner.scoring`).
     """
     from runner.scoring import slerp_quat
 
@@ -912,8 +933,10 @@ def compare_attitude(
         ("heading", e.heading, ref.heading[sel]),
     ):
         d = np.degrees((est - r + np.pi) % (2 * np.pi) - np.pi)
-        if name == "heading":
-            ok = (np.abs(ref.pitch[sel]) < math.radians(heading_pitch_limit_deg)) & (ref.t_s[sel] >= ref.heading_from_s)
+        if name != "pitch":
+            ok = np.abs(ref.pitch[sel]) < math.radians(heading_pitch_limit_deg)
+            if name == "heading":
+                ok &= ref.t_s[sel] >= ref.heading_from_s
             d = d[ok]
         out[name] = (
             AxisError(float(np.sqrt(np.mean(d**2))), float(np.max(np.abs(d))), float(np.mean(d)), int(d.size))
@@ -968,17 +991,23 @@ def replay_log(
     lever_arm_m=(0.0, 0.0, 0.0),
     mag_cal=None,
     overrides=None,
+    meta_file=None,
+    settings_file=None,
 ) -> LogReplay:
     """Import a log, run the AHRS with the sensor class's settings (and ``overrides``, a mapping of
-    ``EkfSettings`` fields over them: ``replay --settings``), compare with the autopilot's attitude."""
+    ``EkfSettings`` fields over them: ``replay --settings``, checked against the log's IMU rate as
+    :func:`runner.cmd_replay.check_settings`), compare with the autopilot's attitude.  ``meta_file`` and
+    ``settings_file`` name the files in errors."""
     from ahrs.run import run_ahrs
+    from runner.cmd_replay import check_settings  # (cmd_replay imports this module)
     from runner.filter_config import apply_overrides
 
-    imp = import_log(path, meta)
+    imp = import_log(path, meta, meta_file)
     settings = dataclasses.replace(
         sensor_class_settings(sensor_class), lever_arm_m=tuple(lever_arm_m), coning_compensation=True
     )
     settings = apply_overrides(settings, overrides)
+    check_settings(settings_file, overrides, settings, imp.meta.imu_rate_hz, path)
     try:
         est = run_ahrs(imp.log, imp.meta, settings, variant, mag_cal)
     except ValueError as exc:
@@ -999,7 +1028,7 @@ def add_replay_args(p) -> None:
     p.add_argument(
         "--sensor-class",
         choices=sorted(SENSOR_CLASSES),
-        default="mems",
+        default=None,
         help="filter settings for autopilot logs (.bin/.tlog/.ulg): mems (default) or fog",
     )
 
@@ -1015,7 +1044,7 @@ def replay_main(args) -> int:
         write_csv_atomic,
     )
     from runner.output_files import OutputError, check_new_file
-    from runner.sensor_io import SensorLogError, read_meta_full
+    from runner.sensor_io import SensorLogError, date_warning, read_meta_full
 
     try:
         out = check_new_file(args.out)
@@ -1030,7 +1059,11 @@ def replay_main(args) -> int:
             raise LogImportError(str(exc)) from None
     cal = read_mag_cal(args.mag_cal) if args.mag_cal else None
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
-    r = replay_log(args.log, meta, getattr(args, "sensor_class", "mems"), args.variant, arm, cal, overrides)
+    r = replay_log(args.log, meta, getattr(args, "sensor_class", None) or "mems", args.variant, arm, cal, overrides,
+                   meta_file=args.meta, settings_file=getattr(args, "settings", None))
+    warn = date_warning(args.meta or args.log, r.imported.meta.date)
+    if warn:
+        print(warn, file=sys.stderr)
     if truth is not None:
         check_truth_overlap(args.truth, truth, float(r.estimate.t_s[0]), float(r.estimate.t_s[-1]))
     for line in r.imported.report.lines():

@@ -53,6 +53,10 @@ MAG_LIMIT_NT = 1.0e6  # 1 mT; the Earth's field is < 70 000 nT
 TAS_RANGE_MPS = (0.0, 1500.0)
 ALT_RANGE_M = (-1000.0, 30000.0)
 TEMP_RANGE_C = (-100.0, 200.0)
+#: flight dates a log may carry: the field model is extrapolated outside its life (a warning), absurd beyond these
+DATE_RANGE = (_dt.date(1900, 1, 1), _dt.date(2100, 12, 31))
+#: how far the metadata's ``imu_rate_hz`` may be from the rate of the log's timestamps (median interval)
+IMU_RATE_TOLERANCE = 0.05
 
 
 class SensorLogError(Exception):
@@ -195,7 +199,7 @@ def read_sensor_log_full(path: str | Path) -> tuple[SensorLog, np.ndarray | None
         for i, nm in enumerate(names):
             bad = np.isinf(v[:, i]) | (np.abs(np.nan_to_num(v[:, i])) / dt_row > lim)
             if np.any(bad):
-                raise _bad(path, nm, bad, f"{v[bad, i][0]!r} is implausible; allowed: {allowed} (wrong unit?)")
+                raise _bad(path, nm, bad, f"{float(v[bad, i][0]):g} is implausible; allowed: {allowed} (wrong unit?)")
         arrays[pre] = v
     names = [f"mag_{a}_nT" for a in "xyz"]
     m = np.stack([x[nm] for nm in names], axis=1)
@@ -203,7 +207,8 @@ def read_sensor_log_full(path: str | Path) -> tuple[SensorLog, np.ndarray | None
     for i, nm in enumerate(names):
         bad = np.isinf(m[:, i]) | (np.abs(np.nan_to_num(m[:, i])) > MAG_LIMIT_NT)
         if np.any(bad):
-            raise _bad(path, nm, bad, f"{m[bad, i][0]!r} is implausible; allowed: nT, |value| < 1e6 (wrong unit?)")
+            raise _bad(path, nm, bad,
+                       f"{float(m[bad, i][0]):g} is implausible; allowed: nT, |value| < 1e6 (wrong unit?)")
     for nm, (lo, hi), unit in (
         ("tas_mps", TAS_RANGE_MPS, "m/s"),
         ("alt_m", ALT_RANGE_M, "m"),
@@ -212,7 +217,8 @@ def read_sensor_log_full(path: str | Path) -> tuple[SensorLog, np.ndarray | None
         v = x[nm]
         bad = np.isinf(v) | (np.nan_to_num(v, nan=lo) < lo) | (np.nan_to_num(v, nan=lo) > hi)
         if np.any(bad):
-            raise _bad(path, nm, bad, f"{v[bad][0]!r} is out of range; allowed: {lo:g} to {hi:g} {unit} or empty")
+            raise _bad(path, nm, bad,
+                       f"{float(v[bad][0]):g} is out of range; allowed: {lo:g} to {hi:g} {unit} or empty")
     over = None
     if "overrange" in table.column_names:
         o = table.column("overrange")
@@ -274,6 +280,14 @@ class MetaFile(BaseModel):
     imu_boresight_yaw_deg: float = 0.0
     imu_boresight_sigma_deg: float = Field(0.0, ge=0, le=1.0)
     format_version: int = Field(FORMAT_VERSION, ge=1, le=FORMAT_VERSION)
+
+    @field_validator("date")
+    @classmethod
+    def _date_plausible(cls, v: _dt.date) -> _dt.date:
+        if not DATE_RANGE[0] <= v <= DATE_RANGE[1]:
+            raise ValueError(f"{v.isoformat()} is implausible; allowed: a flight date from {DATE_RANGE[0].isoformat()} "
+                             f"to {DATE_RANGE[1].isoformat()} (the WMM2025 field is extrapolated outside 2025-2029)")
+        return v
 
     @field_validator("imu_boresight_roll_deg", "imu_boresight_pitch_deg", "imu_boresight_yaw_deg")
     @classmethod
@@ -352,6 +366,33 @@ def read_meta_full(path: str | Path) -> tuple[SensorMeta, str]:
 def read_meta(path: str | Path) -> SensorMeta:
     """Read and validate a metadata YAML."""
     return read_meta_full(path)[0]
+
+
+def check_imu_rate(meta_path, imu_rate_hz: float, log_path, t_s: np.ndarray) -> None:
+    """The metadata's ``imu_rate_hz`` against the rate the log's timestamps show (``1 / median(diff(t_s))``):
+    more than :data:`IMU_RATE_TOLERANCE` apart is a one-line :class:`SensorLogError` naming the metadata file
+    (the filter would take every increment for the wrong interval)."""
+    dt = np.diff(np.asarray(t_s, dtype=float))
+    if dt.size == 0:
+        return
+    rate = 1.0 / float(np.median(dt))
+    if abs(float(imu_rate_hz) - rate) > IMU_RATE_TOLERANCE * rate:
+        raise SensorLogError(
+            f"{meta_path}: imu_rate_hz: {float(imu_rate_hz):g} Hz contradicts the timestamps of {log_path} "
+            f"({rate:.4g} Hz, median interval {1e3 / rate:.4g} ms); allowed: within {100 * IMU_RATE_TOLERANCE:g} % "
+            "of the timestamps' rate")
+
+
+def date_warning(source, date: _dt.date) -> str | None:
+    """The one-line warning for a flight date outside the geomagnetic model's life (WMM2025: 2025-2029), whose
+    field and declination are then extrapolated; None inside it.  (Dates outside :data:`DATE_RANGE` are
+    refused where they are read.)"""
+    from runner.scenario import in_wmm_life
+
+    if in_wmm_life(date):
+        return None
+    return (f"WARNING: {source}: date {date.isoformat()} is outside the WMM2025 model's life (2025-01-01 to "
+            "2029-12-31); its field and declination are extrapolated (heading less accurate)")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -462,6 +503,8 @@ def csv_bytes(log: SensorLog, overrange: np.ndarray | None = None) -> bytes:
 __all__ = [
     "COLUMNS",
     "SensorLogError",
+    "check_imu_rate",
+    "date_warning",
     "read_meta",
     "read_meta_full",
     "read_sensor_log",

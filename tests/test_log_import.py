@@ -1,14 +1,14 @@
 """Import of real autopilot logs (../shared/logs, read in place) and the replay against the autopilot's attitude.
 
 Figures measured on the two shared logs (MEMS settings ``mems`` of runner.log_import, fixed a priori; the
-filter is not tuned to these logs), estimate - autopilot after the 3 s alignment, RMS deg:
+filter is not tuned to these logs), estimate - autopilot after the 3 s alignment, RMS deg (2026-12-22):
 
 =====================  ================  =====  =====  =======
 log                    variant           roll   pitch  heading
 =====================  ================  =====  =====  =======
-ArduCopter .bin (ATT)  paper9(_sf)       2.6    3.8    7.8
-ArduCopter .bin (ATT)  no_maneuver_st.   2.7    3.2    5.8
-ArduCopter .bin (ATT)  no_airdata_mean   2.6    3.8    7.8
+ArduCopter .bin (ATT)  paper9(_sf)       2.5    3.8    7.8
+ArduCopter .bin (ATT)  no_maneuver_st.   2.0    3.2    5.8
+ArduCopter .bin (ATT)  no_airdata_mean   2.5    3.8    7.8
 PX4 .ulg               paper9(_sf)       1.5    2.3    3.3
 PX4 .ulg               no_maneuver_st.   0.2    0.3    1.7
 
@@ -16,14 +16,17 @@ Without airspeed every variant runs the no-air-data maneuver sigma (:func:`ahrs.
 so paper9 equals no_airdata_mean here; the ``mems`` class has no scale-factor states, so paper9_sf equals
 paper9.  Since the alignment's heading variance became that of the window's compass updates (2026-12-21,
 :mod:`ahrs.alignment`) the ArduCopter rows moved from 2.5 / 3.1 / 6.5 (paper9) and 2.6 / 3.6 / 5.4
-(no_maneuver_states): the class's 1 deg compass floor is then about the start's heading sigma, and this log's
-compass is worse than that; the PX4 rows moved by under 0.1.
+(no_maneuver_states) to 2.62 / 3.80 / 7.78 and 2.76 / 3.21 / 5.79: the class's 1 deg compass floor is then
+about the start's heading sigma, and this log's compass is worse than that; the PX4 rows moved by under 0.1.
+Since 2026-12-22 roll is scored, like heading, only where the autopilot's |pitch| < 80 deg (as ``run``
+scores; :func:`runner.log_import.compare_attitude`): that masks one ATT sample, at 238.98 s in the crash,
+whose roll error was 20-40 deg, and the roll figures above drop from 2.62 and 2.76.
 =====================  ================  =====  =====  =======
 
 The gates below sit about 1.5x above these figures: they catch a broken import (axis, unit, sign or time
 error gives tens of degrees), not a tenth of a degree.  The six-state pitch gates were set when the
-six-state variant gave 2.5 deg (1.2 before the crash); the whole-log one is met again (3.6, with the
-level-flight acceleration noise of :mod:`ahrs.variants`), the one before the crash stays a strict xfail.
+six-state variant gave 2.5 deg (1.2 before the crash); the whole-log one is met again (3.2, with the
+level-flight acceleration noise of :mod:`ahrs.variants`), the one before the crash (2.2) stays a strict xfail.
 """
 
 from __future__ import annotations
@@ -147,13 +150,13 @@ def test_dataflash_magnetometer_not_locked_out(ap_runs):
 
 
 def test_dataflash_six_state_pitch(ap_runs):
-    """The six-state variant's level-flight acceleration noise (ahrs.variants): pitch RMS 3.6 deg over the
-    whole log (4.25 with ``| |f| - g |``)."""
+    """The six-state variant's level-flight acceleration noise (ahrs.variants): pitch RMS 3.2 deg over the
+    whole log (2026-12-22; 4.25 with ``| |f| - g |`` when it was 3.6)."""
     assert ap_runs["no_maneuver_states"].errors["pitch"].rms_deg < 4.0
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the six-state ablation variant on a multirotor: pitch RMS 2.7 deg before the crash vs the 2.0 it met with "
+    "the six-state ablation variant on a multirotor: pitch RMS 2.2 deg before the crash vs the 2.0 it met with "
     "white scale-factor noise.  Measured driver: the coherent 2 % MEMS scale-factor noise (gyro_sf_coherence_s "
     "1 s) books tilt variance in every lean, which the accelerometer (no maneuver states) then pulls toward the "
     "lean's acceleration; tracking the scale factors as consider states in this variant met it (1.8) but cost "
@@ -218,7 +221,12 @@ def test_empty_and_mislabelled(tmp_path):
 def test_replay_command_on_bin(tmp_path, capsys):
     out = tmp_path / "EST.csv"
     assert cli.main(["replay", str(BIN), "--out", str(out), "--variant", "no_maneuver_states"]) == 0
-    text = capsys.readouterr().out
+    cap = capsys.readouterr()
+    text = cap.out
+    # a 2015 log replays, with one warning that the field model (WMM2025) is extrapolated to its date
+    assert cap.err.splitlines() == [f"WARNING: {BIN}: date 2015-11-21 is outside the WMM2025 model's life "
+                                    "(2025-01-01 to 2029-12-31); its field and declination are extrapolated "
+                                    "(heading less accurate)"]
     assert "SATURATION" in text and "estimate - autopilot" in text and "heading" in text
     assert "accelerometer updates rejected by the gate: 1.1 %" in text  # the filter's self-check
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
@@ -232,6 +240,77 @@ def test_replay_command_on_bin(tmp_path, capsys):
                      "--settings", str(tmp_path / "s.yaml")]) == 0
     sig_d = np.loadtxt(out2, delimiter=",", skiprows=1)[:, 6]
     assert sig_d.min() >= 2.999 and np.loadtxt(out, delimiter=",", skiprows=1)[:, 6].min() < 2.999
+
+
+def test_imu_health_catches_unit_errors_not_a_maneuvering_fighter():
+    """The median |f| check is for unit errors: an IMU in g (median about 1) or milli-g (about 1000) is unhealthy;
+    a fighter pulling 2.4 g for most of the log (the demo's mavlink.tlog: 23.7 m/s^2), or a multirotor at 1 g,
+    is healthy."""
+    from runner.log_import import G0, _Imu, imu_health
+
+    rng = np.random.default_rng(4)
+    n = 3000
+    t = np.arange(n) * 0.02
+    gyro = rng.normal(0.0, 0.05, (n, 3))
+
+    def accel(g):
+        return np.column_stack([rng.normal(0.0, 0.2, n), rng.normal(0.0, 0.2, n), rng.normal(-g * G0, 0.2, n)])
+
+    for g in (1.0, 2.4, 8.0):
+        assert imu_health(_Imu("IMU", t, gyro, accel(g), np.full(n, 25.0))) == "healthy", g
+    for g, scale in ((1.0, 1.0 / G0), (2.4, 1.0 / G0), (1.0, 1000.0 / G0), (0.5, 1000.0 / G0)):  # g, milli-g
+        h = imu_health(_Imu("IMU", t, gyro, accel(g) * scale, np.full(n, 25.0)))
+        assert h.startswith("unhealthy: median |f| = ") and "not g or milli-g" in h, (g, scale, h)
+
+
+def test_autopilot_log_metadata_rate_and_settings_are_checked(tmp_path, px4_meta, capsys):
+    """``--meta``'s imu_rate_hz against the log's timestamps (the PX4 sample's median interval is 4 ms: 250 Hz
+    passes, 25 does not),
+    and ``--settings`` against the log's IMU rate (ArduCopter 50 Hz): one line naming the file and the field."""
+    import dataclasses
+
+    with pytest.raises(LogImportError) as exc:
+        import_log(ULG, dataclasses.replace(px4_meta, imu_rate_hz=25.0), meta_file="px4_25.yaml")
+    assert str(exc.value).startswith("px4_25.yaml: imu_rate_hz: 25 Hz contradicts the timestamps of ")
+    assert "(250 Hz" in str(exc.value) and "\n" not in str(exc.value)
+    for body, key in (("filter_rate_hz: 100\n", "filter_rate_hz"), ("mag_latency_s: 100\n", "mag_latency_s")):
+        (tmp_path / "s.yaml").write_text(body)
+        capsys.readouterr()
+        code = cli.main(["replay", str(BIN), "--settings", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "e.csv")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and not (tmp_path / "e.csv").exists()
+        assert f"{tmp_path / 's.yaml'}:1: {key}: " in err[0], err
+
+
+def test_absurd_gps_date_is_refused(monkeypatch):
+    """A GPS date the field model cannot be extrapolated to (after 2100) asks for ``--meta``."""
+    import datetime as dt
+
+    from runner import log_import
+
+    monkeypatch.setattr(log_import, "_gps_to_date", lambda week, ms: dt.date(2150, 1, 1))
+    with pytest.raises(LogImportError, match=r"date 2150-01-01 .* is implausible; allowed: 1900-01-01 to "
+                                             r"2100-12-31: give --meta"):
+        import_log(BIN)
+
+
+def test_roll_is_compared_only_away_from_gimbal_lock():
+    """As ``run`` scores (runner.scoring): near |pitch| = 90 deg a 0.05 deg error reads as tens of degrees of
+    roll, so roll, like heading, is compared only where the reference |pitch| < 80 deg."""
+    from ahrs.rotations import Euler, euler_from_quat, quat_from_euler, quat_from_rotvec, quat_mul
+    from runner.log_import import ReferenceAttitude, compare_attitude
+
+    t = np.arange(0.0, 20.0, 0.01)
+    pitch = np.radians(89.9) * np.sin(np.pi * t / 20.0)
+    e = Euler(np.full_like(t, 0.2), pitch, np.full_like(t, 0.5))
+    q = quat_mul(quat_from_euler(e), quat_from_rotvec(np.full((t.size, 3), np.radians(0.05))))
+    ref = ReferenceAttitude(t, e.roll, e.pitch, e.heading, "test")
+    errs = compare_attitude(t, q, ref)
+    near = np.abs(np.degrees(pitch)) >= 80.0
+    assert near.sum() > 100 and errs["pitch"].n == t.size
+    for ax in ("roll", "heading"):
+        assert errs[ax].n == t.size - near.sum() and errs[ax].max_deg < 1.0, (ax, errs[ax])
+    assert np.degrees(np.abs(euler_from_quat(q).roll - e.roll)).max() > 10.0  # what the mask leaves out
 
 
 def test_replay_csv_still_requires_meta(tmp_path, capsys):

@@ -224,3 +224,51 @@ def test_sense_command_bad_inputs(tmp_path, synth):
     with pytest.raises(cmd_sense.SenseError, match="--turn-on: -1 is negative; allowed: an integer >= 0"):
         cmd_sense.main(_args(truth_path, tmp_path / "o", 1, turn_on=-1))
     assert not (tmp_path / "o").exists()
+
+
+def test_out_of_range_values_are_printed_as_plain_numbers(tmp_path, synth):
+    """The message shows ``50000``, not numpy's ``np.float64(50000.0)``."""
+    i = COLUMNS.index("alt_m")
+
+    def edit(t):
+        row = t[1].split(",")
+        row[i] = "50000"
+        return [t[0], ",".join(row)] + t[2:]
+
+    p = _csv(tmp_path, synth, edit)
+    with pytest.raises(sensor_io.SensorLogError) as exc:
+        sensor_io.read_sensor_log(p)
+    assert f"{p}: column 'alt_m', row 1: 50000 is out of range; allowed: -1000 to 30000 m or empty" == str(exc.value)
+
+
+def test_imu_rate_must_agree_with_the_timestamps(tmp_path):
+    """``imu_rate_hz`` within 5 % of ``1 / median(dt)`` passes (a little jitter and a dropped row do not move the
+    median); 20 Hz for a 200 Hz log, or 6 % off, is one line naming the metadata file, the field and both rates."""
+    t = np.arange(2000) / 200.0 + np.random.default_rng(3).normal(0.0, 2e-5, 2000)
+    t = np.delete(t, 700)
+    for rate in (200.0, 194.0, 206.0):
+        sensor_io.check_imu_rate("m.yaml", rate, "log.csv", t)
+    for rate in (20.0, 188.0, 212.0):
+        with pytest.raises(sensor_io.SensorLogError) as exc:
+            sensor_io.check_imu_rate("m.yaml", rate, "log.csv", t)
+        msg = str(exc.value)
+        assert msg.startswith(f"m.yaml: imu_rate_hz: {rate:g} Hz contradicts the timestamps of log.csv (200 Hz")
+        assert "\n" not in msg and "np." not in msg
+
+
+def test_meta_date_far_outside_the_field_model_is_refused_and_outside_its_life_warned(tmp_path):
+    """The WMM2025 covers 2025-2029: other dates are extrapolated (a warning, for replaying real logs from
+    2015); before 1900 or after 2100 the date is refused (a typo, not a flight)."""
+    bad = tmp_path / "m.yaml"
+    for date in ("1850-06-01", "2150-01-01"):
+        bad.write_text(f"lat_deg: 45\nlon_deg: 8\ndate: '{date}'\nimu_rate_hz: 200\n")
+        with pytest.raises(sensor_io.SensorLogError, match=rf"m.yaml:3: date: {date} is implausible; allowed: a "
+                                                           r"flight date from 1900-01-01 to 2100-12-31") as exc:
+            sensor_io.read_meta(bad)
+        assert "\n" not in str(exc.value)
+    bad.write_text("lat_deg: 45\nlon_deg: 8\ndate: '2015-11-21'\nimu_rate_hz: 200\n")
+    meta = sensor_io.read_meta(bad)
+    warn = sensor_io.date_warning(bad, meta.date)
+    assert warn.startswith(f"WARNING: {bad}: date 2015-11-21 is outside the WMM2025") and "extrapolated" in warn
+    assert sensor_io.date_warning(bad, dt.date(2029, 12, 31)) is None
+    assert sensor_io.date_warning(bad, dt.date(2030, 1, 1)) is not None
