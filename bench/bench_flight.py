@@ -10,7 +10,7 @@ left per step is ``fdm.run()``).  Prints seconds of flight per wall second for e
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 from pathlib import Path
 
@@ -36,8 +36,11 @@ def jsbsim_alone(scenario, aircraft, controls, steps: int) -> float:
 
 
 def main() -> None:
-    path = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "scenarios/demo.yaml")
-    scenario, aircraft = load_scenario(path)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", nargs="?", type=Path,
+                    default=Path(__file__).resolve().parents[1] / "scenarios/demo.yaml",
+                    help="scenario YAML to fly (default scenarios/demo.yaml)")
+    scenario, aircraft = load_scenario(ap.parse_args().scenario)
     fly(scenario, aircraft)  # warm-up (imports, JIT, file cache)
     t0 = time.perf_counter()
     res = fly(scenario, aircraft, record_controls=True)

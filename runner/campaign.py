@@ -248,23 +248,46 @@ def _is_worker_loss(exc: BaseException) -> bool:
     return isinstance(exc, lost)
 
 
+class ClusterAddressError(CampaignError):
+    """A ``--cluster`` value that is no scheduler address at all (bad input, not a lost cluster)."""
+
+    exit_code = 2
+
+
+#: the schemes of Dask's comm layer; only tcp is probed here, the others go to Dask as they are
+DASK_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+
+
 def _probe_scheduler(address: str, timeout_s: float = 5.0) -> None:
     """A quick TCP probe of a ``tcp://host:port`` (or ``host:port``) scheduler address, so that a wrong address
-    fails at once with a clear error instead of after Dask's connect timeout; other schemes go to Dask as is."""
+    fails at once with a clear error instead of after Dask's connect timeout; other schemes go to Dask as is.
+
+    Raises :class:`ClusterAddressError` (exit 2) for a malformed address or an unknown host, and
+    :class:`CampaignError` (exit 5) when nothing answers there."""
     import socket
     from urllib.parse import urlsplit
 
-    if "://" in address and not address.startswith("tcp://"):
-        return
+    allowed = "allowed: tcp://HOST:PORT (or HOST:PORT) of a running Dask scheduler"
+    if "://" in address:
+        scheme = address.split("://", 1)[0]
+        if scheme not in DASK_SCHEMES:
+            raise ClusterAddressError(f"--cluster {address}: unknown scheme {scheme!r}; {allowed}, or another of "
+                                      f"Dask's schemes ({', '.join(DASK_SCHEMES)})")
+        if scheme != "tcp":
+            return
+    elif ":" not in address:
+        raise ClusterAddressError(f"--cluster {address}: not a scheduler address (no port); {allowed}")
     try:
         u = urlsplit(address if "://" in address else f"tcp://{address}")
         host, port = u.hostname, u.port or 8786
     except ValueError as exc:
-        raise CampaignError(f"--cluster {address}: not a scheduler address ({exc}); expected tcp://host:port") from None
+        raise ClusterAddressError(f"--cluster {address}: not a scheduler address ({exc}); {allowed}") from None
     if not host:
-        raise CampaignError(f"--cluster {address}: not a scheduler address; expected tcp://host:port")
+        raise ClusterAddressError(f"--cluster {address}: not a scheduler address (no host); {allowed}")
     try:
         socket.create_connection((host, port), timeout=timeout_s).close()
+    except socket.gaierror as exc:
+        raise ClusterAddressError(f"--cluster {address}: unknown host {host!r} ({exc.strerror}); {allowed}") from None
     except OSError as exc:
         raise CampaignError(f"--cluster {address}: no Dask scheduler answers at {host}:{port} ({exc})") from None
 

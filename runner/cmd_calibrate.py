@@ -22,15 +22,19 @@ def add_parser(sub) -> None:
     p.add_argument("log", help="swing sensor log, CSV or Parquet")
     p.add_argument("--meta", required=True, help="metadata YAML with start_heading_deg")
     p.add_argument("--out", required=True, help="deviation card YAML (must not exist)")
-    p.add_argument("--headings", type=int, default=8, help="rows of the heading table (>= 6)")
+    p.add_argument("--headings", type=int, default=8, help="rows of the heading table (6 to 360)")
     p.set_defaults(func=main)
+
+
+MAX_HEADINGS = 360
 
 
 def main(args) -> int:
     from ahrs.compass_cal import run_swing
 
-    if args.headings < 6:
-        raise ReplayError(f"--headings: {args.headings}; allowed: 6 or more rows (the paper's table 3 has six)")
+    if not 6 <= args.headings <= MAX_HEADINGS:
+        raise ReplayError(f"--headings: {args.headings}; allowed: 6 to {MAX_HEADINGS} rows (the paper's table 3 has "
+                          f"six; {MAX_HEADINGS} is one per degree)")
     out, log, meta, _increments = read_log_inputs(args.log, args.meta, args.out)
     if meta.start_heading_deg is None:
         raise ReplayError(f"{args.meta}: key 'start_heading_deg' is missing; a swing needs its start heading (deg)")

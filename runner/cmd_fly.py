@@ -8,7 +8,7 @@ from pathlib import Path
 
 from runner.config import ConfigError
 from runner.output_files import check_results_root
-from runner.results import RunDir
+from runner.results import RunDir, check_run_parent
 from runner.scenario import load_scenario
 
 
@@ -45,6 +45,7 @@ def main(args) -> int:
 
     scenario, aircraft = load_scenario(args.scenario)
     check_results_root(args.results)
+    check_run_parent(Path(args.results), scenario.name)  # before the flight, not after it
     result = fly(scenario, aircraft, source=args.scenario, progress=not args.quiet)
     with RunDir(Path(args.results), scenario.name) as run:
         write_truth(result.truth, run.path / "truth.parquet")

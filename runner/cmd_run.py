@@ -18,9 +18,12 @@ process with every output kept; the others run as Monte Carlo tasks (in-process,
 ``--workers`` processes, or on the Dask cluster at ``--cluster``) and contribute their metrics row.
 
 Exit status: 0; 2 bad input; 3 a flight that cannot be flown; 4 a gate of the scenario's ``gates:``
-block failed (each failed gate is named on stderr); 5 the campaign could not finish (workers lost);
-130 interrupted.  An interrupted Monte Carlo campaign keeps its finished seeds in the hidden partial
-directory and prints the ``--resume`` command that continues it.
+block failed (each failed gate is named on stderr); 5 a service an option names is not there (no Dask
+scheduler at ``--cluster``, no viewer for ``--rerun spawn / connect``; checked before anything is flown) or
+the campaign could not finish (workers lost); 130 interrupted.  An interrupted Monte Carlo campaign keeps its
+finished seeds in the hidden partial directory and prints the ``--resume`` command that continues it.  A
+Rerun or MAVLink stream that fails at the end does not change the status: the run is kept, the recording is
+saved as ``recording.rrd`` (MAVLink: ``mavlink.tlog`` is written) and one warning line says so.
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ from typing import Any
 from ahrs.variants import DEFAULT_VARIANT
 from runner.config import ConfigError
 from runner.output_files import check_results_root
-from runner.scenario import SCENARIO_DIR, load_scenario
+from runner.results import check_run_parent
+from runner.scenario import MAX_SEED, MAX_SEEDS, SCENARIO_DIR, check_gates, gate_metric_names, load_scenario, swing_file
 
 EXIT_GATES = 4
 DEFAULT_SWING = SCENARIO_DIR / "swing.yaml"
@@ -65,6 +69,12 @@ class RunError(Exception):
     """Bad input to ``run``: one line naming the file or option, the field and what is allowed."""
 
     exit_code = 2
+
+
+class UnreachableError(RunError):
+    """A service an option names is not there (``--cluster``, ``--rerun spawn / connect``), found before any work."""
+
+    exit_code = 5
 
 
 def add_parser(sub) -> None:
@@ -155,42 +165,30 @@ class Stages:
 
 def _metric_names(with_swing: bool) -> list[str]:
     """Names of the per-run metrics (RunScore.flat and the swing summary), for checking gates up front."""
-    from runner.scoring import AXES
-
-    names = [f"{ax}_{s}_deg" for ax in AXES for s in ("rms", "max", "p95", "mean", "std")]
-    names += ["nees_mean", "nees_frac_inside", "recover_tilt_max_s", "recover_heading_max_s", "accel_rejected_frac",
-              "air_rejected_frac"]
-    names += [f"paper_{ax}_{s}_deg" for ax in ("roll", "pitch", "heading") for s in ("rms", "max")]
-    if with_swing:
-        names += ["swing_fixed_offset_deg", "swing_max_relative_deg"]
-        from runner.calibration_table import CARD_ATTITUDES
-
-        names += [f"swing_card_{a}_rms_deg" for a in CARD_ATTITUDES]
-    return names
+    return gate_metric_names(with_swing)
 
 
 def _check_gates(file: str, gates: dict[str, float], with_swing: bool) -> None:
-    from runner.scoring import _parse_gate
-
-    for gate, limit in gates.items():
-        try:
-            _parse_gate(gate, _metric_names(with_swing))
-        except ValueError as exc:
-            raise RunError(f"{file}: {exc}") from None
-        if not isinstance(limit, int | float) or math.isnan(float(limit)):
-            raise RunError(f"{file}: gates: {gate}: the limit must be a number, got {limit!r}")
+    try:
+        check_gates(file, gates, with_swing)
+    except ConfigError as exc:
+        raise RunError(str(exc)) from None
 
 
 def _rerun_target(words: list[str] | None):
     """None for 'none'; the default is saving recording.rrd in the run directory (``RerunTarget('save', None)``)."""
-    from runner.rerun_log import RerunTarget, parse_target
+    from runner.rerun_log import RerunTarget, RerunUnavailable, check_target, parse_target
 
     if not words:
         return RerunTarget("save", None)
     try:
         tgt = parse_target(words, allow_none=True)
+        if tgt is not None:
+            check_target(tgt)  # a viewer to spawn or to connect to, before anything is flown
     except ValueError as exc:
         raise RunError(str(exc)) from None
+    except RerunUnavailable as exc:
+        raise UnreachableError(str(exc)) from None
     if tgt is None:
         return None
     if tgt.mode == "save" and Path(tgt.arg).exists():
@@ -209,6 +207,12 @@ def _mavlink_module(target: str | None):
         raise
     if not hasattr(mod, "send_run"):
         raise RunError("--mavlink: runner.mavlink_out has no send_run(target, ...) entry point")
+    check = getattr(mod, "check_address", None)
+    if check is not None:
+        try:
+            check(target)
+        except ValueError as exc:
+            raise RunError(f"--mavlink {target}: {exc}") from None
     return mod
 
 
@@ -255,11 +259,7 @@ def _resolve_swing(arg: str | None, scenario, scenario_file: Path) -> Path | Non
             return DEFAULT_SWING
         if str(named) == "none":
             return None
-        p = Path(named)
-        if not p.is_absolute():
-            p = scenario_file.parent / p
-            if not p.is_file() and (SCENARIO_DIR / named).is_file():
-                p = SCENARIO_DIR / named
+        p = swing_file(str(named), scenario_file)  # load_scenario has checked it
         where = f"{scenario_file}: swing"
     if not p.is_file():
         raise RunError(f"{where}: {p}: no such scenario file; allowed: a ground_swing scenario YAML or 'none'")
@@ -296,7 +296,8 @@ class _Plan:
         if not self.scenario_file.is_file():
             raise RunError(f"{self.scenario_file}: no such file")
         try:
-            self.scenario, self.aircraft = load_scenario(self.scenario_file)
+            # a campaign's scenario.yaml has its swing beside it (swing.yaml), not where its swing: key points
+            self.scenario, self.aircraft = load_scenario(self.scenario_file, check_swing=self.resume is None)
         except ConfigError as exc:
             raise RunError(str(exc)) from None
         sc = self.scenario
@@ -325,10 +326,14 @@ class _Plan:
         else:
             n = args.seeds if args.seeds is not None else (mc.seeds if mc else 1)
             first = args.first_seed if args.first_seed is not None else (mc.first_seed if mc else 0)
-            if n < 1:
-                raise RunError(f"--seeds: {n}; allowed: 1 or more")
+            if not 1 <= n <= MAX_SEEDS:
+                raise RunError(f"--seeds: {n}; allowed: 1 to {MAX_SEEDS}")
             if first < 0:
                 raise RunError(f"--first-seed: {first}; allowed: 0 or more")
+            if first + n - 1 > MAX_SEED:
+                opt = f"--first-seed {first}" if args.first_seed is not None else f"--seeds {n}"
+                raise RunError(f"{opt}: the last seed {first + n - 1} is above the largest seed; allowed: first "
+                               f"seed + seeds - 1 <= {MAX_SEED} (2**63 - 1)")
             self.seeds = list(range(first, first + n))
             self.variant = args.variant or DEFAULT_VARIANT
             self.swing_file = None if sc.on_ground else _resolve_swing(args.swing, sc, self.scenario_file)
@@ -341,7 +346,9 @@ class _Plan:
             except ConfigError as exc:
                 raise RunError(str(exc)) from None
             if not self.swing_scenario.on_ground:
-                raise RunError(f"{self.swing_file}: not a compass swing; allowed: a scenario of ground_swing segments")
+                where = f"--swing {args.swing}: " if args.swing is not None and self.resume is None else ""
+                raise RunError(f"{where}{self.swing_file}: not a compass swing; allowed: a scenario of ground_swing "
+                               "segments")
         self.calibrated = sc.on_ground or self.swing_scenario is not None
         _check_gates(str(self.scenario_file), dict(sc.gates), self.calibrated)
         self.rerun = _rerun_target(args.rerun)
@@ -353,8 +360,15 @@ class _Plan:
         if args.mavlink and not (args.mavlink_speed >= 0 and math.isfinite(args.mavlink_speed)):
             raise RunError(f"--mavlink-speed: {args.mavlink_speed!r}; allowed: >= 0 (0 = as fast as possible)")
         self.results = check_results_root(args.results)
+        if self.resume is None:
+            check_run_parent(self.results, sc.name)
         self.cluster = args.cluster
+        if self.cluster is not None:  # a wrong address fails now, not after the flight and the first seed
+            from runner.campaign import _probe_scheduler
+
+            _probe_scheduler(self.cluster)
         self.workers = args.workers
+        self.warnings: list[str] = []  # printed once the run directory is in place ({run}: its path)
 
 
 # --------------------------------------------------------------------------- main
@@ -416,6 +430,8 @@ def _run(plan: _Plan, quiet: bool) -> int:
             return 130
         _tell_partial(run, plan, "failed")
         raise
+    for w in plan.warnings:
+        print(f"ahrs-testbed run: warning: {w.replace('{run}', str(run.final))}", file=sys.stderr)
     if not quiet:
         print(f"run {sc.name}: {len(plan.seeds)} seed(s) -> {run.final}")
     return code
@@ -564,9 +580,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
             _log_rerun(path, plan, flight, rep, gates)
     if plan.mavlink is not None:
         with stages("mavlink", f"MAVLink to {plan.mavlink_target}"):
-            plan.mavlink.send_run(plan.mavlink_target, truth=flight.truth, estimate=rep.estimate, sensor_log=rep.log,
-                                  meta=rep.meta, run_dir=path, quiet=quiet, speed=plan.mavlink_speed,
-                                  attitude_source=plan.mavlink_attitude)
+            _send_mavlink(path, plan, flight, rep, quiet)
     warn = _model_warning(rows, rep)
     if warn:
         print(f"ahrs-testbed run: warning: {warn}", file=sys.stderr)
@@ -645,6 +659,8 @@ def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, compar
 
 
 def _log_rerun(path: Path, plan: _Plan, flight, rep, gates) -> None:
+    """Record the run to ``--rerun``'s target.  A stream to a viewer that fails (it went away, or never came
+    up) is saved as recording.rrd in the run directory instead, with a warning: it never costs the run."""
     from runner.rerun_log import RerunTarget, log_run
 
     tgt = plan.rerun
@@ -657,8 +673,45 @@ def _log_rerun(path: Path, plan: _Plan, flight, rep, gates) -> None:
     for g in gates:
         events.append((t_end, "INFO" if g.passed else "WARN",
                        f"gate {g.gate}: {g.value:.4g} (limit {g.limit:g}) {'PASS' if g.passed else 'FAIL'}"))
-    log_run(flight.truth, rep.estimate, rep.log, events, tgt, err=rep.errors,
-            recording_id=f"{plan.scenario.name}-{run_stamp(path)}")
+
+    def record(target):
+        log_run(flight.truth, rep.estimate, rep.log, events, target, err=rep.errors,
+                recording_id=f"{plan.scenario.name}-{run_stamp(path)}")
+
+    if tgt.mode == "save":
+        record(tgt)
+        return
+    try:  # a viewer that went away (or never came up) costs the stream, never the run
+        record(tgt)
+    except Exception as exc:
+        opt = " ".join(w for w in ("--rerun", tgt.mode, tgt.arg) if w)
+        what = f"the Rerun recording was not streamed ({opt}: {_first_line(exc)})"
+        try:
+            record(RerunTarget("save", str(path / "recording.rrd")))
+        except Exception as exc2:
+            plan.warnings.append(f"{what} and could not be saved ({_first_line(exc2)}); the run is kept in {{run}}; "
+                                 "for the recording run it again with --rerun save PATH.rrd")
+            return
+        plan.warnings.append(f"{what}; it is saved instead: open it with: rerun {{run}}/recording.rrd")
+
+
+def _send_mavlink(path: Path, plan: _Plan, flight, rep, quiet: bool) -> None:
+    """Stream the run as MAVLink; when the link fails (nothing listens, no network) the run is kept and
+    mavlink.tlog is still written (everything that would have been sent, as fast as it can be written)."""
+    kw = dict(truth=flight.truth, estimate=rep.estimate, sensor_log=rep.log, meta=rep.meta, run_dir=path,
+              attitude_source=plan.mavlink_attitude)
+    try:
+        plan.mavlink.send_run(plan.mavlink_target, quiet=quiet, speed=plan.mavlink_speed, **kw)
+    except OSError as exc:
+        plan.mavlink.send_run(None, quiet=True, speed=0.0, **kw)
+        plan.warnings.append(f"the MAVLink stream to {plan.mavlink_target} failed ({_first_line(exc)}); what it "
+                             "would have carried is in {run}/mavlink.tlog (QGroundControl or pymavlink's "
+                             "mavplayback.py replay it)")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _print_tables(rows, agg, gates, consistency=None) -> None:

@@ -26,8 +26,6 @@ from runner.scenario import WMM_LIFE_TEXT, in_wmm_life
 from runner.sensor_io import SensorLogError, write_sense_outputs
 from sensors.spec import InstallationSpec, SensorSpec
 
-NOMINAL_CG_IN = (-193.0, 0.0, -5.1)  # the F-16 model's CG location (structural frame, in), aircraft/f16.xml
-
 
 class SenseError(Exception):
     """Bad input to ``sense``: one line naming the file or option and what is allowed."""
@@ -48,24 +46,6 @@ def add_parser(sub) -> None:
     p.add_argument("--format", default="parquet,csv", help="log formats, comma separated: parquet, csv")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=main)
-
-
-def installation_from_aircraft(aircraft, cg_in=NOMINAL_CG_IN) -> InstallationSpec:
-    """Installation geometry of ``aircraft/<name>.yaml`` converted to body FRD about the CG."""
-    from runner.jsbsim_units import structural_in_to_body_m
-
-    def mount(m):
-        loc = m.location_structural_in
-        r = tuple(float(v) for v in structural_in_to_body_m((loc.x, loc.y, loc.z), cg_in))
-        mis = m.misalignment_deg
-        return r, (float(mis.roll), float(mis.pitch), float(mis.yaw))
-
-    r_imu, a_imu = mount(aircraft.installation.imu)
-    r_mag, a_mag = mount(aircraft.installation.magnetometer)
-    return InstallationSpec(
-        imu_lever_arm_m=r_imu, imu_misalignment_deg=a_imu, mag_lever_arm_m=r_mag, mag_misalignment_deg=a_mag,
-        imu_harmonization_sigma_deg=float(aircraft.installation.imu.harmonization_sigma_deg),
-    )
 
 
 def build_spec(
@@ -109,17 +89,16 @@ def _load_input(args):
             ) from None
         result = fly_scenario(src, progress=not args.quiet)
         truth, scenario, aircraft = result.truth, result.scenario, result.aircraft
-        cg = getattr(result, "cg_in", NOMINAL_CG_IN)
     elif src.suffix == ".parquet":
         from runner.truth_io import read_truth
 
         truth = read_truth(src)
-        cg = NOMINAL_CG_IN
         beside = src.parent / "scenario.yaml"
         if beside.is_file():
             from runner.scenario import load_scenario
 
-            scenario, aircraft = load_scenario(beside)
+            # a run directory's copy: its swing (if any) was flown already and need not be beside it
+            scenario, aircraft = load_scenario(beside, check_swing=False)
     else:
         raise SenseError(f"{src}: unknown input type {src.suffix!r}; allowed: .parquet (truth) or .yaml (scenario)")
     date = None
@@ -134,7 +113,14 @@ def _load_input(args):
         date = scenario.start.date
     if date is None:
         raise SenseError(f"{src}: no scenario.yaml beside it to give the flight date; pass --date YYYY-MM-DD")
-    inst = installation_from_aircraft(aircraft, cg) if aircraft is not None else None
+    # the lever arms about the fuelled CG, as run computes them (runner.pipeline.installation_spec): one seed of
+    # one scenario is one sensor log, whichever command synthesizes it
+    if aircraft is not None:
+        from runner.pipeline import installation_spec
+
+        inst = installation_spec(aircraft)
+    else:
+        inst = None
     sensors = dict(scenario.sensors) if scenario is not None else None
     heading = float(scenario.start.heading_deg) if scenario is not None and scenario.on_ground else None
     return (

@@ -70,6 +70,15 @@ class StreamStats:
     tlog_path: Path | None
 
 
+ADDRESS_ALLOWED = "udpout:HOST:PORT, udpin:HOST:PORT, udp:HOST:PORT, tcp:HOST:PORT or tcpin:HOST:PORT (port 1-65535)"
+
+
+def check_address(address: str) -> None:
+    """A MAVLink address this module can stream to, e.g. ``udpout:127.0.0.1:14550``; else ValueError (one line)."""
+    if not ADDRESS_RE.match(address) or not 0 < int(address.rsplit(":", 1)[1]) < 65536:
+        raise ValueError(f"not a MAVLink address; allowed: {ADDRESS_ALLOWED}")
+
+
 def _isa_pressure_hpa(alt_m: float) -> float:
     return 1013.25 * (1.0 - alt_m / 44330.77) ** (1.0 / 0.190263)
 
@@ -111,8 +120,11 @@ def stream(
         raise MavlinkError(f"attitude source {attitude_source!r}; allowed: estimate, truth")
     if speed < 0 or not math.isfinite(speed):
         raise MavlinkError(f"speed {speed!r}; allowed: >= 0 (0 = as fast as possible)")
-    if address is not None and not ADDRESS_RE.match(address):
-        raise MavlinkError(f"MAVLink address {address!r}; allowed: udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT")
+    if address is not None:
+        try:
+            check_address(address)
+        except ValueError as exc:
+            raise MavlinkError(f"MAVLink address {address!r}: {exc}") from None
     rates = dict(DEFAULT_RATES if rates is None else rates)
     for k, v in rates.items():
         if k not in DEFAULT_RATES or not (v >= 0 and math.isfinite(v)):

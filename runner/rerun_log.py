@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -52,6 +53,7 @@ __all__ = [
     "RerunTarget",
     "aircraft_mesh",
     "build_blueprint",
+    "check_target",
     "display_frame",
     "log_run",
     "parse_target",
@@ -109,6 +111,47 @@ def parse_target(target: str | Sequence[str] | RerunTarget, allow_none: bool = F
     if mode == "connect" and len(rest) <= 1:
         return RerunTarget("connect", rest[0] if rest else DEFAULT_CONNECT_URL)
     raise ValueError(f"{allowed}, got {' '.join(words)!r}")
+
+
+class RerunUnavailable(Exception):
+    """Nothing to stream to: no Rerun Viewer executable for 'spawn', no viewer answering for 'connect'."""
+
+
+def check_target(tgt: RerunTarget, timeout_s: float = 2.0) -> None:
+    """What can be checked before the work: for 'spawn', the ``rerun`` executable on PATH (what Rerun starts);
+    for 'connect', a server answering at the URL's host and port ('save' is the caller's to check).
+
+    Raises ValueError for a malformed URL and :class:`RerunUnavailable` when there is nothing to stream to,
+    each one line naming the option and what is allowed.
+    """
+    import shutil
+    import socket
+    from urllib.parse import urlsplit
+
+    other = "or --rerun save PATH.rrd (open it later with: rerun PATH.rrd) or --rerun none"
+    if tgt.mode == "spawn" and shutil.which("rerun") is None:
+        raise RerunUnavailable(f"--rerun spawn: no Rerun Viewer executable 'rerun' on PATH; allowed: spawn with the "
+                               f"viewer on PATH (e.g. the virtualenv's bin directory), {other}")
+    if tgt.mode == "spawn" and sys.platform.startswith("linux") and not any(
+            os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")):
+        raise RerunUnavailable(f"--rerun spawn: no display for the viewer (DISPLAY and WAYLAND_DISPLAY are not set); "
+                               f"allowed: spawn where a display is, --rerun connect URL of a viewer elsewhere, {other}")
+    if tgt.mode != "connect":
+        return
+    url = str(tgt.arg)
+    try:
+        u = urlsplit(url)
+        host, port = u.hostname, u.port or 9876
+    except ValueError:  # e.g. a port out of range
+        host = port = None
+    if not host or not url.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        raise ValueError(f"--rerun connect {url}: not a Rerun URL; allowed: rerun+http://HOST:PORT/proxy "
+                         f"(default {DEFAULT_CONNECT_URL})")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise RerunUnavailable(f"--rerun connect {url}: no Rerun Viewer answers at {host}:{port} ({exc}); allowed: a "
+                               f"running viewer or server (start one with: rerun), {other}") from None
 
 
 # --------------------------------------------------------------------------- geometry

@@ -13,6 +13,22 @@ import shutil
 from pathlib import Path
 
 
+class RunDirError(Exception):
+    """The place of a scenario's runs is taken by something that is not a directory: one line, exit 2."""
+
+    exit_code = 2
+
+
+def check_run_parent(root: Path, scenario_name: str) -> Path:
+    """``root/<scenario>``, where the scenario's runs go, if it is a directory or can be made one; else
+    :class:`RunDirError` naming the path.  Commands call it before their work; :class:`RunDir` again."""
+    p = Path(root) / scenario_name
+    if (p.exists() or p.is_symlink()) and not p.is_dir():
+        raise RunDirError(f"{p}: exists and is not a directory; the runs of scenario {scenario_name!r} go in a "
+                          "directory of that name (move the file away, or choose another --results)")
+    return p
+
+
 class RunDir:
     """Context manager: ``with RunDir(root, name) as run: write into run.path``; ``run.final`` after."""
 
@@ -25,6 +41,7 @@ class RunDir:
         self.final: Path | None = None
 
     def __enter__(self) -> RunDir:
+        check_run_parent(self.parent.parent, self.parent.name)
         self.parent.mkdir(parents=True, exist_ok=True)
         self.path.mkdir()
         return self

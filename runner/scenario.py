@@ -20,6 +20,9 @@ REPO = Path(__file__).resolve().parents[1]
 AIRCRAFT_DIR = REPO / "aircraft"
 SCENARIO_DIR = REPO / "scenarios"
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$"
+#: the largest seed: ``numpy.random.default_rng`` takes any, the int64 ``seed`` column of runs.parquet not
+MAX_SEED = 2**63 - 1
+MAX_SEEDS = 100_000  # seeds of one campaign (scenario monte_carlo.seeds and run --seeds)
 
 
 WMM_LIFE_TEXT = "date must be within the WMM2025 model's life, 2025-01-01 to 2029-12-31"
@@ -338,8 +341,16 @@ class Atmosphere(_Strict):
 
 
 class MonteCarlo(_Strict):
-    seeds: int = Field(ge=1, le=100000)
-    first_seed: int = Field(0, ge=0)
+    seeds: int = Field(ge=1, le=MAX_SEEDS)
+    first_seed: int = Field(0, ge=0, le=MAX_SEED)
+
+    @model_validator(mode="after")
+    def _last_seed(self):
+        if self.first_seed + self.seeds - 1 > MAX_SEED:
+            raise ValueError(f"the last seed, first_seed + seeds - 1 = {self.first_seed + self.seeds - 1}, is above "
+                             f"the largest seed; allowed: first_seed <= {MAX_SEED - self.seeds + 1} with {self.seeds} "
+                             "seeds (2**63 - 1 at most)")
+        return self
 
 
 class Scenario(_Strict):
@@ -399,8 +410,16 @@ def load_aircraft(name: str, referenced_from: str = "") -> Aircraft:
     return validate(Aircraft, data, lines, str(path))  # type: ignore[return-value]
 
 
-def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
-    """Read, validate and cross-check a scenario and its aircraft; raises :class:`ConfigError`."""
+def load_scenario(path: str | Path, check_swing: bool = True) -> tuple[Scenario, Aircraft]:
+    """Read, validate and cross-check a scenario and its aircraft; raises :class:`ConfigError`.
+
+    Also checks what ``run`` would refuse: the ``gates:`` names, and (``check_swing``) the ``swing:`` file:
+    it exists and is a compass swing.  A run directory's scenario.yaml is read without that check: the
+    swing it names was copied beside it as swing.yaml."""
+    return _load_scenario(path, check_swing=check_swing)
+
+
+def _load_scenario(path: str | Path, check_swing: bool) -> tuple[Scenario, Aircraft]:
     file = str(path)
     data, lines = load_yaml(path)
     scenario: Scenario = validate(Scenario, data, lines, file)  # type: ignore[assignment]
@@ -429,7 +448,74 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Aircraft]:
             except ValueError as exc:
                 line = lines.get(("ahrs", "mag_latency_s"), "")
                 raise ConfigError(f"{file}:{line}: ahrs.{exc}") from None
+    if scenario.gates:
+        check_gates(file, dict(scenario.gates), scenario.on_ground or scenario.swing != "none", lines)
+    if check_swing and not scenario.on_ground and scenario.swing not in (None, "none"):
+        _check_swing_key(scenario, Path(path), lines)
     return scenario, aircraft
+
+
+def gate_metric_names(with_swing: bool) -> list[str]:
+    """Names of the per-run metrics (RunScore.flat and the swing summary) that a gate may name."""
+    from runner.scoring import AXES
+
+    names = [f"{ax}_{s}_deg" for ax in AXES for s in ("rms", "max", "p95", "mean", "std")]
+    names += ["nees_mean", "nees_frac_inside", "recover_tilt_max_s", "recover_heading_max_s", "accel_rejected_frac",
+              "air_rejected_frac"]
+    names += [f"paper_{ax}_{s}_deg" for ax in ("roll", "pitch", "heading") for s in ("rms", "max")]
+    if with_swing:
+        names += ["swing_fixed_offset_deg", "swing_max_relative_deg"]
+        from runner.calibration_table import CARD_ATTITUDES
+
+        names += [f"swing_card_{a}_rms_deg" for a in CARD_ATTITUDES]
+    return names
+
+
+def check_gates(file: str, gates: dict[str, float], with_swing: bool, lines: dict | None = None) -> None:
+    """Every gate names a metric with an aggregate and has a number for its limit; else a one-line
+    :class:`ConfigError` naming the file (and line), the gate and what is allowed."""
+    import math
+
+    from runner.scoring import _parse_gate
+
+    names = gate_metric_names(with_swing)
+    for gate, limit in gates.items():
+        line = (lines or {}).get(("gates", gate))
+        where = f"{file}:{line}" if line else file
+        try:
+            _parse_gate(gate, names)
+        except ValueError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        if not isinstance(limit, int | float) or math.isnan(float(limit)):
+            raise ConfigError(f"{where}: gates: {gate}: the limit must be a number, got {limit!r}")
+
+
+def swing_file(named: str, scenario_file: Path) -> Path:
+    """The file a scenario's ``swing:`` key names: relative to the scenario file, else in scenarios/."""
+    p = Path(named)
+    if not p.is_absolute():
+        p = scenario_file.parent / p
+        if not p.is_file() and (SCENARIO_DIR / named).is_file():
+            p = SCENARIO_DIR / named
+    return p
+
+
+def _check_swing_key(scenario: Scenario, scenario_file: Path, lines: dict) -> None:
+    line = lines.get(("swing",))
+    where = f"{scenario_file}:{line}: swing: {scenario.swing}" if line else f"{scenario_file}: swing: {scenario.swing}"
+    allowed = "allowed: a scenario of ground_swing segments (relative to this file or in scenarios/), or 'none'"
+    p = swing_file(str(scenario.swing), scenario_file)
+    copy = scenario_file.parent / "swing.yaml"
+    if not p.is_file() and scenario_file.name == "scenario.yaml" and copy.is_file():
+        p = copy  # a run directory's scenario: its swing was copied beside it
+    if not p.is_file():
+        raise ConfigError(f"{where}: no such scenario file ({p}); {allowed}")
+    try:
+        swing, _ = _load_scenario(p, check_swing=False)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    if not swing.on_ground:
+        raise ConfigError(f"{where}: {p} is not a compass swing; {allowed}")
 
 
 def _check_against_envelope(scenario: Scenario, aircraft: Aircraft, file: str, lines: dict) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +18,8 @@ from ahrs.compass_cal import run_swing, swing_angles, swing_segments
 from ahrs.rotations import quat_conj, quat_mul, rotvec_from_quat
 from ahrs.run import run_ahrs
 from ahrs.sensor_log import imu_boresight_C_bs, in_body_axes, to_body_axes
-from runner.cmd_sense import installation_from_aircraft
 from runner.config import ConfigError, load_yaml, validate
+from runner.pipeline import installation_spec, sensor_spec
 from runner.scenario import AIRCRAFT_DIR, Aircraft, load_aircraft
 from sensors.spec import InstallationSpec, SensorSpec, ideal_spec
 from sensors.synthesize import _mount, imu_mounting, sensor_meta, synthesize
@@ -191,7 +192,7 @@ def test_output_covariance_includes_the_harmonization_sigma():
 def test_aircraft_yaml_carries_the_harmonization_sigma(tmp_path):
     ac = load_aircraft("f16")
     assert ac.installation.imu.harmonization_sigma_deg == 0.03
-    inst = installation_from_aircraft(ac)
+    inst = installation_spec(ac)
     assert inst.imu_harmonization_sigma_deg == 0.03 and inst.imu_misalignment_deg == (0.02, -0.03, 0.04)
     text = (AIRCRAFT_DIR / "f16.yaml").read_text()
     line = next(i for i, t in enumerate(text.splitlines(), 1) if "harmonization_sigma_deg:" in t)
@@ -208,3 +209,30 @@ def test_aircraft_yaml_carries_the_harmonization_sigma(tmp_path):
         validate(Aircraft, *load_yaml(bad), str(bad))
     bad.write_text(text.replace("    harmonization_sigma_deg: 0.03\n", ""))
     assert validate(Aircraft, *load_yaml(bad), str(bad)).installation.imu.harmonization_sigma_deg == 0.0
+
+
+def test_sense_and_run_give_one_seed_the_same_sensor_spec(tmp_path):
+    """``sense`` on a fly output (truth.parquet with its scenario.yaml beside it) builds the unit that ``run``
+    builds: the lever arms about the fuelled CG that JSBSim computes (``sense`` used the empty-fuel nominal CG
+    before: 5.766 m against 5.850 m for the IMU, so one seed gave two different logs)."""
+    import argparse
+    import shutil
+
+    from synth_truth import make_truth
+
+    from runner import cmd_sense
+    from runner.scenario import load_scenario
+    from runner.truth_io import write_truth
+
+    src = Path(__file__).resolve().parents[1] / "scenarios" / "flight1.yaml"
+    shutil.copy(src, tmp_path / "scenario.yaml")
+    write_truth(make_truth(), tmp_path / "truth.parquet")
+    args = argparse.Namespace(source=str(tmp_path / "truth.parquet"), date=None, quiet=True, sensors=None)
+    _, _, sensors, inst, _, source, _ = cmd_sense._load_input(args)
+    spec = cmd_sense.build_spec(sensors, None, inst, source)
+    scenario, aircraft = load_scenario(src)
+    want = sensor_spec(scenario, aircraft)
+    assert spec.installation == want.installation
+    assert spec.model_dump() == want.model_dump()
+    cg = installation_spec(aircraft).imu_lever_arm_m
+    assert abs(cg[0] - 5.850) < 0.01  # the fuelled CG, not the nominal one

@@ -266,3 +266,28 @@ def test_wrong_cluster_address_is_one_clear_error(flights, address, match):
     with pytest.raises(CampaignError, match=match) as exc:
         run_campaign(flight, [1, 2], swing=swing, cluster=addr)
     assert addr in str(exc.value) and "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("address", ["notanaddress", "bogus:thing", "foo://h:1", "tcp://:8786",
+                                     "tcp://no-such-host.invalid:8786"])
+def test_malformed_cluster_address_is_bad_input(address):
+    """A ``--cluster`` value that names no scheduler at all is bad input (exit 2), not a lost cluster (5)."""
+    from runner.campaign import CampaignError, ClusterAddressError, _probe_scheduler
+
+    with pytest.raises(ClusterAddressError, match="allowed: tcp://HOST:PORT") as exc:
+        _probe_scheduler(address)
+    assert exc.value.exit_code == 2 and isinstance(exc.value, CampaignError)
+    assert address in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_unreachable_scheduler_is_exit_5():
+    import socket
+
+    from runner.campaign import CampaignError, ClusterAddressError, _probe_scheduler
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(CampaignError, match="no Dask scheduler answers") as exc:
+        _probe_scheduler(f"127.0.0.1:{port}")
+    assert exc.value.exit_code == 5 and not isinstance(exc.value, ClusterAddressError)

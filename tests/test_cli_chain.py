@@ -38,7 +38,10 @@ def test_sense_calibrate_replay(tmp_path, capsys):
     assert "not a ground swing" in capsys.readouterr().err and not bad.exists()
     assert main(["calibrate", str(sw / "sensor_log.parquet"), "--meta", str(sw / "sensor_meta.yaml"),
                  "--out", str(bad), "--headings", "3"]) == 2
-    assert "--headings: 3; allowed: 6 or more" in capsys.readouterr().err and not bad.exists()
+    assert "--headings: 3; allowed: 6 to 360 rows" in capsys.readouterr().err and not bad.exists()
+    assert main(["calibrate", str(sw / "sensor_log.parquet"), "--meta", str(sw / "sensor_meta.yaml"),
+                 "--out", str(bad), "--headings", "100000"]) == 2
+    assert "--headings: 100000; allowed: 6 to 360 rows" in capsys.readouterr().err and not bad.exists()
 
     est = tmp_path / "est.csv"
     assert main(["replay", str(fl / "sensor_log.csv"), "--meta", str(fl / "sensor_meta.yaml"), "--mag-cal", str(cal),

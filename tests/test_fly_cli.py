@@ -51,6 +51,26 @@ def test_results_that_is_a_file_is_refused_before_flying(tmp_path, capsys):
     assert (tmp_path / "afile").read_text() == "mine"
 
 
+def test_a_file_in_place_of_the_run_directory_is_refused_before_flying(tmp_path, capsys, monkeypatch):
+    """``results/<scenario>`` taken by a file: one line naming it, exit 2, before the flight (fly is not called)."""
+    import runner.flight
+
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    name = load_scenario_text(SHORT)[0].name
+    (tmp_path / "res").mkdir()
+    (tmp_path / "res" / name).write_text("mine")
+
+    def no_flight(*a, **k):
+        raise AssertionError("flew before checking the run directory")
+
+    monkeypatch.setattr(runner.flight, "fly", no_flight)
+    assert main(["fly", str(scen), "--results", str(tmp_path / "res"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"res/{name}: exists and is not a directory" in err[0]
+    assert (tmp_path / "res" / name).read_text() == "mine"
+
+
 def test_failed_run_leaves_nothing_that_looks_complete(tmp_path):
     root = tmp_path / "results"
     try:

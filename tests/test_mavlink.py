@@ -181,3 +181,18 @@ def test_cli_hook(run, tmp_path):
     st = mavlink_out.run_mavlink(args, tmp_path, truth, est, log)
     rx.close()
     assert (tmp_path / "mavlink.tlog").is_file() and st.n_sent > 100
+
+
+@pytest.mark.parametrize("addr", ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14550", "tcp:localhost:5760",
+                                  "tcpin:127.0.0.1:1"])
+def test_check_address_accepts_addresses(addr):
+    mavlink_out.check_address(addr)
+
+
+@pytest.mark.parametrize("addr", ["bogus:thing", "udpout:127.0.0.1:99999", "udpout:127.0.0.1:0", "serial:/dev/x:1",
+                                  "udpout:127.0.0.1"])
+def test_check_address_refuses_in_one_line(addr):
+    """What ``run --mavlink`` checks before it flies (it used to find out after the run)."""
+    with pytest.raises(ValueError, match="not a MAVLink address; allowed: udpout:HOST:PORT") as exc:
+        mavlink_out.check_address(addr)
+    assert "\n" not in str(exc.value)

@@ -273,3 +273,38 @@ def test_spawn_starts_the_viewer_found_on_path(run, saved, tmp_path, monkeypatch
     got, want = _rows(out), saved[2]
     for ent in RECEIVED:
         assert got[ent] == want[ent] > 0, ent
+
+
+def test_check_target_finds_what_is_missing_before_the_work(tmp_path, monkeypatch):
+    """``spawn`` needs the ``rerun`` executable on PATH and a display, ``connect`` a server answering at its
+    URL: missing, each is one line naming the option (checked before ``run`` flies anything)."""
+    import socket
+
+    stub = tmp_path / "rerun"
+    stub.write_text("#!/bin/sh\nexit 0\n")
+    stub.chmod(0o755)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    monkeypatch.setenv("DISPLAY", ":0")
+    with pytest.raises(RL.RerunUnavailable, match="--rerun spawn: no Rerun Viewer executable 'rerun' on PATH"):
+        RL.check_target(RL.RerunTarget("spawn"))
+    monkeypatch.setenv("PATH", str(tmp_path))
+    RL.check_target(RL.RerunTarget("spawn"))  # found
+    monkeypatch.delenv("DISPLAY")
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_SOCKET", raising=False)
+    monkeypatch.setattr(RL.sys, "platform", "linux")
+    with pytest.raises(RL.RerunUnavailable, match="--rerun spawn: no display"):
+        RL.check_target(RL.RerunTarget("spawn"))
+
+    port = _free_port()  # nothing listens on a port just freed
+    with pytest.raises(RL.RerunUnavailable, match=f"no Rerun Viewer answers at 127.0.0.1:{port}") as exc:
+        RL.check_target(RL.RerunTarget("connect", f"rerun+http://127.0.0.1:{port}/proxy"))
+    assert "\n" not in str(exc.value)
+    for bad in ("http://127.0.0.1:9876", "rerun+http://:9876/proxy", "rerun+http://h:99999/proxy"):
+        with pytest.raises(ValueError, match="not a Rerun URL"):
+            RL.check_target(RL.RerunTarget("connect", bad))
+    with socket.socket() as srv:
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+        RL.check_target(RL.RerunTarget("connect", f"rerun+http://127.0.0.1:{srv.getsockname()[1]}/proxy"))
+    RL.check_target(RL.RerunTarget("save", str(tmp_path / "x.rrd")))  # nothing to check here

@@ -246,14 +246,26 @@ def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
         ("gates: {roll_wobble_p95_deg: 1.0}", [], "roll_wobble_p95_deg"),
         ("gates: {swing_max_relative_max_deg: 1.0}", [], "swing_max_relative_max_deg"),  # no swing: no such metric
         ("", ["--seeds", "0"], "--seeds"),
+        ("", ["--seeds", str(10**12)], "--seeds: 1000000000000; allowed: 1 to 100000"),
         ("", ["--workers", "0"], "--workers"),
         ("", ["--rerun", "save", "x.txt"], ".rrd"),
         ("", ["--rerun", "bogus"], "'connect [URL]' or 'none'"),
         ("", ["--swing", "missing.yaml"], "missing.yaml"),
         ("", ["--resume", "nowhere"], "--resume"),
+        ("gates: {tilt_rms_p95_degg: 1.0}", [], "gates: unknown gate 'tilt_rms_p95_degg'"),
+        ("swing: demo.yaml", [], "swing: demo.yaml:"),  # the key that names it, not only the file
+        ("swing: nothere.yaml", [], "swing: nothere.yaml: no such scenario file"),
+        ("", ["--mavlink", "bogus:thing"], "--mavlink bogus:thing: not a MAVLink address"),
+        ("", ["--cluster", "notanaddress"], "--cluster notanaddress: not a scheduler address"),
+        ("", ["--seeds", "2", "--cluster", "bogus:thing"], "--cluster bogus:thing: not a scheduler address"),
+        ("", ["--first-seed", "99999999999999999999999"], "--first-seed 99999999999999999999999: the last seed"),
+        ("", ["--first-seed", str(2**63 - 1), "--seeds", "2"], "allowed: first seed + seeds - 1 <= "),
+        ("monte_carlo: {seeds: 1, first_seed: 9223372036854775808}", [], "monte_carlo.first_seed"),
+        ("", ["--rerun", "connect", "http://x"], "--rerun connect http://x: not a Rerun URL"),
     ],
 )
-def test_bad_input_exit_2_before_any_work(tmp_path, capsys, extra, argv, needle):
+def test_bad_input_exit_2_before_any_work(tmp_path, capsys, monkeypatch, extra, argv, needle):
+    monkeypatch.setattr("runner.flight.fly", _no_flying)
     scen = write_short(tmp_path, extra)
     swing = [] if "--swing" in argv else ["--swing", "none"]
     rc = main(["run", str(scen), *swing, "--results", str(tmp_path / "r"), "--quiet", *argv])
@@ -261,6 +273,116 @@ def test_bad_input_exit_2_before_any_work(tmp_path, capsys, extra, argv, needle)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0]
     assert not (tmp_path / "r").exists()
+
+
+def _no_flying(*a, **k):
+    raise AssertionError("flew although the input is bad")
+
+
+def _freed_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--seeds", "2", "--cluster", "tcp://127.0.0.1:{port}"], "--cluster tcp://127.0.0.1:{port}: no Dask scheduler"),
+    (["--rerun", "connect", "rerun+http://127.0.0.1:{port}/proxy"], "no Rerun Viewer answers at 127.0.0.1:{port}"),
+    (["--rerun", "spawn"], "--rerun spawn: no Rerun Viewer executable 'rerun' on PATH"),
+])
+def test_missing_services_exit_5_before_any_work(tmp_path, capsys, monkeypatch, argv, needle):
+    """A scheduler or viewer that is not there is found before the flight (it used to be after all of it)."""
+    monkeypatch.setattr("runner.flight.fly", _no_flying)
+    monkeypatch.setenv("PATH", str(tmp_path / "no-bin"))  # no rerun executable to spawn
+    port = _freed_port()
+    scen = write_short(tmp_path)
+    rc = main(["run", str(scen), "--swing", "none", "--results", str(tmp_path / "r"), "--quiet",
+               *[a.format(port=port) for a in argv]])
+    assert rc == 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle.format(port=port) in err[0], err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_file_where_the_runs_go_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr("runner.flight.fly", _no_flying)
+    scen = write_short(tmp_path)
+    (tmp_path / "r").mkdir()
+    mine = tmp_path / "r" / "short"
+    mine.write_text("my notes")
+    rc = main(["run", str(scen), "--swing", "none", "--results", str(tmp_path / "r"), "--quiet"])
+    assert rc == 2 and mine.read_text() == "my notes"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{mine}: exists and is not a directory" in err[0]
+
+
+def test_a_failed_stream_keeps_the_run(inputs, tmp_path, capsys, monkeypatch):
+    """The viewer (or the MAVLink peer) goes away by the end of the run: the run is kept, complete, with the
+    recording saved in it and mavlink.tlog written, one warning line each, and the run's own exit status."""
+    import sys
+    import types
+
+    import runner.rerun_log as RL
+
+    real_log_run = RL.log_run
+    targets = []
+
+    def log_run(*a, **kw):
+        tgt = RL.parse_target(a[4])
+        targets.append(tgt)
+        if tgt.mode != "save":
+            raise RuntimeError("gRPC has been unable to connect for 6s\nmore detail")
+        return real_log_run(*a, **kw)
+
+    sends = []
+
+    def send_run(target, **kw):
+        sends.append((target, kw["speed"]))
+        if target is not None:
+            raise ConnectionRefusedError(111, "Connection refused")
+        Path(kw["run_dir"], "mavlink.tlog").write_bytes(b"tlog")
+
+    monkeypatch.setattr(RL, "log_run", log_run)
+    monkeypatch.setattr(RL, "check_target", lambda tgt: None)  # the viewer answered when the run started
+    fake = types.ModuleType("runner.mavlink_out")
+    fake.send_run = send_run
+    monkeypatch.setitem(sys.modules, "runner.mavlink_out", fake)
+    rc = main(["run", str(inputs["short"]), "--swing", "none", "--results", str(tmp_path), "--quiet",
+               "--rerun", "connect", "--mavlink", "tcp:127.0.0.1:5760", "--mavlink-speed", "2"])
+    assert rc == 0
+    (run,) = complete_runs(tmp_path)
+    assert partial_runs(tmp_path) == []
+    assert [t.mode for t in targets] == ["connect", "save"] and targets[1].arg.endswith("/recording.rrd")
+    assert (run / "recording.rrd").stat().st_size > 10_000 and (run / "metrics.json").is_file()
+    assert sends == [("tcp:127.0.0.1:5760", 2.0), (None, 0.0)] and (run / "mavlink.tlog").read_bytes() == b"tlog"
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "warning" in ln]
+    assert len(err) == 2, err
+    assert "Rerun recording was not streamed (--rerun connect rerun+http://127.0.0.1:9876/proxy: gRPC has been " \
+           f"unable to connect for 6s); it is saved instead: open it with: rerun {run}/recording.rrd" in err[0]
+    assert "MAVLink stream to tcp:127.0.0.1:5760 failed" in err[1] and f"{run}/mavlink.tlog" in err[1]
+
+
+def test_resume_reads_the_swing_beside_the_campaigns_scenario(inputs, tmp_path):
+    """A campaign's scenario.yaml names its swing relative to where it was; --resume uses the copy beside it
+    (swing.yaml) and does not look for that file in the partial directory."""
+    import hashlib
+
+    from runner.cli import build_parser
+
+    (tmp_path / "in").mkdir()
+    scen = write_short(tmp_path / "in", "swing: swing_short.yaml")
+    partial = tmp_path / "r" / "short" / ".20260101T000000Z.4194305.partial"  # beyond any pid_max: not running
+    partial.mkdir(parents=True)
+    (partial / "scenario.yaml").write_bytes(scen.read_bytes())
+    (partial / "swing.yaml").write_text(SWING)
+    (partial / "campaign.json").write_text(json.dumps({
+        "scenario": "short", "seeds": [0, 1], "variant": DEFAULT_VARIANT, "swing": "swing_short",
+        "scenario_sha256": hashlib.sha256(scen.read_bytes()).hexdigest()}))
+    plan = cmd_run._Plan(build_parser().parse_args(["run", "--resume", str(partial), "--quiet"]))
+    assert plan.swing_file == partial / "swing.yaml" and plan.swing_scenario.name == "swing_short"
+    assert plan.seeds == [0, 1]
 
 
 def test_existing_rerun_file_is_not_overwritten(tmp_path, capsys):

@@ -86,6 +86,20 @@ BAD = [
      r":2: atmosphere\.turbulence\.seed: 0 is out of range; allowed >= 1"),
     (GOOD.replace("tas_mps: 250", "tas_mps: 50"),
      r":3: start\.tas_mps: 50(\.0)? is too slow for an airborne start; allowed >= 100"),
+    # what run refuses, validate refuses: gate names, the swing file, seeds numpy and runs.parquet take
+    (GOOD + "gates: {tilt_rms_p95_degg: 1.0}\n", r":9: gates: unknown gate 'tilt_rms_p95_degg'; a gate is a metric"),
+    (GOOD + "gates: {roll_rms_p95_deg: .nan}\n", r":9: gates: roll_rms_p95_deg: the limit must be a number"),
+    (GOOD + "swing: none\ngates: {swing_max_relative_max_deg: 1.0}\n",
+     r":10: gates: unknown gate 'swing_max_relative_max_deg'"),  # no swing, no swing metrics
+    (GOOD + "swing: nothere.yaml\n", r":9: swing: nothere.yaml: no such scenario file .*; allowed: a scenario of "
+                                     r"ground_swing segments"),
+    (GOOD + "swing: demo.yaml\n", r":9: swing: demo.yaml: \S*scenarios/demo.yaml is not a compass swing; allowed: a "
+                                  r"scenario of ground_swing segments"),
+    (GOOD + "monte_carlo: {seeds: 1, first_seed: 9223372036854775808}\n",
+     r":9: monte_carlo\.first_seed: 9223372036854775808 is out of range; allowed <= 9223372036854775807"),
+    (GOOD + "monte_carlo: {seeds: 2, first_seed: 9223372036854775807}\n",
+     r":9: monte_carlo: the last seed, first_seed \+ seeds - 1 = 9223372036854775808, is above the largest seed; "
+     r"allowed: first_seed <= 9223372036854775806"),
 ]
 
 
@@ -182,3 +196,35 @@ def test_swing_key_names_a_scenario_or_none(tmp_path):
         assert scenario.swing == value
     with pytest.raises(ConfigError, match=r":9: swing: .*str"):
         load_scenario(_write(tmp_path, GOOD + "swing: 3\n", "bad_swing.yaml"))
+
+
+def test_swing_and_gates_that_run_takes_validate(tmp_path, capsys):
+    """The swing's gates with the default swing, a swing found in scenarios/, the largest seeds: all ok."""
+    text = GOOD + ("gates: {swing_max_relative_max_deg: 1.0, roll_rms_p95_deg: 0.5}\n"
+                   "monte_carlo: {seeds: 2, first_seed: 9223372036854775806}\n")
+    for swing in ("", "swing: swing.yaml\n"):
+        path = _write(tmp_path, text + swing)
+        assert main(["validate", str(path)]) == 0, capsys.readouterr().err
+    assert "ok" in capsys.readouterr().out
+
+
+def test_a_broken_swing_file_is_named_with_the_key(tmp_path):
+    (tmp_path / "sw.yaml").write_text((SCENARIOS / "swing.yaml").read_text().replace("turns: 1", "turns: 9", 1))
+    with pytest.raises(ConfigError) as info:
+        load_scenario(_write(tmp_path, GOOD + "swing: sw.yaml\n"))
+    msg = str(info.value)
+    assert re.match(rf"{re.escape(str(tmp_path / 's.yaml'))}:9: swing: sw.yaml: {re.escape(str(tmp_path))}/sw.yaml:"
+                    r"\d+: segments\[0\]\.turns: 9", msg), msg
+    assert "\n" not in msg
+
+
+def test_a_run_directorys_scenario_finds_its_swing_beside_it(tmp_path):
+    """results/<scenario>/<stamp>/scenario.yaml names the swing where it was; the run put a copy beside it."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.yaml").write_text(GOOD + "swing: my_swing.yaml\n")
+    with pytest.raises(ConfigError, match="swing: my_swing.yaml: no such scenario file"):
+        load_scenario(run / "scenario.yaml")
+    (run / "swing.yaml").write_text((SCENARIOS / "swing.yaml").read_text())
+    scenario, _ = load_scenario(run / "scenario.yaml")
+    assert scenario.swing == "my_swing.yaml"
