@@ -267,6 +267,8 @@ def _probe_scheduler(address: str, timeout_s: float = 5.0) -> None:
     import socket
     from urllib.parse import urlsplit
 
+    from runner.netcheck import tcp_answers
+
     allowed = "allowed: tcp://HOST:PORT (or HOST:PORT) of a running Dask scheduler"
     if "://" in address:
         scheme = address.split("://", 1)[0]
@@ -279,17 +281,18 @@ def _probe_scheduler(address: str, timeout_s: float = 5.0) -> None:
         raise ClusterAddressError(f"--cluster {address}: not a scheduler address (no port); {allowed}")
     try:
         u = urlsplit(address if "://" in address else f"tcp://{address}")
-        host, port = u.hostname, u.port or 8786
+        host, port = u.hostname, u.port
     except ValueError as exc:
         raise ClusterAddressError(f"--cluster {address}: not a scheduler address ({exc}); {allowed}") from None
     if not host:
         raise ClusterAddressError(f"--cluster {address}: not a scheduler address (no host); {allowed}")
-    try:
-        socket.create_connection((host, port), timeout=timeout_s).close()
-    except socket.gaierror as exc:
-        raise ClusterAddressError(f"--cluster {address}: unknown host {host!r} ({exc.strerror}); {allowed}") from None
-    except OSError as exc:
-        raise CampaignError(f"--cluster {address}: no Dask scheduler answers at {host}:{port} ({exc})") from None
+    if port is None:  # Dask itself refuses a tcp address without one
+        raise ClusterAddressError(f"--cluster {address}: not a scheduler address (no port); {allowed}")
+    exc = tcp_answers(host, port, timeout_s)
+    if isinstance(exc, socket.gaierror):
+        raise ClusterAddressError(f"--cluster {address}: unknown host {host!r} ({exc.strerror}); {allowed}")
+    if exc is not None:
+        raise CampaignError(f"--cluster {address}: no Dask scheduler answers at {host}:{port} ({exc})")
 
 
 def run_campaign(

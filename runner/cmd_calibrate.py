@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import yaml
 
-from runner.cmd_replay import ReplayError, read_log_inputs
+from runner.cmd_replay import ReplayError, read_log_inputs, warn_date
 from runner.output_files import write_new_file
 
 
@@ -53,4 +53,5 @@ def main(args) -> int:
         d = (c - a + 180.0) % 360.0 - 180.0
         print(f"{i + 1:4d}  {r:15.2f}  {c:15.2f}  {a:8.2f}  {d:12.3f}")
     print(f"calibrate: s = {np.array2string(res.s * np.array([[1e9, 1, 1]]), precision=4)} -> {out}")
+    warn_date(args.meta, meta.date)
     return 0

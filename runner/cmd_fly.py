@@ -30,7 +30,7 @@ def validate_main(args) -> int:
     status = 0
     for f in args.files:
         try:
-            scenario, aircraft = load_scenario(f)
+            scenario, aircraft = load_scenario(f, check_swing=True)
         except ConfigError as exc:
             print(str(exc), file=sys.stderr)
             status = 2

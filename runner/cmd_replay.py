@@ -73,8 +73,8 @@ def read_log_inputs(log_path, meta_path, out_path):
 
     Returns ``(out, log, meta, increments)`` (the increments convention the metadata declares).  The
     metadata's ``imu_rate_hz`` must agree with the log's timestamps (:func:`runner.sensor_io.check_imu_rate`);
-    a date outside the geomagnetic model's life is a warning on stderr (:func:`runner.sensor_io.date_warning`)."""
-    from runner.sensor_io import SensorLogError, check_imu_rate, date_warning, read_meta_full, read_sensor_log
+    a date outside the geomagnetic model's life is the caller's to warn of (:func:`warn_date`)."""
+    from runner.sensor_io import SensorLogError, check_imu_rate, read_meta_full, read_sensor_log
 
     try:
         out = check_new_file(out_path)
@@ -87,10 +87,17 @@ def read_log_inputs(log_path, meta_path, out_path):
     except SensorLogError as exc:
         raise ReplayError(str(exc)) from None
     check_units(log_path, log, meta)
-    warn = date_warning(meta_path, meta.date)
+    return out, log, meta, increments
+
+
+def warn_date(source, date) -> None:
+    """The one-line warning for a date outside the field model's life (:func:`runner.sensor_io.date_warning`),
+    on stderr; commands print it once their work has succeeded, so that a refusal stays one line."""
+    from runner.sensor_io import date_warning
+
+    warn = date_warning(source, date)
     if warn:
         print(warn, file=sys.stderr)
-    return out, log, meta, increments
 
 
 def lever_arm_and_settings(args) -> tuple[tuple[float, float, float], dict | None]:
@@ -260,32 +267,30 @@ def check_truth_overlap(path, truth: dict, t0: float, t1: float) -> None:
 
 def error_table(t_s, roll, pitch, heading, truth: dict) -> str:
     """RMS and max roll/pitch/heading errors (deg) at the truth times, scored as ``run`` scores them
-    (:mod:`runner.scoring`: the estimate slerped to the truth times, errors wrapped, :func:`error_stats`):
-    roll and heading only where the true ``|pitch|`` is below ``ScoreConfig.heading_pitch_limit`` (80 deg;
-    near gimbal lock only their sum or difference is defined).  The last line says how much was masked."""
+    (:mod:`runner.scoring`: the estimate slerped to the truth times, :func:`~runner.scoring.euler_errors`,
+    :func:`~runner.scoring.error_stats`): roll and heading only where the true ``|pitch|`` is below
+    ``ScoreConfig.heading_pitch_limit`` (80 deg).  The last line says how much was masked."""
     from ahrs.rotations import Euler, quat_from_euler
-    from runner.scoring import ScoreConfig, error_stats, slerp_quat, wrap_pi
+    from runner.scoring import ScoreConfig, error_stats, euler_errors, slerp_quat
 
     limit = ScoreConfig().heading_pitch_limit
     tt = truth["t_s"]
     sel = (tt >= t_s[0]) & (tt <= t_s[-1])
     tt = tt[sel]
     q = quat_from_euler(Euler(roll=np.radians(roll), pitch=np.radians(pitch), heading=np.radians(heading)))
-    e = euler_from_quat(slerp_quat(np.asarray(t_s, float), q, tt))
-    ok = np.abs(np.radians(truth["pitch_deg"][sel])) < limit
+    ref = Euler(roll=np.radians(truth["roll_deg"][sel]), pitch=np.radians(truth["pitch_deg"][sel]),
+                heading=np.radians(truth["heading_deg"][sel]))
+    d = euler_errors(euler_from_quat(slerp_quat(np.asarray(t_s, float), q, tt)), ref, limit)
     lines = ["error   rms_deg   max_deg       n"]
-    for name, est, tru in (("roll", e.roll, truth["roll_deg"]), ("pitch", e.pitch, truth["pitch_deg"]),
-                           ("heading", e.heading, truth["heading_deg"])):
-        d = wrap_pi(est - np.radians(tru[sel]))
-        if name != "pitch":
-            d = np.where(ok, d, np.nan)
-        st = error_stats(d)
+    for name in ("roll", "pitch", "heading"):
+        st = error_stats(getattr(d, name))
         if st.n == 0:
             lines.append(f"{name:8s}      n/a       n/a       0")
             continue
         lines.append(f"{name:8s}{st.rms_deg:9.4f}{st.max_deg:10.4f}{st.n:8d}")
+    masked = int(np.sum(np.isnan(d.roll)))
     lines.append(f"roll and heading scored where the true |pitch| < {np.degrees(limit):g} deg (as run): "
-                 f"{int(np.sum(~ok))} of {ok.size} truth samples masked")
+                 f"{masked} of {tt.size} truth samples masked")
     return "\n".join(lines)
 
 
@@ -335,4 +340,5 @@ def main(args) -> int:
     print_model_check(est)
     if truth is not None:
         print(error_table(est.t_s, roll, pitch, heading, truth))
+    warn_date(args.meta, meta.date)
     return 0

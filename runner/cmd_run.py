@@ -23,7 +23,8 @@ scheduler at ``--cluster``, no viewer for ``--rerun spawn / connect``; checked b
 the campaign could not finish (workers lost); 130 interrupted.  An interrupted Monte Carlo campaign keeps its
 finished seeds in the hidden partial directory and prints the ``--resume`` command that continues it.  A
 Rerun or MAVLink stream that fails at the end does not change the status: the run is kept, the recording is
-saved as ``recording.rrd`` (MAVLink: ``mavlink.tlog`` is written) and one warning line says so.
+saved as ``recording.rrd`` (MAVLink: ``mavlink.tlog`` is written) and a warning line says so (Rerun's own logger
+may print lines of its own when its stream fails).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from ahrs.variants import DEFAULT_VARIANT
 from runner.config import ConfigError
 from runner.output_files import check_results_root
 from runner.results import check_run_parent
-from runner.scenario import MAX_SEED, MAX_SEEDS, SCENARIO_DIR, check_gates, gate_metric_names, load_scenario, swing_file
+from runner.scenario import MAX_SEED, MAX_SEEDS, SCENARIO_DIR, check_gates, load_scenario, swing_file
 
 EXIT_GATES = 4
 DEFAULT_SWING = SCENARIO_DIR / "swing.yaml"
@@ -161,11 +162,6 @@ class Stages:
 
 
 # --------------------------------------------------------------------------- inputs
-
-
-def _metric_names(with_swing: bool) -> list[str]:
-    """Names of the per-run metrics (RunScore.flat and the swing summary), for checking gates up front."""
-    return gate_metric_names(with_swing)
 
 
 def _check_gates(file: str, gates: dict[str, float], with_swing: bool) -> None:
@@ -297,7 +293,8 @@ class _Plan:
             raise RunError(f"{self.scenario_file}: no such file")
         try:
             # a campaign's scenario.yaml has its swing beside it (swing.yaml), not where its swing: key points
-            self.scenario, self.aircraft = load_scenario(self.scenario_file, check_swing=self.resume is None)
+            self.scenario, self.aircraft = load_scenario(self.scenario_file,
+                                                         check_swing=self.resume is None and args.swing is None)
         except ConfigError as exc:
             raise RunError(str(exc)) from None
         sc = self.scenario

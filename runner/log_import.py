@@ -40,7 +40,6 @@ import dataclasses
 import datetime as _dt
 import io
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -918,7 +917,7 @@ def compare_attitude(
     heading only where ``|reference pitch| < heading_pitch_limit_deg`` (gimbal lock; as ``run`` scores them,
     :mod:`runner.scoring`).
     """
-    from runner.scoring import slerp_quat
+    from runner.scoring import euler_errors, slerp_quat
 
     lo = t_est[0] if t_from is None else max(t_from, t_est[0])
     hi = t_est[-1] if t_to is None else min(t_to, t_est[-1])
@@ -927,17 +926,14 @@ def compare_attitude(
     if sel.sum() < 1:
         return {k: AxisError(math.nan, math.nan, math.nan, 0) for k in ("roll", "pitch", "heading")}
     e = euler_from_quat(slerp_quat(t_est, q_est, ref.t_s[sel]))
-    for name, est, r in (
-        ("roll", e.roll, ref.roll[sel]),
-        ("pitch", e.pitch, ref.pitch[sel]),
-        ("heading", e.heading, ref.heading[sel]),
-    ):
-        d = np.degrees((est - r + np.pi) % (2 * np.pi) - np.pi)
-        if name != "pitch":
-            ok = np.abs(ref.pitch[sel]) < math.radians(heading_pitch_limit_deg)
-            if name == "heading":
-                ok &= ref.t_s[sel] >= ref.heading_from_s
-            d = d[ok]
+    err = euler_errors(e, Euler(roll=ref.roll[sel], pitch=ref.pitch[sel], heading=ref.heading[sel]),
+                       math.radians(heading_pitch_limit_deg))
+    for name in ("roll", "pitch", "heading"):
+        d = np.degrees(getattr(err, name))
+        ok = np.isfinite(d)
+        if name == "heading":
+            ok &= ref.t_s[sel] >= ref.heading_from_s
+        d = d[ok]
         out[name] = (
             AxisError(float(np.sqrt(np.mean(d**2))), float(np.max(np.abs(d))), float(np.mean(d)), int(d.size))
             if d.size
@@ -1041,10 +1037,11 @@ def replay_main(args) -> int:
         lever_arm_and_settings,
         read_mag_cal,
         read_truth_angles,
+        warn_date,
         write_csv_atomic,
     )
     from runner.output_files import OutputError, check_new_file
-    from runner.sensor_io import SensorLogError, date_warning, read_meta_full
+    from runner.sensor_io import SensorLogError, read_meta_full
 
     try:
         out = check_new_file(args.out)
@@ -1061,9 +1058,6 @@ def replay_main(args) -> int:
     truth = read_truth_angles(Path(args.truth)) if args.truth else None
     r = replay_log(args.log, meta, getattr(args, "sensor_class", None) or "mems", args.variant, arm, cal, overrides,
                    meta_file=args.meta, settings_file=getattr(args, "settings", None))
-    warn = date_warning(args.meta or args.log, r.imported.meta.date)
-    if warn:
-        print(warn, file=sys.stderr)
     if truth is not None:
         check_truth_overlap(args.truth, truth, float(r.estimate.t_s[0]), float(r.estimate.t_s[-1]))
     for line in r.imported.report.lines():
@@ -1105,10 +1099,9 @@ def replay_main(args) -> int:
         ],
         cols,
     )
-    print(
-        f"replay: {len(est)} samples, variant {args.variant}, sensor class {getattr(args, 'sensor_class', 'mems')}"
-        f" -> {out} (t_s on the log's boot clock)"
-    )
+    sensor_class = getattr(args, "sensor_class", None) or "mems"
+    print(f"replay: {len(est)} samples, variant {args.variant}, sensor class {sensor_class} -> {out} (t_s on the log's "
+          "boot clock)")
     from runner.cmd_replay import print_model_check  # (cmd_replay imports this module)
 
     print_model_check(est)
@@ -1121,4 +1114,5 @@ def replay_main(args) -> int:
         print("replay: the log carries no reference attitude; no comparison")
     if truth is not None:
         print(error_table(est.t_s, roll, pitch, heading, truth))
+    warn_date(args.meta or args.log, r.imported.meta.date)  # once the work has succeeded: a refusal is one line
     return 0

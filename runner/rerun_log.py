@@ -118,17 +118,21 @@ class RerunUnavailable(Exception):
 
 
 def check_target(tgt: RerunTarget, timeout_s: float = 2.0) -> None:
-    """What can be checked before the work: for 'spawn', the ``rerun`` executable on PATH (what Rerun starts);
-    for 'connect', a server answering at the URL's host and port ('save' is the caller's to check).
+    """What can be checked before the work: for 'spawn', a viewer already listening on its port (Rerun then
+    streams to it and starts none), else the ``rerun`` executable on PATH and a display to open it on; for
+    'connect', a server answering at the URL's host and port ('save' is the caller's to check).
 
     Raises ValueError for a malformed URL and :class:`RerunUnavailable` when there is nothing to stream to,
     each one line naming the option and what is allowed.
     """
     import shutil
-    import socket
     from urllib.parse import urlsplit
 
+    from runner.netcheck import tcp_answers
+
     other = "or --rerun save PATH.rrd (open it later with: rerun PATH.rrd) or --rerun none"
+    if tgt.mode == "spawn" and tcp_answers("127.0.0.1", int(tgt.arg or 9876), 0.5) is None:
+        return  # a viewer (or a tunnel to one) is there already
     if tgt.mode == "spawn" and shutil.which("rerun") is None:
         raise RerunUnavailable(f"--rerun spawn: no Rerun Viewer executable 'rerun' on PATH; allowed: spawn with the "
                                f"viewer on PATH (e.g. the virtualenv's bin directory), {other}")
@@ -147,11 +151,10 @@ def check_target(tgt: RerunTarget, timeout_s: float = 2.0) -> None:
     if not host or not url.startswith(("rerun://", "rerun+http://", "rerun+https://")):
         raise ValueError(f"--rerun connect {url}: not a Rerun URL; allowed: rerun+http://HOST:PORT/proxy "
                          f"(default {DEFAULT_CONNECT_URL})")
-    try:
-        socket.create_connection((host, port), timeout=timeout_s).close()
-    except OSError as exc:
+    exc = tcp_answers(host, port, timeout_s)
+    if exc is not None:
         raise RerunUnavailable(f"--rerun connect {url}: no Rerun Viewer answers at {host}:{port} ({exc}); allowed: a "
-                               f"running viewer or server (start one with: rerun), {other}") from None
+                               f"running viewer or server (start one with: rerun), {other}")
 
 
 # --------------------------------------------------------------------------- geometry

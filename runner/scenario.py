@@ -410,12 +410,14 @@ def load_aircraft(name: str, referenced_from: str = "") -> Aircraft:
     return validate(Aircraft, data, lines, str(path))  # type: ignore[return-value]
 
 
-def load_scenario(path: str | Path, check_swing: bool = True) -> tuple[Scenario, Aircraft]:
+def load_scenario(path: str | Path, check_swing: bool = False) -> tuple[Scenario, Aircraft]:
     """Read, validate and cross-check a scenario and its aircraft; raises :class:`ConfigError`.
 
-    Also checks what ``run`` would refuse: the ``gates:`` names, and (``check_swing``) the ``swing:`` file:
-    it exists and is a compass swing.  A run directory's scenario.yaml is read without that check: the
-    swing it names was copied beside it as swing.yaml."""
+    Also checks what ``run`` would refuse: the ``gates:`` names (against every metric a run can have), and
+    with ``check_swing`` (``validate``, and ``run`` without ``--swing``) the scenario's own swing choice: the
+    ``swing:`` file exists and is a compass swing, and the swing gates have a swing to score.  ``fly`` and
+    ``sense`` fly no swing, and ``run --swing`` chooses its own, so they leave it alone.  A run directory's
+    scenario.yaml finds its swing in the swing.yaml copied beside it (:func:`swing_file`)."""
     return _load_scenario(path, check_swing=check_swing)
 
 
@@ -449,7 +451,8 @@ def _load_scenario(path: str | Path, check_swing: bool) -> tuple[Scenario, Aircr
                 line = lines.get(("ahrs", "mag_latency_s"), "")
                 raise ConfigError(f"{file}:{line}: ahrs.{exc}") from None
     if scenario.gates:
-        check_gates(file, dict(scenario.gates), scenario.on_ground or scenario.swing != "none", lines)
+        with_swing = scenario.on_ground or scenario.swing != "none" or not check_swing
+        check_gates(file, dict(scenario.gates), with_swing, lines)
     if check_swing and not scenario.on_ground and scenario.swing not in (None, "none"):
         _check_swing_key(scenario, Path(path), lines)
     return scenario, aircraft
@@ -491,12 +494,16 @@ def check_gates(file: str, gates: dict[str, float], with_swing: bool, lines: dic
 
 
 def swing_file(named: str, scenario_file: Path) -> Path:
-    """The file a scenario's ``swing:`` key names: relative to the scenario file, else in scenarios/."""
+    """The file a scenario's ``swing:`` key names: relative to the scenario file, else in scenarios/; for a run
+    directory's scenario.yaml whose swing is not there, the swing.yaml copied beside it."""
     p = Path(named)
     if not p.is_absolute():
         p = scenario_file.parent / p
         if not p.is_file() and (SCENARIO_DIR / named).is_file():
             p = SCENARIO_DIR / named
+    copy = scenario_file.parent / "swing.yaml"
+    if not p.is_file() and scenario_file.name == "scenario.yaml" and copy.is_file():
+        p = copy
     return p
 
 
@@ -505,9 +512,6 @@ def _check_swing_key(scenario: Scenario, scenario_file: Path, lines: dict) -> No
     where = f"{scenario_file}:{line}: swing: {scenario.swing}" if line else f"{scenario_file}: swing: {scenario.swing}"
     allowed = "allowed: a scenario of ground_swing segments (relative to this file or in scenarios/), or 'none'"
     p = swing_file(str(scenario.swing), scenario_file)
-    copy = scenario_file.parent / "swing.yaml"
-    if not p.is_file() and scenario_file.name == "scenario.yaml" and copy.is_file():
-        p = copy  # a run directory's scenario: its swing was copied beside it
     if not p.is_file():
         raise ConfigError(f"{where}: no such scenario file ({p}); {allowed}")
     try:

@@ -880,6 +880,17 @@ class PaperRecorderScore:
     rms_ratio: dict[str, float]  # recorder RMS / exact RMS (NaN when the exact RMS is below 1e-9 deg)
 
 
+def euler_errors(est: Euler, ref: Euler, heading_pitch_limit: float = 80.0 * DEG) -> Euler:
+    """Estimate minus reference per ZYX Euler angle (rad, wrapped to [-pi, pi)), with roll and heading NaN where
+    the reference ``|pitch|`` is not below ``heading_pitch_limit``: near gimbal lock only their sum or
+    difference is defined.  The rule every Euler score here follows (``run``, the paper recorder, ``replay
+    --truth`` and the autopilot comparison)."""
+    ok = np.abs(ref.pitch) < heading_pitch_limit
+    return Euler(roll=np.where(ok, wrap_pi(est.roll - ref.roll), np.nan),
+                 pitch=np.asarray(est.pitch - ref.pitch, dtype=float),
+                 heading=np.where(ok, wrap_pi(est.heading - ref.heading), np.nan))
+
+
 def paper_recorder(
     truth: Truth,
     estimate: Estimate,
@@ -906,13 +917,8 @@ def paper_recorder(
     ee = euler_from_quat(estimate.q_nb[k])
     on_ground = np.asarray(ref.on_ground, dtype=bool)
     air = ~on_ground if np.any(~on_ground) else np.ones_like(on_ground)
-    euler_ok = np.abs(et.pitch) < heading_pitch_limit
-    d = {
-        "roll": np.where(euler_ok, wrap_pi(ee.roll - et.roll), np.nan),
-        "pitch": np.asarray(ee.pitch - et.pitch, dtype=float),
-        "heading": np.where(euler_ok, wrap_pi(ee.heading - et.heading), np.nan),
-    }
-    stats = {ax: error_stats(v[air]) for ax, v in d.items()}
+    d = euler_errors(ee, et, heading_pitch_limit)
+    stats = {ax: error_stats(getattr(d, ax)[air]) for ax in ("roll", "pitch", "heading")}
     excess, ratio = {}, {}
     for ax, s in stats.items():
         ex = exact.get(ax) if exact is not None else None

@@ -369,18 +369,24 @@ def read_meta(path: str | Path) -> SensorMeta:
 
 
 def check_imu_rate(meta_path, imu_rate_hz: float, log_path, t_s: np.ndarray) -> None:
-    """The metadata's ``imu_rate_hz`` against the rate the log's timestamps show (``1 / median(diff(t_s))``):
-    more than :data:`IMU_RATE_TOLERANCE` apart is a one-line :class:`SensorLogError` naming the metadata file
-    (the filter would take every increment for the wrong interval)."""
+    """The metadata's ``imu_rate_hz`` against the rates the log's timestamps show: ``1 / median(dt)``, and the
+    mean rate over the intervals that are no gap (under 2.5 medians; a scheduler that alternates 4- and 6-ms
+    intervals has its median on one of them).  Farther than :data:`IMU_RATE_TOLERANCE` from both is a one-line
+    :class:`SensorLogError` naming the metadata file (the filter would take every increment for the wrong
+    interval)."""
     dt = np.diff(np.asarray(t_s, dtype=float))
     if dt.size == 0:
         return
-    rate = 1.0 / float(np.median(dt))
-    if abs(float(imu_rate_hz) - rate) > IMU_RATE_TOLERANCE * rate:
+    med = float(np.median(dt))
+    rates = [1.0 / med]
+    steady = dt[(dt > 0.0) & (dt < 2.5 * med)]
+    if steady.size:
+        rates.append(1.0 / float(np.mean(steady)))
+    if all(abs(float(imu_rate_hz) - r) > IMU_RATE_TOLERANCE * r for r in rates):
         raise SensorLogError(
             f"{meta_path}: imu_rate_hz: {float(imu_rate_hz):g} Hz contradicts the timestamps of {log_path} "
-            f"({rate:.4g} Hz, median interval {1e3 / rate:.4g} ms); allowed: within {100 * IMU_RATE_TOLERANCE:g} % "
-            "of the timestamps' rate")
+            f"({rates[0]:.4g} Hz from the median interval, {rates[-1]:.4g} Hz from the mean); allowed: within "
+            f"{100 * IMU_RATE_TOLERANCE:g} % of the timestamps' rate")
 
 
 def date_warning(source, date: _dt.date) -> str | None:

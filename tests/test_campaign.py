@@ -268,7 +268,7 @@ def test_wrong_cluster_address_is_one_clear_error(flights, address, match):
     assert addr in str(exc.value) and "\n" not in str(exc.value)
 
 
-@pytest.mark.parametrize("address", ["notanaddress", "bogus:thing", "foo://h:1", "tcp://:8786",
+@pytest.mark.parametrize("address", ["notanaddress", "bogus:thing", "foo://h:1", "tcp://:8786", "tcp://127.0.0.1",
                                      "tcp://no-such-host.invalid:8786"])
 def test_malformed_cluster_address_is_bad_input(address):
     """A ``--cluster`` value that names no scheduler at all is bad input (exit 2), not a lost cluster (5)."""

@@ -55,6 +55,11 @@ def test_date_outside_the_field_model_warns_and_an_absurd_one_is_refused(tmp_pat
     err = out.err.strip().splitlines()
     assert code == 2 and len(err) == 1 and not (tmp_path / "e2.csv").exists()
     assert f"{tmp_path / 'm1850.yaml'}:" in err[0] and ": date: 1850-06-01 is implausible; allowed:" in err[0]
+    # a refusal after the date was read is still one line (the warning comes only once the work succeeded)
+    (tmp_path / "s.yaml").write_text("filter_rate_hz: 500\n")
+    code, out = _replay(capsys, log, meta, tmp_path / "e4.csv", "--settings", str(tmp_path / "s.yaml"))
+    err = out.err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "filter_rate_hz: 500 Hz is above" in err[0], err
     # inside the model's life: no warning
     (tmp_path / "m2026.yaml").write_text(meta.read_text().replace("2045-06-01", "2026-06-01"))
     code, out = _replay(capsys, log, tmp_path / "m2026.yaml", tmp_path / "e3.csv")

@@ -276,25 +276,31 @@ def test_spawn_starts_the_viewer_found_on_path(run, saved, tmp_path, monkeypatch
 
 
 def test_check_target_finds_what_is_missing_before_the_work(tmp_path, monkeypatch):
-    """``spawn`` needs the ``rerun`` executable on PATH and a display, ``connect`` a server answering at its
-    URL: missing, each is one line naming the option (checked before ``run`` flies anything)."""
+    """``spawn`` needs a viewer on its port, or the ``rerun`` executable on PATH and a display, ``connect`` a
+    server answering at its URL: missing, each is one line naming the option (checked before ``run`` flies anything)."""
     import socket
 
+    free = str(_free_port())  # no viewer listens there: spawn would start one
     stub = tmp_path / "rerun"
     stub.write_text("#!/bin/sh\nexit 0\n")
     stub.chmod(0o755)
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
     monkeypatch.setenv("DISPLAY", ":0")
     with pytest.raises(RL.RerunUnavailable, match="--rerun spawn: no Rerun Viewer executable 'rerun' on PATH"):
-        RL.check_target(RL.RerunTarget("spawn"))
+        RL.check_target(RL.RerunTarget("spawn", free))
     monkeypatch.setenv("PATH", str(tmp_path))
-    RL.check_target(RL.RerunTarget("spawn"))  # found
+    RL.check_target(RL.RerunTarget("spawn", free))  # found
     monkeypatch.delenv("DISPLAY")
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_SOCKET", raising=False)
     monkeypatch.setattr(RL.sys, "platform", "linux")
     with pytest.raises(RL.RerunUnavailable, match="--rerun spawn: no display"):
-        RL.check_target(RL.RerunTarget("spawn"))
+        RL.check_target(RL.RerunTarget("spawn", free))
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    with socket.socket() as srv:  # a viewer already listening (or a tunnel to one): Rerun streams to it
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+        RL.check_target(RL.RerunTarget("spawn", str(srv.getsockname()[1])))  # no executable, no display needed
 
     port = _free_port()  # nothing listens on a port just freed
     with pytest.raises(RL.RerunUnavailable, match=f"no Rerun Viewer answers at 127.0.0.1:{port}") as exc:

@@ -13,6 +13,7 @@ import pytest
 from ahrs.variants import DEFAULT_VARIANT
 from runner import cmd_run
 from runner.cli import main
+from runner.scenario import gate_metric_names
 
 SHORT = """\
 name: short
@@ -129,7 +130,7 @@ def test_single_run_writes_a_complete_run_directory(single):
     assert "Against the injected iron and mounting" in html
     # the up-front gate check knows every metric a run produces (a gate on any of them is accepted)
     row = json.loads((run / "seeds" / "0.json").read_text())
-    assert set(row["metrics"]) == set(cmd_run._metric_names(with_swing=True))
+    assert set(row["metrics"]) == set(gate_metric_names(with_swing=True))
 
 
 def test_rerun_recording_reads_back(single):
@@ -240,6 +241,9 @@ def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
     assert verdict == {"roll_rms_p95_deg": False, "heading_eps_rms_max_deg": True}
 
 
+_OWN_SWING = "(the scenario's own swing: no --swing)"
+
+
 @pytest.mark.parametrize(
     "extra, argv, needle",
     [
@@ -253,8 +257,8 @@ def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
         ("", ["--swing", "missing.yaml"], "missing.yaml"),
         ("", ["--resume", "nowhere"], "--resume"),
         ("gates: {tilt_rms_p95_degg: 1.0}", [], "gates: unknown gate 'tilt_rms_p95_degg'"),
-        ("swing: demo.yaml", [], "swing: demo.yaml:"),  # the key that names it, not only the file
-        ("swing: nothere.yaml", [], "swing: nothere.yaml: no such scenario file"),
+        ("swing: demo.yaml", [_OWN_SWING], "swing: demo.yaml:"),  # the key that names it, not only the file
+        ("swing: nothere.yaml", [_OWN_SWING], "swing: nothere.yaml: no such scenario file"),
         ("", ["--mavlink", "bogus:thing"], "--mavlink bogus:thing: not a MAVLink address"),
         ("", ["--cluster", "notanaddress"], "--cluster notanaddress: not a scheduler address"),
         ("", ["--seeds", "2", "--cluster", "bogus:thing"], "--cluster bogus:thing: not a scheduler address"),
@@ -267,7 +271,8 @@ def test_failing_gate_exits_4_and_names_it(tmp_path, capsys):
 def test_bad_input_exit_2_before_any_work(tmp_path, capsys, monkeypatch, extra, argv, needle):
     monkeypatch.setattr("runner.flight.fly", _no_flying)
     scen = write_short(tmp_path, extra)
-    swing = [] if "--swing" in argv else ["--swing", "none"]
+    swing = [] if "--swing" in argv or _OWN_SWING in argv else ["--swing", "none"]
+    argv = [a for a in argv if a != _OWN_SWING]
     rc = main(["run", str(scen), *swing, "--results", str(tmp_path / "r"), "--quiet", *argv])
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()

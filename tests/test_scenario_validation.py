@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from runner.cli import main
 from runner.config import ConfigError
-from runner.scenario import MANEUVERS, load_scenario
+from runner.scenario import MANEUVERS, load_scenario, swing_file
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 GOOD = """\
@@ -89,18 +89,36 @@ BAD = [
     # what run refuses, validate refuses: gate names, the swing file, seeds numpy and runs.parquet take
     (GOOD + "gates: {tilt_rms_p95_degg: 1.0}\n", r":9: gates: unknown gate 'tilt_rms_p95_degg'; a gate is a metric"),
     (GOOD + "gates: {roll_rms_p95_deg: .nan}\n", r":9: gates: roll_rms_p95_deg: the limit must be a number"),
-    (GOOD + "swing: none\ngates: {swing_max_relative_max_deg: 1.0}\n",
-     r":10: gates: unknown gate 'swing_max_relative_max_deg'"),  # no swing, no swing metrics
-    (GOOD + "swing: nothere.yaml\n", r":9: swing: nothere.yaml: no such scenario file .*; allowed: a scenario of "
-                                     r"ground_swing segments"),
-    (GOOD + "swing: demo.yaml\n", r":9: swing: demo.yaml: \S*scenarios/demo.yaml is not a compass swing; allowed: a "
-                                  r"scenario of ground_swing segments"),
     (GOOD + "monte_carlo: {seeds: 1, first_seed: 9223372036854775808}\n",
      r":9: monte_carlo\.first_seed: 9223372036854775808 is out of range; allowed <= 9223372036854775807"),
     (GOOD + "monte_carlo: {seeds: 2, first_seed: 9223372036854775807}\n",
      r":9: monte_carlo: the last seed, first_seed \+ seeds - 1 = 9223372036854775808, is above the largest seed; "
      r"allowed: first_seed <= 9223372036854775806"),
 ]
+
+
+# the scenario's own swing choice: validate and a plain run refuse these; fly, sense and run --swing do not use it
+# (test_the_swing_choice_is_checked_only_where_the_scenario_makes_it)
+BAD_SWING_CHOICE = [
+    (GOOD + "swing: none\ngates: {swing_max_relative_max_deg: 1.0}\n",
+     r":10: gates: unknown gate 'swing_max_relative_max_deg'"),  # no swing, no swing metrics
+    (GOOD + "swing: nothere.yaml\n", r":9: swing: nothere.yaml: no such scenario file .*; allowed: a scenario of "
+                                     r"ground_swing segments"),
+    (GOOD + "swing: demo.yaml\n", r":9: swing: demo.yaml: \S*scenarios/demo.yaml is not a compass swing; allowed: a "
+                                  r"scenario of ground_swing segments"),
+]
+
+
+@pytest.mark.parametrize("text,pattern", BAD_SWING_CHOICE, ids=[f"swing{i}" for i in range(len(BAD_SWING_CHOICE))])
+def test_a_bad_swing_choice_is_one_clear_line(tmp_path, capsys, text, pattern):
+    path = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path, check_swing=True)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith(str(path)) and re.search(pattern, msg), msg
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(pattern, err[0])
 
 
 @pytest.mark.parametrize("text,pattern", BAD, ids=[f"bad{i}" for i in range(len(BAD))])
@@ -211,7 +229,7 @@ def test_swing_and_gates_that_run_takes_validate(tmp_path, capsys):
 def test_a_broken_swing_file_is_named_with_the_key(tmp_path):
     (tmp_path / "sw.yaml").write_text((SCENARIOS / "swing.yaml").read_text().replace("turns: 1", "turns: 9", 1))
     with pytest.raises(ConfigError) as info:
-        load_scenario(_write(tmp_path, GOOD + "swing: sw.yaml\n"))
+        load_scenario(_write(tmp_path, GOOD + "swing: sw.yaml\n"), check_swing=True)
     msg = str(info.value)
     assert re.match(rf"{re.escape(str(tmp_path / 's.yaml'))}:9: swing: sw.yaml: {re.escape(str(tmp_path))}/sw.yaml:"
                     r"\d+: segments\[0\]\.turns: 9", msg), msg
@@ -224,7 +242,33 @@ def test_a_run_directorys_scenario_finds_its_swing_beside_it(tmp_path):
     run.mkdir()
     (run / "scenario.yaml").write_text(GOOD + "swing: my_swing.yaml\n")
     with pytest.raises(ConfigError, match="swing: my_swing.yaml: no such scenario file"):
-        load_scenario(run / "scenario.yaml")
+        load_scenario(run / "scenario.yaml", check_swing=True)
     (run / "swing.yaml").write_text((SCENARIOS / "swing.yaml").read_text())
-    scenario, _ = load_scenario(run / "scenario.yaml")
+    scenario, _ = load_scenario(run / "scenario.yaml", check_swing=True)
     assert scenario.swing == "my_swing.yaml"
+    assert swing_file("my_swing.yaml", run / "scenario.yaml") == run / "swing.yaml"  # as run resolves it
+
+
+def test_the_swing_choice_is_checked_only_where_the_scenario_makes_it(tmp_path, capsys, monkeypatch):
+    """fly and sense fly no swing, and run --swing chooses its own: a scenario's missing swing file or its
+    swing: none with a swing gate is for validate and a plain run to refuse, not for them."""
+    import runner.flight
+
+    def flew(*a, **k):
+        raise RuntimeError("flew")  # the input checks passed
+
+    monkeypatch.setattr(runner.flight, "fly", flew)
+    missing = _write(tmp_path, GOOD + "swing: missing_swing.yaml\n", "missing.yaml")
+    nosw = _write(tmp_path, GOOD + "swing: none\ngates: {swing_max_relative_max_deg: 1.0}\n", "nosw.yaml")
+    load_scenario(missing)
+    load_scenario(nosw)
+    for path in (missing, nosw):
+        assert main(["validate", str(path)]) == 2
+    capsys.readouterr()
+    res = str(tmp_path / "r")
+    for argv in (["fly", str(missing)], ["run", str(missing), "--swing", "none"],
+                 ["run", str(nosw), "--swing", str(SCENARIOS / "swing.yaml")]):
+        with pytest.raises(RuntimeError, match="flew"):
+            main([*argv, "--results", res, "--quiet"])
+    assert main(["run", str(nosw), "--results", res, "--quiet"]) == 2
+    assert "unknown gate 'swing_max_relative_max_deg'" in capsys.readouterr().err

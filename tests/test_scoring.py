@@ -458,3 +458,19 @@ def test_largest_maneuver_window_finds_the_rolls(truth):
     t0, t1 = S.largest_maneuver_window(t, p, window_s=12.0)
     assert t0 == pytest.approx(10.0, abs=0.01) and t1 == pytest.approx(22.0, abs=0.01)
     assert S.largest_maneuver_window(t[:100], p[:100], 45.0) == (t[0], t[99])
+
+
+def test_euler_errors_wrap_and_mask_roll_and_heading_near_gimbal_lock():
+    """One rule for every Euler score: wrapped differences; roll and heading NaN where the reference |pitch| is
+    at or above the limit (there only their sum or difference is defined), pitch always."""
+    from ahrs.rotations import Euler
+
+    ref = Euler(roll=np.radians([10.0, 179.0, 0.0, 5.0]), pitch=np.radians([0.0, 30.0, 80.0, -85.0]),
+                heading=np.radians([359.5, 0.0, 90.0, 180.0]))
+    est = Euler(roll=np.radians([11.0, -179.0, 90.0, 0.0]), pitch=np.radians([0.5, 31.0, 79.0, -84.0]),
+                heading=np.radians([0.5, 358.0, 0.0, 0.0]))
+    d = S.euler_errors(est, ref, np.radians(80.0))
+    np.testing.assert_allclose(np.degrees(d.roll[:2]), [1.0, 2.0], atol=1e-9)
+    np.testing.assert_allclose(np.degrees(d.heading[:2]), [1.0, -2.0], atol=1e-9)
+    assert np.all(np.isnan(d.roll[2:])) and np.all(np.isnan(d.heading[2:]))
+    np.testing.assert_allclose(np.degrees(d.pitch), [0.5, 1.0, -1.0, 1.0], atol=1e-9)

@@ -254,6 +254,12 @@ def test_imu_rate_must_agree_with_the_timestamps(tmp_path):
         msg = str(exc.value)
         assert msg.startswith(f"m.yaml: imu_rate_hz: {rate:g} Hz contradicts the timestamps of log.csv (200 Hz")
         assert "\n" not in msg and "np." not in msg
+    # a scheduler mixing 4- and 6-ms intervals: its median interval says 250 Hz (or 200), its mean rate is right
+    for pattern, rate in (((0.004, 0.004, 0.006, 0.006, 0.004), 5.0 / 0.024), ((0.004, 0.006), 200.0)):
+        t = np.concatenate([[0.0], np.cumsum(np.resize(pattern, 3000))])
+        sensor_io.check_imu_rate("m.yaml", rate, "log.csv", t)
+        with pytest.raises(sensor_io.SensorLogError):
+            sensor_io.check_imu_rate("m.yaml", 1.1 * rate, "log.csv", t)
 
 
 def test_meta_date_far_outside_the_field_model_is_refused_and_outside_its_life_warned(tmp_path):
