@@ -293,6 +293,15 @@ class EkfSettings:
     lose the weight they had: p95 of RMS pitch 0.112 / 0.129 deg (0.086 / 0.093), heading 0.194 / 0.138
     (0.142 / 0.156).  Not the default for that; the error is persistent over a maneuver, which a one-second
     Gauss-Markov sigma treats as new every second (docs/consistency.md).
+
+    The current-statistical adaptation of Zhou and Kumar (the paper's reference [4];
+    ``maneuver_sigma_adapt`` ``kappa``, default 0: off): each interval's one-sigma per body axis becomes
+    ``hypot(sigma_i, kappa |da_i|)`` with ``da_i`` the maneuver state's current estimate, in the process noise
+    and in the variance floor (:func:`predict_covariance`).  Measured with 0.5 (seeds 1000-1019 / 2000-2019, NEES
+    inside its band): flight 1 0.763 / 0.843, flight 2 0.891 / 0.736, flight 3 0.789 / 0.787 (0.677 / 0.813,
+    0.931 / 0.915, 0.678 / 0.737 without): flight 3's common error falls, flight 2, whose large estimate is the
+    autopilot's ``V alpha'`` that the state already tracks, turns pessimistic.  Not the default for that
+    (docs/consistency.md, "A maneuver sigma that follows the current estimate").
     """
 
     filter_rate_hz: float = 25.0  # covariance propagation / accelerometer update rate
@@ -325,6 +334,7 @@ class EkfSettings:
     alpha_zero_lift_deg: float = -1.5
     aero_filter_s: float = 0.05
     flow_sigma_wing_loading_kg_m2: float = 0.0  # the airframe's, for the zero-angle model's sigma (docstring)
+    maneuver_sigma_adapt: float = 0.0  # kappa: the maneuver sigma follows the current estimate (docstring); 0 off
     mag_measurement: str = "heading"  # one of MAG_MEASUREMENTS: "heading" (default) or "vector" (eq. 8)
     mag_heading_consider: str = "tilt_sf"  # what the heading update leaves alone: one of HEADING_CONSIDER
     mag_noise_nT: float = 500.0  # one-sigma per axis after calibration, level flight (see the docstring)
@@ -410,6 +420,7 @@ class Model:
     k_alpha_s: float = 0.0  # the lift model of the maneuver sigma's flow-angle term (zero-angle mean only)
     k_beta_s: float = 0.0
     alpha0_s: float = 0.0  # rad
+    sigma_man_adapt: float = 0.0  # kappa of the current-estimate term of the maneuver sigma (EkfSettings)
     use_accel_bias: bool = False  # accelerometer-bias states ba_b (module docstring); else the tilt floor
     use_mis: bool = False  # card-frame consider states delta_b, beta_b (module docstring)
     ba_init: float = 0.0  # m/s^2, initial one-sigma of ba_b per axis
@@ -535,6 +546,7 @@ def make_model(settings: EkfSettings, use_accel=True, use_mag=True, use_maneuver
         k_alpha_s=wsf / s.lift_curve_slope_per_rad if wsf > 0 and s.lift_curve_slope_per_rad != 0 else 0.0,
         k_beta_s=wsf / s.sideforce_slope_per_rad if wsf > 0 and s.sideforce_slope_per_rad != 0 else 0.0,
         alpha0_s=s.alpha_zero_lift_deg * DEG if wsf > 0 else 0.0,
+        sigma_man_adapt=s.maneuver_sigma_adapt,
         ba_init=ba_sigma if use_ba else 0.0,
         q_ba=(s.accel_bias_rw_mg_rthr * 1e-3 * G0 / 60.0) ** 2 if use_ba else 0.0,
     )
@@ -727,6 +739,8 @@ def predict_covariance(state: EkfState, iv: Interval, model: Model) -> EkfState:
     ``sigma_man^2`` (the current-statistical adaptation: the variance follows the present maneuver)."""
     C_nb = dcm_from_quat(state.q_nb)
     Phi = transition(iv, model)
+    if model.sigma_man_adapt > 0.0 and model.use_maneuver:  # the current estimate's term (EkfSettings)
+        iv = iv._replace(sigma_man_b=np.hypot(iv.sigma_man_b, model.sigma_man_adapt * state.accel_b))
     P = Phi @ state.P @ Phi.T + process_noise(iv, C_nb, model)
     idx = np.arange(6, 9)  # (the 6-state variant keeps sigma_man^2 here as extra accelerometer noise)
     P[idx, idx] += np.maximum(iv.sigma_man_b**2 - P[idx, idx], 0.0)

@@ -245,6 +245,7 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
     r_mag_t = prm[49]  # ekf.mag_variance
     q_ba = prm[50]
     k_as, k_bs, a0s = prm[51], prm[52], prm[53]  # the zero-angle mean's flow angles (run.maneuver_sigma_b)
+    s_adapt = prm[55]  # the current estimate's term of the maneuver sigma (ekf.predict_covariance)
     nx = int(prm[54])  # the states in use: the others keep zero covariance, and the loops skip them
     # the harmonization states' covariance is constant (no update corrects them, no process noise): with none,
     # the output covariance is the eps block itself (ekf.output_covariance)
@@ -534,6 +535,8 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 P[14 + i, 14 + i] += q_ba * T
                 if use_man:
                     si = sig_max if i == 0 else (sm1 if i == 1 else sm2)
+                    ci = c0 if i == 0 else (c1 if i == 1 else c2)
+                    si = np.sqrt(si * si + (s_adapt * ci) ** 2)
                     P[6 + i, 6 + i] += si * si * em2
             if use_airs:  # white jerk on Vdot (ekf.process_noise)
                 qj = sj_max * sj_max * j_tau
@@ -543,6 +546,9 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 P[13, 13] += qj * T
             for i in range(6, 9):
                 si = sig_max if i == 6 else (sm1 if i == 7 else sm2)
+                if use_man:
+                    ci = c0 if i == 6 else (c1 if i == 7 else c2)
+                    si = np.sqrt(si * si + (s_adapt * ci) ** 2)
                 P[i, i] += max(si * si - P[i, i], 0.0)
             for i in range(nx):
                 for j in range(i):

@@ -159,7 +159,7 @@ P_DEC, P_QARW, P_QBRW, P_SF, P_ALPHA, P_SBASE, P_SREL, P_RACC, P_RMAG, P_RHFL, P
     P_SATR, P_SATS, P_FMAX, P_USEA, P_USEM, P_USEMAN, P_USEAIR, P_MAGVEC, P_BW, P_CON, P_ROT, P_SCUL, P_A0, \
     P_KA, P_KB, P_TAUF, P_SVDOT, P_SUDOT, P_MAGLAG, P_MAGTS, P_TFLOOR, P_HFLOOR, P_SFTAU, P_USESF, P_QSF, \
     P_HCONS, P_MLOCK, P_USEAIRS, P_RTAS, P_TASLAG, P_JBASE, P_JREL, P_JTAU, P_GATET, P_SFNL, P_RANGE, \
-    P_RMAGT, P_QBA, P_KAS, P_KBS, P_A0S, P_NX = range(55)
+    P_RMAGT, P_QBA, P_KAS, P_KBS, P_A0S, P_NX, P_SADAPT = range(56)
 HIST = 4096  # longest magnetometer latency (IMU samples) the loops take: the spec's 1 s at its 4 kHz IMU rate
 
 
@@ -195,7 +195,7 @@ def loop_params(settings: EkfSettings, model: Model, imu_rate_hz: float, raw: bo
         float(ekf.HEADING_CONSIDER.index(model.heading_consider)), float(model.mag_lockout_n),
         float(model.use_air_states), model.r_tas, model.tas_lag, model.jerk_base, model.jerk_rel, model.jerk_tau,
         model.gate_tas, model.sf_nl, model.rate_range, model.r_mag_tilt, model.q_ba, model.k_alpha_s, model.k_beta_s,
-        model.alpha0_s, float(active_states(model)),
+        model.alpha0_s, float(active_states(model)), model.sigma_man_adapt,
     ])
 
 

@@ -162,6 +162,21 @@ def test_predict_lifts_maneuver_variance_and_keeps_symmetry():
     assert np.all(np.linalg.eigvalsh(new.P) > 0)
 
 
+def test_maneuver_sigma_follows_the_current_estimate_when_asked():
+    """``maneuver_sigma_adapt`` kappa: the interval's maneuver one-sigma per axis becomes ``hypot(sigma, kappa
+    |da|)`` (the floor and the Gauss-Markov noise); off by default, so the plain predict is unchanged."""
+    import dataclasses
+
+    st = EkfState(Q0, np.zeros(3), np.array([4.0, 0.0, -12.0]), np.eye(ekf.N_STATES) * 1e-6)
+    iv = Interval(0.04, dcm_from_quat(Q0) * 0.04, np.array([0.1, 0, 0]), np.zeros(3), np.full(3, 1.0), 0.0)
+    off = ekf.predict_covariance(st, iv, model_for("paper9"))
+    np.testing.assert_allclose(np.diag(off.P)[6:9], 1.0, rtol=1e-9)  # the floor: sigma 1 m/s^2
+    model = model_for("paper9", dataclasses.replace(EkfSettings(), maneuver_sigma_adapt=0.5))
+    on = ekf.predict_covariance(st, iv, model)
+    np.testing.assert_allclose(np.diag(on.P)[6:9], 1.0 + (0.5 * st.accel_b) ** 2, rtol=1e-9)
+    np.testing.assert_allclose(on.P[:6, :6], off.P[:6, :6], rtol=0, atol=0)
+
+
 def test_settings_are_frozen_and_variants_named():
     s = EkfSettings()
     try:
