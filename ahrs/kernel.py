@@ -528,6 +528,10 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                     if i == j:
                         s += qd
                     P[i, j] += s
+            if use_man:  # the current estimate's term of the maneuver sigma (ekf.predict_covariance)
+                sig_max = np.sqrt(sig_max * sig_max + (s_adapt * c0) ** 2)
+                sm1 = np.sqrt(sm1 * sm1 + (s_adapt * c1) ** 2)
+                sm2 = np.sqrt(sm2 * sm2 + (s_adapt * c2) ** 2)
             em2 = 1.0 - np.exp(-2.0 * alpha * T)
             for i in range(3):
                 P[3 + i, 3 + i] += q_brw * T
@@ -535,8 +539,6 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 P[14 + i, 14 + i] += q_ba * T
                 if use_man:
                     si = sig_max if i == 0 else (sm1 if i == 1 else sm2)
-                    ci = c0 if i == 0 else (c1 if i == 1 else c2)
-                    si = np.sqrt(si * si + (s_adapt * ci) ** 2)
                     P[6 + i, 6 + i] += si * si * em2
             if use_airs:  # white jerk on Vdot (ekf.process_noise)
                 qj = sj_max * sj_max * j_tau
@@ -546,9 +548,6 @@ def _loop(dts, dtheta, dvs, bad_gyro, bad_accel, mags, tass, alts_in, q_in, bias
                 P[13, 13] += qj * T
             for i in range(6, 9):
                 si = sig_max if i == 6 else (sm1 if i == 7 else sm2)
-                if use_man:
-                    ci = c0 if i == 6 else (c1 if i == 7 else c2)
-                    si = np.sqrt(si * si + (s_adapt * ci) ** 2)
                 P[i, i] += max(si * si - P[i, i], 0.0)
             for i in range(nx):
                 for j in range(i):

@@ -114,29 +114,22 @@ def lever_arm_and_settings(args) -> tuple[tuple[float, float, float], dict | Non
 
 def check_settings(settings_path, overrides, settings: EkfSettings, imu_rate_hz: float, timing_source) -> None:
     """The ``--settings`` file against the log, as a scenario's ``ahrs:`` block is checked against its IMU rate
-    (:func:`runner.scenario.load_scenario`): an explicit ``filter_rate_hz`` above the log's IMU rate, or a
-    ``mag_latency_s`` beyond what the loops hold (:func:`ahrs.run.mag_latency_samples`), is one line naming
-    the settings file, its line and the field (``timing_source``, the metadata or the log, when the latency
-    came from there)."""
-    from ahrs.run import mag_latency_samples
+    (:func:`runner.filter_config.imu_rate_conflict`): one line naming the settings file, its line and the field
+    (``timing_source``, the metadata or the log, when the latency came from there)."""
     from runner.config import load_yaml
+    from runner.filter_config import imu_rate_conflict
 
     given = overrides or {}
-    lines = load_yaml(settings_path)[1] if settings_path and given else {}
-
-    def where(key):
-        line = lines.get((key,))
-        return f"{settings_path}:{line}" if line else str(settings_path)
-
-    rate = given.get("filter_rate_hz")
-    if rate is not None and rate > imu_rate_hz:
-        raise ReplayError(f"{where('filter_rate_hz')}: filter_rate_hz: {rate:g} Hz is above the log's IMU rate "
-                          f"({imu_rate_hz:g} Hz); allowed: up to the IMU rate")
-    try:
-        mag_latency_samples(settings.mag_latency_s, imu_rate_hz)
-    except ValueError as exc:
-        src = where("mag_latency_s") if "mag_latency_s" in given else timing_source
-        raise ReplayError(f"{src}: {exc}") from None
+    bad = imu_rate_conflict(given, imu_rate_hz, settings.mag_latency_s)
+    if bad is None:
+        return
+    field, what = bad
+    if field in given:
+        line = load_yaml(settings_path)[1].get((field,))
+        src = f"{settings_path}:{line}" if line else str(settings_path)
+    else:
+        src = timing_source
+    raise ReplayError(f"{src}: {field}: {what}")
 
 
 def check_lever_arm(lever_arm) -> None:

@@ -33,8 +33,8 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 from ahrs.ekf import HEADING_CONSIDER, MAG_MEASUREMENTS, EkfSettings
 from sensors.spec import SensorSpec
 
-__all__ = ["AhrsOverrides", "apply_overrides", "datasheet_figures", "datasheet_settings", "read_settings_file",
-           "settings_yaml"]
+__all__ = ["AhrsOverrides", "apply_overrides", "datasheet_figures", "datasheet_settings", "imu_rate_conflict",
+           "read_settings_file", "settings_yaml"]
 
 #: settings that may be negative (every other number must be >= 0)
 _SIGNED = frozenset({"sideforce_slope_per_rad", "alpha_zero_lift_deg", "temp_ref_c", "lever_arm_m",
@@ -144,6 +144,26 @@ def read_settings_file(path) -> dict[str, Any]:
     data, lines = load_yaml(path)
     validate(AhrsOverrides, data, lines, str(path), strict_json=True)
     return dict(data)
+
+
+def imu_rate_conflict(fields: Mapping[str, Any], imu_rate_hz: float,
+                      mag_latency_s: float | None = None) -> tuple[str, str] | None:
+    """What a log at ``imu_rate_hz`` cannot run among these settings (a scenario's ``ahrs:`` block, a ``replay
+    --settings`` file): ``(field, what is wrong and what is allowed)``, or None.  An explicit ``filter_rate_hz``
+    above the IMU rate (the loops would silently run one update per sample); a fluxgate latency (the fields',
+    else ``mag_latency_s``) of more IMU samples than the loops hold (:func:`ahrs.run.mag_latency_samples`)."""
+    from ahrs.run import mag_latency_samples
+
+    rate = fields.get("filter_rate_hz")
+    if rate is not None and rate > imu_rate_hz:
+        return "filter_rate_hz", f"{rate:g} Hz is above the IMU rate ({imu_rate_hz:g} Hz); allowed: up to the IMU rate"
+    latency = fields.get("mag_latency_s", mag_latency_s)
+    if latency is not None:
+        try:
+            mag_latency_samples(latency, imu_rate_hz)
+        except ValueError as exc:
+            return "mag_latency_s", str(exc).removeprefix("mag_latency_s: ")
+    return None
 
 
 def settings_yaml(settings: EkfSettings) -> str:

@@ -418,10 +418,6 @@ def load_scenario(path: str | Path, check_swing: bool = False) -> tuple[Scenario
     ``swing:`` file exists and is a compass swing, and the swing gates have a swing to score.  ``fly`` and
     ``sense`` fly no swing, and ``run --swing`` chooses its own, so they leave it alone.  A run directory's
     scenario.yaml finds its swing in the swing.yaml copied beside it (:func:`swing_file`)."""
-    return _load_scenario(path, check_swing=check_swing)
-
-
-def _load_scenario(path: str | Path, check_swing: bool) -> tuple[Scenario, Aircraft]:
     file = str(path)
     data, lines = load_yaml(path)
     scenario: Scenario = validate(Scenario, data, lines, file)  # type: ignore[assignment]
@@ -434,22 +430,13 @@ def _load_scenario(path: str | Path, check_swing: bool) -> tuple[Scenario, Aircr
     if scenario.sensors:  # checked here, before anything is flown (runner.pipeline.sensor_spec uses it)
         spec = validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",), strict_json=True)
     if scenario.ahrs:
-        from runner.filter_config import AhrsOverrides
+        from runner.filter_config import AhrsOverrides, imu_rate_conflict
 
         validate(AhrsOverrides, dict(scenario.ahrs), lines, file, prefix=("ahrs",), strict_json=True)
-        rate, imu = scenario.ahrs.get("filter_rate_hz"), spec.imu_rate_hz
-        if rate is not None and rate > imu:
-            line = lines.get(("ahrs", "filter_rate_hz"), "")
-            raise ConfigError(f"{file}:{line}: ahrs.filter_rate_hz: {rate} is above the IMU rate ({imu:g} Hz); "
-                              "allowed: up to the IMU rate")
-        if "mag_latency_s" in scenario.ahrs:
-            from ahrs.run import mag_latency_samples
-
-            try:
-                mag_latency_samples(scenario.ahrs["mag_latency_s"], imu)
-            except ValueError as exc:
-                line = lines.get(("ahrs", "mag_latency_s"), "")
-                raise ConfigError(f"{file}:{line}: ahrs.{exc}") from None
+        bad = imu_rate_conflict(scenario.ahrs, spec.imu_rate_hz)
+        if bad is not None:
+            field, what = bad
+            raise ConfigError(f"{file}:{lines.get(('ahrs', field), '')}: ahrs.{field}: {what}")
     if scenario.gates:
         with_swing = scenario.on_ground or scenario.swing != "none" or not check_swing
         check_gates(file, dict(scenario.gates), with_swing, lines)
@@ -515,7 +502,7 @@ def _check_swing_key(scenario: Scenario, scenario_file: Path, lines: dict) -> No
     if not p.is_file():
         raise ConfigError(f"{where}: no such scenario file ({p}); {allowed}")
     try:
-        swing, _ = _load_scenario(p, check_swing=False)
+        swing, _ = load_scenario(p)
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
     if not swing.on_ground:

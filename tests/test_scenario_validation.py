@@ -78,7 +78,7 @@ BAD = [
     (GOOD.replace("name: t1", "name: t1\nahrs: {heading_floor_deg: null}"), r"ahrs\.heading_floor_deg: None: Input"),
     (GOOD.replace("name: t1", "name: t1\nahrs: {lever_arm_m: null}"), r"ahrs\.lever_arm_m: None: Input"),
     (GOOD.replace("name: t1", "name: t1\nahrs: {filter_rate_hz: 400}"),
-     r":2: ahrs\.filter_rate_hz: 400 is above the IMU rate \(200 Hz\)"),
+     r":2: ahrs\.filter_rate_hz: 400 Hz is above the IMU rate \(200 Hz\); allowed: up to the IMU rate"),
     (GOOD.replace("name: t1", "name: t1\nahrs: {mag_latency_s: 25}"),
      r":2: ahrs\.mag_latency_s: 25 s is 5000 IMU samples at 200\.0 Hz; allowed: up to 4095"),
     # JSBSim takes a turbulence seed of 0 for 1: two seeds that fly the same field are refused, not averaged
