@@ -49,20 +49,9 @@ from runner.scenario import MAX_SEED, MAX_SEEDS, SCENARIO_DIR, check_gates, load
 
 EXIT_GATES = 4
 DEFAULT_SWING = SCENARIO_DIR / "swing.yaml"
-TABLE_COLUMNS = (
-    ("roll_rms_deg", "roll RMS"),
-    ("pitch_rms_deg", "pitch RMS"),
-    ("heading_rms_deg", "hdg RMS"),
-    ("tilt_rms_deg", "tilt RMS"),
-    ("heading_eps_rms_deg", "eps_D RMS"),
-    ("roll_max_deg", "roll max"),
-    ("pitch_max_deg", "pitch max"),
-    ("heading_max_deg", "hdg max"),
-    ("nees_mean", "NEES"),
-    ("accel_rejected_frac", "acc rej"),
-    ("air_rejected_frac", "air rej"),
-    ("swing_max_relative_deg", "swing"),
-)
+NO_CARD_WARNING = ("no compass swing (swing: none): the fluxgate's iron and mounting are left uncorrected and the "
+                   "filter's heading sigma does not include them, so the heading and NEES figures are not a "
+                   "calibrated unit's")
 DERIVED = ("runs.parquet", "metrics.json", "filter_settings.yaml", "report.html", "recording.rrd")
 
 
@@ -412,6 +401,8 @@ def _run(plan: _Plan, quiet: bool) -> int:
     elif plan.swing_scenario is not None:
         with stages("fly_swing", f"compass swing {plan.swing_scenario.name}"):
             swing = fly(plan.swing_scenario, plan.aircraft, source=str(plan.swing_file))
+    if swing is None:
+        plan.warnings.append(NO_CARD_WARNING)
     fingerprint = _truth_fingerprint(flight.truth)
     if plan.resume is not None and plan.state.get("truth_sha256") not in (None, fingerprint):
         raise RunError(f"--resume {plan.resume}: the flight flown now differs from the one the campaign started "
@@ -480,7 +471,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
             "code": _code_version(),
             "resumable": len(plan.seeds) > 1,
         }
-        write_json(path / "campaign.json", plan.state)
+        write_json(path / "campaign.json", to_jsonable(plan.state))
         if len(plan.seeds) == 1:  # a single run is not resumable: a failure removes its directory
             run.keep_partial = lambda: False
     else:
@@ -566,7 +557,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "stage_wall_s": {k: round(v, 3) for k, v in stages.times.items()},
         "code": plan.state.get("code"),
     }
-    write_json(path / "metrics.json", metrics)
+    write_json(path / "metrics.json", to_jsonable(metrics))  # strict JSON: the rows carry raw floats
     if not quiet:
         _print_tables(rows, agg, gates, consistency)
 
@@ -651,7 +642,8 @@ def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, compar
     title = f"{sc.name}: " + (f"Monte Carlo, {n} seeds (figures: seed {rep.seed})" if n > 1 else f"seed {rep.seed}")
     text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=calibration, card_truth=card,
                        monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None,
-                       peers=comparison.metrics if comparison is not None else None, consistency=consistency)
+                       peers=comparison.metrics if comparison is not None else None, consistency=consistency,
+                       notes=[NO_CARD_WARNING] if calibration is None and not sc.on_ground else ())
     write_report(path / "report.html", text)
 
 
@@ -716,20 +708,14 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from runner.mc_table import runs_table_columns
+
     console = Console()
     if not console.is_terminal:  # a CI log does not wrap: give the tables room
         console = Console(width=max(console.width, 160))
-    gated: list[str] = []
-    if gates:
-        from runner.scoring import _parse_gate
-
-        gated = [_parse_gate(g.gate, list(agg))[0] for g in gates]
-    have = rows[0]["metrics"]
-    first = [(k, lab) for k, lab in TABLE_COLUMNS[:5] if k in have]
-    cols = first + [(k, k.removesuffix("_deg").replace("_", " ")) for k in dict.fromkeys(gated) if k not in dict(first)]
-    cols += [(k, lab) for k, lab in TABLE_COLUMNS[5:] if k in have and k not in dict(cols)
-             and any(not _is_nan(r["metrics"].get(k)) for r in rows)]  # e.g. no air-data share for paper9_sf
-    cols = cols[: max(len(first), (console.width - 8) // 9)]  # what fits, most important first
+    flat = [r["metrics"] for r in rows]
+    must = len(runs_table_columns(flat, gates or (), rest=False))  # the main metrics and the gated ones
+    cols = runs_table_columns(flat, gates or ())[: max(must, (console.width - 8) // 9)]  # what fits, in order
     t = Table(title="per-run metrics (angles in deg)", header_style="bold", box=box.SIMPLE_HEAD)
     t.add_column("seed", justify="right")
     for _, lab in cols:

@@ -33,6 +33,7 @@ import numpy as np  # noqa: E402
 from ahrs.estimate import campaign_warning  # noqa: E402
 from runner.calibration_table import calibration_rows  # noqa: E402
 from runner.consistency import scatter_summary  # noqa: E402
+from runner.mc_table import runs_table_columns  # noqa: E402
 from runner.output_files import chmod_default  # noqa: E402
 from runner.scoring import (  # noqa: E402
     DEG,
@@ -564,6 +565,7 @@ def render_html(
     peers: Mapping[str, Mapping[str, float]] | None = None,
     zoom_window_s: float = 45.0,
     consistency: Any = None,
+    notes: Sequence[str] = (),
 ) -> str:
     """The report page (self-contained HTML string).
 
@@ -572,6 +574,7 @@ def render_html(
     ``card_truth``: :func:`runner.calibration_table.card_truth_summary` of its card, shown under the table.
     ``monte_carlo_rows`` (per-run :meth:`RunScore.flat` dicts) and ``gates`` (from
     :func:`runner.scoring.evaluate_gates`): the Monte Carlo section.  ``peers``: name -> flat metrics.
+    ``notes``: warnings about how the run was made (e.g. no compass swing), shown under the header.
     """
     s = score.stats
     parts = [
@@ -595,8 +598,8 @@ def render_html(
         "<p class='meta'>" + " · ".join(f"{html.escape(k)}: {html.escape(v)}" for k, v in meta_items.items()) + "</p>"
     )
     warn = _model_warning(score, monte_carlo_rows)
-    if warn:
-        parts.append(f"<p class='warn'>Warning: {html.escape(warn)}.</p>")
+    for w in [*notes, *([warn] if warn else [])]:
+        parts.append(f"<p class='warn'>Warning: {html.escape(w)}.</p>")
     cards = [
         ("roll RMS", s["roll"].rms_deg),
         ("pitch RMS", s["pitch"].rms_deg),
@@ -660,7 +663,7 @@ def render_html(
         parts.append(f"<h2>Monte Carlo ({len(monte_carlo_rows)} runs) and gates</h2>")
         parts.append("<p class='note'>The figures above are the representative run's (the first seed); this table "
                      "is over every run.</p>")
-        parts.append(_runs_table(monte_carlo_rows))
+        parts.append(_runs_table(monte_carlo_rows, gates or ()))
         if gates:
             parts.append(_gates_table(gates))
         parts.append(
@@ -673,12 +676,6 @@ def render_html(
     return "\n".join(parts)
 
 
-#: per-run metrics summarized over the runs in the Monte Carlo section (when the runs carry them)
-RUNS_TABLE_METRICS = ("roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "roll_max_deg", "pitch_max_deg",
-                      "heading_max_deg", "nees_mean", "nees_frac_inside", "accel_rejected_frac",
-                      "air_rejected_frac")
-
-
 def _model_warning(score: RunScore, rows: Sequence[Mapping[str, float]] | None) -> str | None:
     """The AHRS's self-check (:func:`ahrs.estimate.campaign_warning`): over the runs' median when there are
     runs, else the run's own share of rejected accelerometer (or, for the air-data INS, air-data) updates."""
@@ -686,11 +683,11 @@ def _model_warning(score: RunScore, rows: Sequence[Mapping[str, float]] | None) 
                             [r.get("air_rejected_frac", np.nan) for r in rows or ()], score.air_rejected_frac)
 
 
-def _runs_table(rows: Sequence[Mapping[str, float]]) -> str:
-    """p50 / p95 / max / mean over the runs of the main per-run metrics (the console's "over N runs")."""
+def _runs_table(rows: Sequence[Mapping[str, float]], gates: Sequence[GateResult] = ()) -> str:
+    """p50 / p95 / max / mean over the runs of :func:`runs_table_columns` (the console's "over N runs")."""
     agg = aggregate_runs(rows)
     body = [[k, agg[k]["p50"], agg[k]["p95"], agg[k]["max"], agg[k]["mean"], agg[k]["n"]]
-            for k in RUNS_TABLE_METRICS if k in agg]
+            for k, _ in runs_table_columns(rows, gates) if k in agg]
     return _table(["per-run metric", "p50", "p95", "max", "mean", "runs"], body, cls="runs")
 
 

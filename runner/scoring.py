@@ -87,7 +87,9 @@ def wrap_pi(a: np.ndarray) -> np.ndarray:
 
 
 def to_jsonable(obj: Any) -> Any:
-    """Plain Python for json.dump: dataclasses and NamedTuples to dicts, numpy to Python, NaN/inf to None."""
+    """Plain Python for json.dump (strict JSON): dataclasses and NamedTuples to dicts, numpy to Python, NaN to
+    None (undefined or not applicable) and an infinity to the string ``"inf"`` / ``"-inf"`` (e.g. a recovery
+    that never happened; ``float()`` reads it back), so that ``null`` never stands for both."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple) and hasattr(obj, "_asdict"):
@@ -104,7 +106,9 @@ def to_jsonable(obj: Any) -> Any:
         return int(obj)
     if isinstance(obj, np.floating | float):
         v = float(obj)
-        return v if math.isfinite(v) else None
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return None if math.isnan(v) else v
     return obj
 
 
@@ -764,8 +768,8 @@ def _group_tables(err: ErrorSeries) -> _Tables:
 class Recovery:
     """Time after the end of a segment until the error stays below the threshold for ``hold_s``.
 
-    ``tilt_s`` / ``heading_s`` are None (NaN inside) when the error had not recovered by the end of
-    the record; 0 when it was already below at the segment end.
+    ``tilt_s`` / ``heading_s`` are inf ("never"; ``"inf"`` in JSON) when the error had not recovered by
+    the end of the record; 0 when it was already below at the segment end.
     """
 
     index: int
@@ -788,11 +792,11 @@ def _recovered_from(t: np.ndarray, e: np.ndarray, thr: float, hold_s: float,
 
 
 def _time_to_stay_below(t: np.ndarray, ok: np.ndarray, t0: float, i0: int | None = None) -> float:
-    """First ``t >= t0`` in the recovered set ``ok`` (from :func:`_recovered_from`), minus ``t0``."""
+    """First ``t >= t0`` in the recovered set ``ok`` (from :func:`_recovered_from`), minus ``t0``; inf if none."""
     if i0 is None:
         i0 = int(np.searchsorted(t, t0, side="left"))
     k = int(np.searchsorted(ok, i0, side="left"))
-    return float(t[ok[k]] - t0) if k < ok.size else float("nan")
+    return float(t[ok[k]] - t0) if k < ok.size else math.inf
 
 
 def recovery_times(
@@ -998,7 +1002,7 @@ def _nanmax_or_inf(v: list[float]) -> float:
     if not v:
         return float("nan")
     a = np.asarray(v, dtype=float)
-    return float("inf") if np.any(np.isnan(a)) else float(a.max())
+    return math.inf if np.any(np.isnan(a)) else float(a.max())
 
 
 def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = None,

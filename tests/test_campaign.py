@@ -21,6 +21,10 @@ from runner.cli import main
 from runner.flight import fly_scenario
 from runner.run_outputs import SeedStore
 
+
+def _refuse(name: str):
+    raise ValueError(f"{name} is not JSON")
+
 distributed = pytest.importorskip("distributed")
 REPO = Path(__file__).resolve().parents[1]
 
@@ -179,6 +183,26 @@ def test_done_seeds_are_not_rerun_and_store_records_each_seed_once(flights, tmp_
         store.load()
 
 
+def test_seed_rows_are_strict_json_and_come_back_exactly(tmp_path):
+    """A never-recovered segment (inf) and an undefined share (NaN) survive the seed file, which any JSON
+    reader parses; a file written before the encoding (bare NaN) still loads."""
+    import math
+
+    store = SeedStore(tmp_path)
+    row = {"seed": 4, "metrics": {"recover_tilt_max_s": math.inf, "air_rejected_frac": math.nan, "x": -math.inf,
+                                  "roll_rms_deg": 0.05}, "series": [[1.0, math.nan]], "label": "cruise"}
+    assert store.save(row)
+    text = store.path(4).read_text()
+    json.loads(text, parse_constant=_refuse)
+    back = store.load()[4]
+    assert back["metrics"]["recover_tilt_max_s"] == math.inf and back["metrics"]["x"] == -math.inf
+    assert math.isnan(back["metrics"]["air_rejected_frac"]) and math.isnan(back["series"][0][1])
+    assert back["metrics"]["roll_rms_deg"] == 0.05 and back["label"] == "cruise"
+    (tmp_path / "seeds" / "5.json").write_text('{"seed": 5, "metrics": {"a": NaN, "b": Infinity}}')
+    old = store.load()[5]["metrics"]
+    assert math.isnan(old["a"]) and old["b"] == math.inf
+
+
 def test_sigterm_mid_campaign_then_resume(files, flights, tmp_path):
     """A real interruption (SIGTERM to a `run` on a LocalCluster) keeps the finished seeds; --resume completes."""
     flight, _ = flights
@@ -214,7 +238,8 @@ def test_sigterm_mid_campaign_then_resume(files, flights, tmp_path):
     texts = {int(p.stem): p.read_text() for p in (run / "seeds").glob("*.json")}
     for s, text in kept.items():
         assert texts[s] == text  # finished seeds were kept, not recomputed
-    rows = {s: json.loads(text) for s, text in texts.items()}
+    rows = SeedStore(run).load()
+    assert all(json.loads(text, parse_constant=_refuse) for text in texts.values())  # strict JSON
     assert {rows[s]["pid"] for s in set(rows) - set(kept)} == {os.getpid()}
     from ahrs.variants import DEFAULT_VARIANT
 

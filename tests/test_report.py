@@ -132,3 +132,43 @@ def test_long_flight_decimation_keeps_spikes():
     tt, yy = R._minmax(t, y)
     assert tt.size < 20_000
     assert yy.max() == 3.0
+
+
+def test_runs_table_carries_the_gated_metrics_as_the_console_does(scored):
+    """The report's "over N runs" table shows what the console's does: the main metrics, every gated one
+    (here the tilt p95, not among the main five's Euler angles), then the rest the runs carry."""
+    from runner.mc_table import runs_table_columns
+
+    truth, _, score, err = scored
+    rows = []
+    for d in (0.05, 0.1):
+        sc, _ = S.score_run(truth, estimate_euler_offset(truth, d_roll=d * DEG), S.ScoreConfig(paper_recorder=False))
+        rows.append({**sc.flat(), "swing_max_relative_deg": 0.04 + d})
+    gates = S.evaluate_gates(rows, {"heading_eps_rms_p95_deg": 0.3, "swing_max_relative_max_deg": 0.5})
+    page = R.render_html(score, err, monte_carlo_rows=rows, gates=gates)
+    runs = re.search(r"<table class='runs'>(.*?)</table>", page, re.S).group(1)
+    shown = re.findall(r"<tr><td class='txt'>([a-z_0-9]+)</td>", runs)
+    cols = [k for k, _ in runs_table_columns(rows, gates)]
+    assert shown == cols
+    assert "swing_max_relative_deg" in shown and "heading_eps_rms_deg" in shown
+    must = [k for k, _ in runs_table_columns(rows, gates, rest=False)]
+    assert must[:5] == ["roll_rms_deg", "pitch_rms_deg", "heading_rms_deg", "tilt_rms_deg", "heading_eps_rms_deg"]
+    assert must[5:] == ["swing_max_relative_deg"]  # the gated metric beyond the main five, before the rest
+    assert "air_rejected_frac" not in shown  # no run carries it as a number
+
+
+def test_segment_table_says_never_for_an_error_that_never_recovers():
+    """A segment whose tilt error stays above the threshold to the end reads "never", as the caption says
+    (a dash is for what does not apply)."""
+    from synth_truth import estimate_eps, estimate_times
+
+    truth = make_truth()
+    t = estimate_times(truth)
+    eps = np.column_stack([np.where(t > 55.0, 1.0 * DEG, 0.0), np.zeros_like(t), np.zeros_like(t)])
+    score, err = S.score_run(truth, estimate_eps(truth, eps))
+    table = re.search(r"<table class='seg'>(.*?)</table>", R.render_html(score, err), re.S).group(1)
+    rows = [re.findall(r"<td[^>]*>(.*?)</td>", r) for r in re.findall(r"<tr>(.*?)</tr>", table, re.S)[1:]]
+    by_name = {r[0]: r[-2:] for r in rows}
+    assert by_name["3: pullup"] == ["never", "0.000"]  # the tilt never recovers; the heading was never off
+    assert by_name["4: level"] == ["–", "–"]  # the last segment has no recovery to measure
+    assert by_name["0: level"] == ["0.000", "0.000"]

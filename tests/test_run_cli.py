@@ -168,9 +168,12 @@ def test_self_check_warns_on_stderr_and_in_the_report(single, inputs, tmp_path, 
                "--no-compare"])
     assert rc == 0
     warn = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
-    assert len(warn) == 1 and warn[0].startswith("ahrs-testbed run: warning: the innovation gate rejected")
+    assert len(warn) == 2 and warn[0].startswith("ahrs-testbed run: warning: the innovation gate rejected")
+    # --swing none: the heading sigma leaves out the uncorrected iron, and the run says so, here and in the page
+    assert warn[1] == f"ahrs-testbed run: warning: {cmd_run.NO_CARD_WARNING}"
     page = (complete_runs(tmp_path)[0] / "report.html").read_text()
     assert "<p class='warn'>Warning: the innovation gate rejected" in page
+    assert page.count("<p class='warn'>Warning: no compass swing (swing: none)") == 1
 
 
 def test_second_run_never_overwrites(single, inputs):
@@ -362,7 +365,7 @@ def test_a_failed_stream_keeps_the_run(inputs, tmp_path, capsys, monkeypatch):
     assert [t.mode for t in targets] == ["connect", "save"] and targets[1].arg.endswith("/recording.rrd")
     assert (run / "recording.rrd").stat().st_size > 10_000 and (run / "metrics.json").is_file()
     assert sends == [("tcp:127.0.0.1:5760", 2.0), (None, 0.0)] and (run / "mavlink.tlog").read_bytes() == b"tlog"
-    err = [ln for ln in capsys.readouterr().err.splitlines() if "warning" in ln]
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "warning" in ln and "no compass swing" not in ln]
     assert len(err) == 2, err
     assert "Rerun recording was not streamed (--rerun connect rerun+http://127.0.0.1:9876/proxy: gRPC has been " \
            f"unable to connect for 6s); it is saved instead: open it with: rerun {run}/recording.rrd" in err[0]

@@ -231,13 +231,16 @@ def test_recovery_time_of_an_exponential_decay(truth):
     assert all(r.heading_s == 0.0 for r in score.recovery)
 
 
-def test_recovery_none_when_never_recovered(truth):
+def test_recovery_inf_when_never_recovered(truth):
     t = estimate_times(truth)
     eps = np.column_stack([np.where(t > 55.0, 1.0 * DEG, 0.0), np.zeros_like(t), np.zeros_like(t)])
     score, _ = S.score_run(truth, estimate_eps(truth, eps))
     d = score.to_dict()
-    assert d["recovery"][3]["tilt_s"] is None
+    assert score.recovery[3].tilt_s == np.inf
+    assert d["recovery"][3]["tilt_s"] == "inf"  # "never", apart from null (not applicable)
     assert score.flat()["recover_tilt_max_s"] == np.inf
+    assert S.to_jsonable(score.flat())["recover_tilt_max_s"] == "inf"
+    assert json.loads(json.dumps(d, allow_nan=False))["recovery"][3]["tilt_s"] == "inf"
 
 
 # --------------------------------------------------------------------------- NEES
