@@ -1,10 +1,10 @@
-"""``ahrs-testbed replay LOG --meta META.yaml [--mag-cal CAL.yaml] [--truth TRUTH.csv] --out EST.csv``.
+"""``ahrs-testbed replay LOG --meta META.yaml [--mag-cal CAL.yaml] [--truth TRUTH] --out EST.csv``.
 
 Runs the AHRS (:func:`ahrs.run.run_ahrs`) over a recorded sensor log (read and validated by
 :mod:`runner.sensor_io`) and writes ``t_s, roll_deg, pitch_deg, heading_deg`` (true heading, 0-360) plus the
 one-sigma columns ``sigma_n_deg, sigma_e_deg, sigma_d_deg`` of the NED attitude error and the rejection flags.
-With ``--truth`` (a CSV with the same four angle columns) it prints RMS and max errors.  Bad input: one line,
-exit 2; an existing ``--out`` is never overwritten.
+With ``--truth`` (a CSV with the same four angle columns, or the ``truth.parquet`` of ``fly`` and ``run``) it
+prints RMS and max errors.  Bad input: one line, exit 2; an existing ``--out`` is never overwritten.
 """
 
 from __future__ import annotations
@@ -56,7 +56,8 @@ def add_parser(sub) -> None:
     p.add_argument("log", help="sensor log (CSV or Parquet), or an autopilot log (.bin, .tlog, .ulg)")
     p.add_argument("--meta", help="metadata YAML (required for CSV/Parquet; optional for autopilot logs)")
     p.add_argument("--mag-cal", help="deviation card YAML written by `calibrate`")
-    p.add_argument("--truth", help="CSV with t_s, roll_deg, pitch_deg, heading_deg")
+    p.add_argument("--truth", help="truth.parquet (as fly and run write it), or a CSV with t_s, roll_deg, "
+                   "pitch_deg, heading_deg")
     p.add_argument("--variant", default=DEFAULT_VARIANT, choices=VARIANTS)
     p.add_argument("--lever-arm", nargs=3, type=float, metavar=("X", "Y", "Z"), default=None,
                    help="IMU position from the CG, body FRD, m (default: --settings' lever_arm_m, else 0 0 0; "
@@ -189,14 +190,24 @@ def read_mag_cal(path: str | Path) -> MagCal:
     extra = sorted(set(d) - CARD_KEYS)
     if extra:
         raise ReplayError(f"{path}: {extra[0]}: unknown key; allowed: {', '.join(sorted(CARD_KEYS))}")
+    bad = card_problem(A, c)
+    if bad:
+        raise ReplayError(f"{path}: {bad}")
+    return MagCal(A, c)
+
+
+def card_problem(A: np.ndarray, c: np.ndarray) -> str | None:
+    """What makes ``m_b = A m_raw + c`` (``c`` in T) no deviation card, as ``field: what; allowed: ...``, or None:
+    ``A``'s gains outside :data:`CARD_GAIN` or a reflection (det <= 0), ``|c|`` over :data:`CARD_MAX_OFFSET_NT`.
+    ``replay --mag-cal`` refuses such a card and ``calibrate`` does not write one."""
     sv = np.linalg.svd(A, compute_uv=False)
     if not (CARD_GAIN[0] <= sv[-1] and sv[0] <= CARD_GAIN[1]) or np.linalg.det(A) <= 0.0:
-        raise ReplayError(f"{path}: A: gains {sv.min():.3g}..{sv.max():.3g} (det {np.linalg.det(A):.3g}); allowed: a "
-                          f"deviation card, gains within {CARD_GAIN[0]}..{CARD_GAIN[1]} and det > 0 (not a reflection)")
+        return (f"A: gains {sv.min():.3g}..{sv.max():.3g} (det {np.linalg.det(A):.3g}); allowed: a deviation card, "
+                f"gains within {CARD_GAIN[0]}..{CARD_GAIN[1]} and det > 0 (not a reflection)")
     if np.linalg.norm(c) > CARD_MAX_OFFSET_NT * 1e-9:
-        raise ReplayError(f"{path}: c_nT: |c| = {np.linalg.norm(c) * 1e9:.0f} nT; allowed: up to "
-                          f"{CARD_MAX_OFFSET_NT:.0f} nT (twice the Earth's strongest field)")
-    return MagCal(A, c)
+        return (f"c_nT: |c| = {np.linalg.norm(c) * 1e9:.0f} nT; allowed: up to {CARD_MAX_OFFSET_NT:.0f} nT (twice the "
+                "Earth's strongest field)")
+    return None
 
 
 def write_csv_atomic(path: Path, header: list[str], cols: list[np.ndarray]) -> None:
@@ -216,7 +227,13 @@ TRUTH_SPAN_FACTOR = 10.0
 
 
 def read_truth_angles(path: Path) -> dict:
-    """``--truth``: the four columns of :data:`TRUTH_COLUMNS` (s, deg), finite, time increasing."""
+    """``--truth``: the four columns of :data:`TRUTH_COLUMNS` (s, deg), finite, time increasing; from a CSV, or
+    from the ``truth.parquet`` that ``fly`` and ``run`` write (:func:`read_truth_parquet`)."""
+    path = Path(path)
+    if path.is_file():
+        with path.open("rb") as fh:
+            if path.suffix.lower() == ".parquet" or fh.read(4) == b"PAR1":
+                return read_truth_parquet(path)
     try:
         import pyarrow.csv as pcsv
 
@@ -224,7 +241,8 @@ def read_truth_angles(path: Path) -> dict:
     except FileNotFoundError:
         raise ReplayError(f"{path}: no such file") from None
     except Exception as exc:  # pyarrow's parse errors
-        raise ReplayError(f"{path}: not a CSV ({str(exc).splitlines()[0]})") from None
+        raise ReplayError(f"{path}: not a truth table ({str(exc).splitlines()[0]}); allowed: a CSV with "
+                          f"{', '.join(TRUTH_COLUMNS)}, or the truth.parquet of fly or run") from None
     out = {}
     for c in TRUTH_COLUMNS:
         if c not in t.column_names:
@@ -244,6 +262,23 @@ def read_truth_angles(path: Path) -> dict:
         k = int(np.flatnonzero(np.diff(out["t_s"]) <= 0.0)[0]) + 2
         raise ReplayError(f"{path}: column 't_s' does not increase at data row {k}; allowed: increasing times (s)")
     return out
+
+
+def read_truth_parquet(path: Path) -> dict:
+    """A ``truth.parquet`` (:func:`runner.truth_io.read_truth`) as :data:`TRUTH_COLUMNS`: the ZYX Euler angles of
+    its exact ``q_nb`` (deg, heading 0-360).  Anything else is one line saying which formats are allowed."""
+    from runner.truth_io import TruthFileError, read_truth
+
+    try:
+        truth = read_truth(path)
+    except TruthFileError as exc:
+        raise ReplayError(f"{exc}; allowed: the truth.parquet of fly or run, or a CSV with "
+                          f"{', '.join(TRUTH_COLUMNS)}") from None
+    if truth.t_s.size == 0:
+        raise ReplayError(f"{path}: no rows; allowed: one row per truth sample")
+    e = euler_from_quat(truth.q_nb)
+    return {"t_s": np.asarray(truth.t_s, float), "roll_deg": np.degrees(e.roll), "pitch_deg": np.degrees(e.pitch),
+            "heading_deg": np.mod(np.degrees(e.heading), 360.0)}
 
 
 def check_truth_overlap(path, truth: dict, t0: float, t1: float) -> None:

@@ -1,11 +1,13 @@
 """``ahrs-testbed sense SCENARIO_OR_TRUTH --seed N --out DIR``: synthesize the AHRS's sensor log.
 
 The input is either a ``truth.parquet`` (as written by ``fly``) or a scenario YAML, which is flown first
-(``runner.flight.fly_scenario``).  The sensor specification is :class:`sensors.spec.SensorSpec`'s
-defaults (paper tables 1 and 2), updated by the scenario's ``sensors:`` section and then by
-``--sensors FILE.yaml``; the installation geometry (lever arms, mounting misalignments) comes from the
-scenario's aircraft YAML unless the sensor settings give it.  For a truth file, the scenario is the
-``scenario.yaml`` beside it when present (``fly`` puts it there); otherwise ``--date`` is required.
+(``runner.flight.fly``), once the sensor settings are known to be good.  The sensor specification is
+:class:`sensors.spec.SensorSpec`'s defaults (paper tables 1 and 2), updated by the scenario's ``sensors:``
+section and then by ``--sensors FILE.yaml``, key by key; the installation geometry (lever arms, mounting
+misalignments) comes from the scenario's aircraft YAML unless the sensor settings give it.  For a truth file,
+the scenario is the ``scenario.yaml`` beside it when present (``fly`` puts it there); otherwise ``--date`` is
+required.  A ground swing's metadata carries the heading its truth was turned from
+(:func:`runner.flight.swing_start_heading_deg`, as ``run`` writes it).
 
 Writes into DIR (refusing to overwrite anything): ``sensor_log.parquet``, ``sensor_log.csv``,
 ``sensor_meta.yaml``, ``realized_errors.yaml`` and ``realized_series.parquet`` (docs/sensor-log.md).
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runner.config import ConfigError, load_yaml, validate
+from runner.config import ConfigError, deep_merge, load_yaml, validate
 from runner.output_files import check_results_root
 from runner.scenario import WMM_LIFE_TEXT, in_wmm_life
 from runner.sensor_io import SensorLogError, write_sense_outputs
@@ -54,19 +56,18 @@ def build_spec(
     installation: InstallationSpec | None,
     source: str = "scenario",
 ) -> SensorSpec:
-    """Defaults <- scenario ``sensors:`` <- ``--sensors`` file, validated (one-line errors)."""
-    data: dict = {}
-    if scenario_sensors:
-        data.update(scenario_sensors)
+    """Defaults <- scenario ``sensors:`` <- ``--sensors`` file, merged key by key (:func:`runner.config.deep_merge`:
+    the file's ``gyro: {arw_deg_rthr: 0.05}`` keeps the block's other gyro figures), validated (one-line errors)."""
+    data: dict = dict(scenario_sensors or {})
     lines: dict = {}
     file = source
     if sensors_file:
-        extra, lines = load_yaml(sensors_file)
+        extra, lines = load_yaml(sensors_file, "a sensor settings file (SensorSpec keys)")
         if extra is None:
             extra = {}
         if not isinstance(extra, dict):
             raise SenseError(f"{sensors_file}: the document must be a mapping of SensorSpec keys")
-        data.update(extra)
+        data = deep_merge(data, extra)
         file = sensors_file
     if installation is not None and "installation" not in data:
         data["installation"] = installation.model_dump()
@@ -74,22 +75,18 @@ def build_spec(
 
 
 def _load_input(args):
-    """(truth, date, scenario sensors dict, installation, start heading, source description)."""
+    """``(truth, scenario, aircraft, source)`` without flying: ``truth`` is None for a scenario YAML (flown by
+    :func:`_fly` once the sensor settings are known to be good), ``scenario`` and ``aircraft`` None for a truth
+    file without a ``scenario.yaml`` beside it; ``source`` the file the scenario was read from."""
     src = Path(args.source)
     if not src.is_file():
         raise SenseError(f"{src}: no such file; allowed: a truth .parquet or a scenario .yaml")
-    scenario = aircraft = None
     if src.suffix in (".yaml", ".yml"):
-        try:
-            from runner.flight import fly_scenario
-        except ImportError as exc:
-            raise SenseError(
-                f"{src}: flying a scenario needs runner.flight.fly_scenario, which is not available "
-                f"({exc}); pass a truth.parquet instead"
-            ) from None
-        result = fly_scenario(src, progress=not args.quiet)
-        truth, scenario, aircraft = result.truth, result.scenario, result.aircraft
-    elif src.suffix == ".parquet":
+        from runner.scenario import load_scenario
+
+        scenario, aircraft = load_scenario(src)
+        return None, scenario, aircraft, str(src)
+    if src.suffix == ".parquet":
         from runner.truth_io import read_truth
 
         truth = read_truth(src)
@@ -99,9 +96,13 @@ def _load_input(args):
 
             # a run directory's copy: its swing (if any) was flown already and need not be beside it
             scenario, aircraft = load_scenario(beside, check_swing=False)
-    else:
-        raise SenseError(f"{src}: unknown input type {src.suffix!r}; allowed: .parquet (truth) or .yaml (scenario)")
-    date = None
+            return truth, scenario, aircraft, str(beside)
+        return truth, None, None, str(src)
+    raise SenseError(f"{src}: unknown input type {src.suffix!r}; allowed: .parquet (truth) or .yaml (scenario)")
+
+
+def _flight_date(args, scenario) -> _dt.date:
+    """``--date`` (checked against the WMM's life), else the scenario's."""
     if args.date:
         try:
             date = _dt.date.fromisoformat(args.date)
@@ -109,29 +110,30 @@ def _load_input(args):
             raise SenseError(f"--date: {args.date!r} is not a date; allowed: YYYY-MM-DD") from None
         if not in_wmm_life(date):
             raise SenseError(f"--date: {args.date}: {WMM_LIFE_TEXT}")
-    elif scenario is not None:
-        date = scenario.start.date
-    if date is None:
-        raise SenseError(f"{src}: no scenario.yaml beside it to give the flight date; pass --date YYYY-MM-DD")
-    # the lever arms about the fuelled CG, as run computes them (runner.pipeline.installation_spec): one seed of
-    # one scenario is one sensor log, whichever command synthesizes it
-    if aircraft is not None:
-        from runner.pipeline import installation_spec
+        return date
+    if scenario is None:
+        raise SenseError(f"{args.source}: no scenario.yaml beside it to give the flight date; pass --date YYYY-MM-DD")
+    return scenario.start.date
 
-        inst = installation_spec(aircraft)
-    else:
-        inst = None
-    sensors = dict(scenario.sensors) if scenario is not None else None
-    heading = float(scenario.start.heading_deg) if scenario is not None and scenario.on_ground else None
-    return (
-        truth,
-        date,
-        sensors,
-        inst,
-        heading,
-        str(beside if scenario is not None and src.suffix == ".parquet" else src),
-        dict(scenario.ahrs) if scenario is not None else None,
-    )
+
+def _fly(args, scenario, aircraft):
+    """The scenario's truth (:func:`runner.flight.fly`)."""
+    try:
+        from runner.flight import fly
+    except ImportError as exc:
+        raise SenseError(f"{args.source}: flying a scenario needs runner.flight.fly, which is not available ({exc}); "
+                         "pass a truth.parquet instead") from None
+    return fly(scenario, aircraft, source=str(args.source), progress=not args.quiet).truth
+
+
+def _installation(aircraft) -> InstallationSpec | None:
+    """The lever arms about the fuelled CG, as run computes them (:func:`runner.pipeline.installation_spec`): one
+    seed of one scenario is one sensor log, whichever command synthesizes it."""
+    if aircraft is None:
+        return None
+    from runner.pipeline import installation_spec
+
+    return installation_spec(aircraft)
 
 
 def main(args) -> int:
@@ -150,10 +152,21 @@ def main(args) -> int:
         raise SenseError(f"--turn-on: {args.turn_on} is negative; allowed: an integer >= 0")
     check_results_root(args.out, "--out")  # a directory, made if missing: before the work, not after
     try:
-        truth, date, sensors, inst, heading, source, ahrs_block = _load_input(args)
-        spec = build_spec(sensors, args.sensors, inst, source)
+        truth, scenario, aircraft, source = _load_input(args)
+        date = _flight_date(args, scenario)
+        sensors = dict(scenario.sensors) if scenario is not None else None
+        spec = build_spec(sensors, args.sensors, _installation(aircraft), source)  # before the flight, not after
     except ConfigError as exc:
         raise SenseError(str(exc)) from None
+    if truth is None:
+        truth = _fly(args, scenario, aircraft)
+    # a swing's metadata: the heading its truth was turned from (the first segment's), not start.heading_deg
+    heading = None
+    if scenario is not None and scenario.on_ground:
+        from runner.flight import swing_start_heading_deg
+
+        heading = swing_start_heading_deg(scenario)
+    ahrs_block = dict(scenario.ahrs) if scenario is not None else None
     t0 = time.perf_counter()
     try:
         log, realized = synthesize(truth, spec, date, np.random.default_rng(args.seed), turn_on=args.turn_on)

@@ -11,6 +11,7 @@ import datetime as _dt
 import difflib
 import json
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -89,8 +90,9 @@ def _construct(node: yaml.Node, path: tuple, lines: dict[tuple, int], file: str)
     raise ConfigError(f"{file}:{node.start_mark.line + 1}: {_path_str(path)}: tag {tag!r} is not allowed (data only)")
 
 
-def load_yaml(path: str | Path) -> tuple[Any, dict[tuple, int]]:
-    """Read a YAML file safely; returns (data, {key path: line number})."""
+def load_yaml(path: str | Path, what: str = "a scenario") -> tuple[Any, dict[tuple, int]]:
+    """Read a YAML file safely; returns (data, {key path: line number}).  ``what`` names the kind of file
+    the caller expects, for the message about a file too large to be one (``"sensor metadata"``)."""
     path = Path(path)
     file = str(path)
     try:
@@ -100,7 +102,7 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[tuple, int]]:
     except OSError as exc:
         raise ConfigError(f"{file}: cannot read ({exc.strerror})") from exc
     if len(raw) > MAX_FILE_BYTES:
-        raise ConfigError(f"{file}: larger than {MAX_FILE_BYTES} bytes; a scenario is a small text file")
+        raise ConfigError(f"{file}: larger than {MAX_FILE_BYTES} bytes; allowed: {what}, a small YAML text file")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -117,6 +119,21 @@ def load_yaml(path: str | Path) -> tuple[Any, dict[tuple, int]]:
     lines: dict[tuple, int] = {}
     data = _construct(nodes[0], (), lines, file)
     return data, lines
+
+
+def deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``over`` on ``base`` key by key: a key that holds a mapping in both is merged the same way, anything else
+    in ``over`` replaces ``base``'s value (a list is one value).  Neither input is changed.
+
+    A ``--sensors`` file over a scenario's ``sensors:`` block: ``{gyro: {arw_deg_rthr: 0.05}}`` changes that
+    one figure and keeps the block's other gyro keys."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def _line_for(loc: tuple, lines: dict[tuple, int]) -> int | None:

@@ -141,7 +141,7 @@ def read_settings_file(path) -> dict[str, Any]:
     key or value is a one-line :class:`runner.config.ConfigError` naming the file, line and key."""
     from runner.config import load_yaml, validate
 
-    data, lines = load_yaml(path)
+    data, lines = load_yaml(path, "a filter settings file (EkfSettings fields)")
     validate(AhrsOverrides, data, lines, str(path), strict_json=True)
     return dict(data)
 

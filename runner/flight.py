@@ -306,6 +306,15 @@ def _to_truth(raw: np.ndarray, dt: float, segment: np.ndarray, names: list[str])
     )
 
 
+def swing_start_heading_deg(scenario: Scenario) -> float | None:
+    """The true heading (deg) a ground-swing scenario is flown from: its first segment's ``start_heading_deg``,
+    the heading :func:`ground_swing_truth` turns from and the one ``sense`` and ``run`` write into the swing's
+    metadata (``start.heading_deg`` plays no part on the ground).  None for an airborne scenario."""
+    if not scenario.on_ground:
+        return None
+    return float(scenario.segments[0].start_heading_deg)
+
+
 def ground_swing_truth(scenario: Scenario) -> Truth:
     """Kinematic truth of a ground compass swing (paper section 3).
 
@@ -322,7 +331,7 @@ def ground_swing_truth(scenario: Scenario) -> Truth:
     st = scenario.start
     lat, lon, alt = math.radians(st.lat_deg), math.radians(st.lon_deg), st.alt_m
     pieces_heading, pieces_seg = [], []
-    heading = math.radians(segs[0].start_heading_deg)
+    heading = math.radians(swing_start_heading_deg(scenario))
     ramp = 3.0
     for i, seg in enumerate(segs):
         rate = math.radians(seg.rate_deg_s) * (1.0 if seg.direction == "right" else -1.0)

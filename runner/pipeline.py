@@ -26,7 +26,7 @@ from ahrs.sensor_log import SensorLog, SensorMeta
 from ahrs.variants import DEFAULT_VARIANT
 from runner import jsbsim_units as u
 from runner.filter_config import apply_overrides, datasheet_settings
-from runner.flight import FlightResult
+from runner.flight import FlightResult, swing_start_heading_deg
 from runner.scenario import Aircraft, Scenario
 from runner.scoring import ErrorSeries, RunScore, ScoreConfig, score_run
 from sensors.errors import RealizedErrors
@@ -112,7 +112,7 @@ def sense_swing(swing: FlightResult, spec: SensorSpec, seed: int) -> tuple[Senso
     bias tilt in the compass and flattered the heading (docs/consistency.md, 2026-12-22)."""
     truth, date = swing.truth, swing.scenario.start.date
     log, realized = synthesize(truth, spec, date, np.random.default_rng(seed), turn_on=SWING_TURN_ON)
-    meta = sensor_meta(truth, spec, date, start_heading_deg=swing.scenario.segments[0].start_heading_deg)
+    meta = sensor_meta(truth, spec, date, start_heading_deg=swing_start_heading_deg(swing.scenario))
     return log, meta, realized  # the metadata carries the fluxgate latency
 
 

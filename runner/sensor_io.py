@@ -329,13 +329,25 @@ def write_meta(meta: SensorMeta, path: str | Path, increments: str = "rotvec") -
     atomic_write(Path(path), lambda tmp: tmp.write_text(text))
 
 
+#: what a metadata file is, for the messages about a file that is not one
+META_WHAT = "the metadata YAML beside the log (sensor_meta.yaml: lat_deg, lon_deg, date, imu_rate_hz, ...)"
+
+
 def read_meta_full(path: str | Path) -> tuple[SensorMeta, str]:
     """Read and validate a metadata YAML; returns the meta and the increments convention."""
     path = Path(path)
     if not path.is_file():
         raise SensorLogError(f"{path}: no such file")
+    with path.open("rb") as fh:
+        parquet = fh.read(4) == b"PAR1"
+    if parquet or path.suffix.lower() in (".csv", ".parquet"):
+        raise SensorLogError(f"{path}: a sensor log ({'Parquet' if parquet else path.suffix.lstrip('.').upper()}), "
+                             f"not its metadata; allowed: {META_WHAT}")
     try:
-        data, lines = load_yaml(path)
+        data, lines = load_yaml(path, META_WHAT)
+        if not isinstance(data, dict):
+            raise SensorLogError(f"{path}: not sensor metadata (the document is a {type(data).__name__}); "
+                                 f"allowed: {META_WHAT}")
         if isinstance(data, dict) and isinstance(data.get("date"), str):
             try:
                 data["date"] = _dt.date.fromisoformat(data["date"])

@@ -228,8 +228,8 @@ def test_sense_and_run_give_one_seed_the_same_sensor_spec(tmp_path):
     shutil.copy(src, tmp_path / "scenario.yaml")
     write_truth(make_truth(), tmp_path / "truth.parquet")
     args = argparse.Namespace(source=str(tmp_path / "truth.parquet"), date=None, quiet=True, sensors=None)
-    _, _, sensors, inst, _, source, _ = cmd_sense._load_input(args)
-    spec = cmd_sense.build_spec(sensors, None, inst, source)
+    _, scenario, aircraft, source = cmd_sense._load_input(args)
+    spec = cmd_sense.build_spec(dict(scenario.sensors), None, cmd_sense._installation(aircraft), source)
     scenario, aircraft = load_scenario(src)
     want = sensor_spec(scenario, aircraft)
     assert spec.installation == want.installation

@@ -117,3 +117,32 @@ def test_sensor_class_on_a_csv_log_is_refused(tmp_path, run, capsys):
     assert code == 2 and len(err) == 1 and not (tmp_path / "est.csv").exists()
     assert "replay: --sensor-class: applies to autopilot logs" in err[0] and str(log) in err[0]
     assert _replay(capsys, log, meta, tmp_path / "est.csv")[0] == 0
+
+
+def test_truth_parquet_of_fly_is_taken_as_the_truth(tmp_path, run, capsys):
+    """``replay --truth truth.parquet`` (what ``fly`` and ``run`` write) failed with a garbled 'not a CSV (CSV
+    parse error ...)'; it is read with the project's truth reader and scores as the CSV of its angles does.
+    A Parquet file that is no truth is one line saying which formats are allowed."""
+    from synth_truth import make_truth
+
+    from runner.truth_io import write_truth
+
+    log, meta = _files(tmp_path, run)
+    write_sensor_log(run.log, log.with_suffix(".parquet"))  # a Parquet file that is not a truth
+    truth = make_truth()
+    write_truth(truth, tmp_path / "truth.parquet")
+    e = euler_from_quat(truth.q_nb)
+    with (tmp_path / "truth.csv").open("w") as fh:
+        fh.write("t_s,roll_deg,pitch_deg,heading_deg\n")
+        for row in zip(truth.t_s, np.degrees(e.roll), np.degrees(e.pitch), np.degrees(e.heading), strict=True):
+            fh.write(",".join(repr(float(v)) for v in row) + "\n")
+    tables = []
+    for name in ("truth.parquet", "truth.csv"):
+        code, out = _replay(capsys, log, meta, tmp_path / f"est_{name}.csv", "--truth", str(tmp_path / name))
+        assert code == 0, out.err
+        tables.append([ln for ln in out.out.splitlines() if ln.split()[0] in ("roll", "pitch", "heading")])
+    assert len(tables[0]) == 4 and tables[0] == tables[1]  # three axes and the masking line
+    code, out = _replay(capsys, log, meta, tmp_path / "est_bad.csv", "--truth", str(log.with_suffix(".parquet")))
+    err = out.err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and not (tmp_path / "est_bad.csv").exists()
+    assert "column 'lat_deg' is missing" in err[0] and "allowed: the truth.parquet of fly or run, or a CSV" in err[0]

@@ -278,3 +278,56 @@ def test_meta_date_far_outside_the_field_model_is_refused_and_outside_its_life_w
     assert warn.startswith(f"WARNING: {bad}: date 2015-11-21 is outside the WMM2025") and "extrapolated" in warn
     assert sensor_io.date_warning(bad, dt.date(2029, 12, 31)) is None
     assert sensor_io.date_warning(bad, dt.date(2030, 1, 1)) is not None
+
+
+def test_sensors_file_merges_key_by_key_over_the_scenarios_block(tmp_path):
+    """A scenario's ``sensors: {gyro: {bias_room_deg_hr: 2, bias_full_temp_deg_hr: 3}}`` with ``--sensors`` giving
+    ``gyro: {arw_deg_rthr: 0.05}``: the file changes the ARW and keeps the block's 2 and 3 (the shallow merge
+    replaced the whole gyro block by the file's, back to the 0.5 / 1.2 deg/h defaults)."""
+    from pathlib import Path
+
+    from runner.cli import main
+    from runner.filter_config import read_settings_file
+
+    block = {"gyro": {"bias_room_deg_hr": 2.0, "bias_full_temp_deg_hr": 3.0}, "mag": {"noise_nT": 20.0}}
+    f = tmp_path / "s.yaml"
+    f.write_text("gyro: {arw_deg_rthr: 0.05}\nmag: {}\n")
+    spec = cmd_sense.build_spec(block, str(f), None)
+    assert (spec.gyro.bias_room_deg_hr, spec.gyro.bias_full_temp_deg_hr, spec.gyro.arw_deg_rthr) == (2.0, 3.0, 0.05)
+    assert spec.mag.noise_nT == 20.0 and block["gyro"] == {"bias_room_deg_hr": 2.0, "bias_full_temp_deg_hr": 3.0}
+    # the file wins key by key: its room bias over the block's 3 deg/h full-range figure is refused, naming the file
+    f.write_text("gyro:\n  arw_deg_rthr: 0.05\n  bias_room_deg_hr: 4\n")
+    with pytest.raises(Exception, match=r"s.yaml:1: gyro: bias_full_temp_deg_hr must be >= bias_room_deg_hr"):
+        cmd_sense.build_spec(block, str(f), None)
+    # end to end: what the filter assumes for the unit follows both
+    scen = tmp_path / "swing.yaml"
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "swing.yaml").read_text()
+    scen.write_text(text + "sensors: {gyro: {bias_room_deg_hr: 2, bias_full_temp_deg_hr: 3}}\n")
+    f.write_text("gyro: {arw_deg_rthr: 0.05}\n")
+    assert main(["sense", str(scen), "--sensors", str(f), "--seed", "1", "--out", str(tmp_path / "o"),
+                 "--format", "parquet", "--quiet"]) == 0
+    fs = read_settings_file(tmp_path / "o" / "filter_settings.yaml")
+    assert fs["gyro_arw_deg_rthr"] == 0.05 and abs(fs["gyro_bias_temp_deg_hr"] - 5.0**0.5) < 0.01
+
+
+def test_a_bad_sensors_file_is_refused_before_the_scenario_is_flown(tmp_path, capsys, monkeypatch):
+    """``sense SCENARIO --sensors bad.yaml`` flew the whole scenario before reading the file; now the file is
+    checked first: one line naming it, its line and key, exit 2, nothing flown or written."""
+    from pathlib import Path
+
+    import runner.flight
+    from runner.cli import main
+
+    def never(*a, **k):
+        raise AssertionError("the scenario was flown")
+
+    monkeypatch.setattr(runner.flight, "fly", never)
+    monkeypatch.setattr(runner.flight, "fly_scenario", never)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("gyro:\n  arw_deg_rthr: -1\n")
+    demo = Path(__file__).resolve().parents[1] / "scenarios" / "demo.yaml"
+    capsys.readouterr()
+    assert main(["sense", str(demo), "--sensors", str(bad), "--seed", "1", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{bad}:2: gyro.arw_deg_rthr: -1 is out of range" in err[0], err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
