@@ -27,6 +27,9 @@ def add_parser(sub) -> None:
     p.add_argument("--meta", required=True, help="metadata YAML with start_heading_deg")
     p.add_argument("--out", required=True, help="deviation card YAML (must not exist)")
     p.add_argument("--headings", type=int, default=8, help="rows of the heading table (6 to 360)")
+    p.add_argument("--max-card-yaw", type=float, default=None, metavar="DEG",
+                   help="largest yaw by which the card may turn the raw compass (default 5 deg): raise it for a "
+                        "fluxgate known to be mounted further off, once the start heading is checked")
     p.set_defaults(func=main)
 
 
@@ -48,19 +51,21 @@ def card_yaw_deg(s: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(k[1, 0] - k[0, 1], k[0, 0] + k[1, 1])))
 
 
-def swing_problem(res, rows, summary, log_path, meta_path, start_heading_deg: float) -> str | None:
+def swing_problem(res, rows, summary, log_path, meta_path, start_heading_deg: float,
+                  max_yaw_deg: float = MAX_CARD_YAW_DEG) -> str | None:
     """Why the swing's card must not be written (one line naming the file and field), or None.
 
-    In this order: the card turns the field by more than :data:`MAX_CARD_YAW_DEG` (the metadata's
-    ``start_heading_deg`` disagrees with the raw compass); the card is no deviation card
+    In this order: the card turns the field by more than ``max_yaw_deg`` (:data:`MAX_CARD_YAW_DEG` unless
+    ``--max-card-yaw`` says otherwise: the metadata's ``start_heading_deg`` disagrees with the raw compass, or
+    the fluxgate is mounted that far off, which the swing alone cannot tell apart); the card is no deviation card
     (:func:`runner.cmd_replay.card_problem`, what ``replay --mag-cal`` refuses); the table's ``|AHRS - compass|``
     exceeds :data:`MAX_SWING_RESIDUAL_DEG`."""
     yaw = card_yaw_deg(res.s)
-    if abs(yaw) > MAX_CARD_YAW_DEG:
+    if abs(yaw) > max_yaw_deg:
         return (f"{meta_path}: start_heading_deg: {start_heading_deg:g} deg disagrees with the raw compass, which puts "
                 f"the swing's start near {(start_heading_deg + yaw) % 360.0:.1f} deg (the card would turn the field by "
-                f"{yaw:.1f} deg); allowed: the true heading the swing started at, within {MAX_CARD_YAW_DEG:g} deg of "
-                "the compass's; nothing written")
+                f"{yaw:.1f} deg); allowed: the true heading the swing started at, within {max_yaw_deg:g} deg of "
+                "the compass's (--max-card-yaw for a fluxgate mounted further off); nothing written")
     bad = card_problem(res.cal.A, res.cal.c)
     if bad:
         return f"{log_path}: the swing gives no deviation card ({bad}); nothing written"
@@ -93,6 +98,8 @@ def table_lines(res, rows, summary) -> list[str]:
 def main(args) -> int:
     from ahrs.compass_cal import run_swing
 
+    if args.max_card_yaw is not None and not 0.0 < args.max_card_yaw <= 180.0:
+        raise ReplayError(f"--max-card-yaw: {args.max_card_yaw:g}; allowed: more than 0 and up to 180 deg")
     if not 6 <= args.headings <= MAX_HEADINGS:
         raise ReplayError(f"--headings: {args.headings}; allowed: 6 to {MAX_HEADINGS} rows (the paper's table 3 has "
                           f"six; {MAX_HEADINGS} is one per degree)")
@@ -104,7 +111,8 @@ def main(args) -> int:
     except ValueError as exc:
         raise ReplayError(f"{args.log}: {exc}") from None
     rows, summary = calibration_rows(list(zip(res.heading_compass_cal_deg, res.heading_ahrs_deg, strict=True)))
-    bad = swing_problem(res, rows, summary, args.log, args.meta, float(meta.start_heading_deg))
+    max_yaw = MAX_CARD_YAW_DEG if args.max_card_yaw is None else float(args.max_card_yaw)
+    bad = swing_problem(res, rows, summary, args.log, args.meta, float(meta.start_heading_deg), max_yaw)
     if bad:
         raise ReplayError(bad)
     card = {"A": res.cal.A.tolist(), "c_nT": (res.cal.c * 1e9).tolist(),

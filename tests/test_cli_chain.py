@@ -6,6 +6,7 @@ import csv
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -119,6 +120,22 @@ def test_calibrate_refuses_a_start_heading_the_compass_contradicts(tmp_path, cap
     near = float(err[0].split("puts the swing's start near ")[1].split()[0])
     assert abs((near - h + 180.0) % 360.0 - 180.0) < 1.0  # where the compass says the swing started
     assert out.out == ""
+
+
+def test_calibrate_max_card_yaw_lets_a_fluxgate_mounted_further_off_through(tmp_path, capsys, swing):
+    """The swing cannot tell a start heading 10 deg off from a fluxgate mounted 10 deg off: --max-card-yaw
+    is the user's word that the start heading is right; the card then takes the 10 deg."""
+    text = (swing / "sensor_meta.yaml").read_text()
+    h = yaml.safe_load(text)["start_heading_deg"]
+    meta = tmp_path / "m.yaml"
+    meta.write_text(text.replace(f"start_heading_deg: {h}", f"start_heading_deg: {(h + 10.0) % 360.0}"))
+    code, out = _calibrate(capsys, swing / "sensor_log.parquet", meta, tmp_path / "cal.yaml", "--max-card-yaw", "15")
+    assert code == 0 and (tmp_path / "cal.yaml").exists(), out.err
+    A = np.array(yaml.safe_load((tmp_path / "cal.yaml").read_text())["A"])
+    assert abs(abs(np.degrees(np.arctan2(A[1, 0] - A[0, 1], A[0, 0] + A[1, 1]))) - 10.0) < 1.0
+    code, out = _calibrate(capsys, swing / "sensor_log.parquet", meta, tmp_path / "c2.yaml", "--max-card-yaw", "0")
+    assert code == 2 and "--max-card-yaw: 0; allowed: more than 0 and up to 180 deg" in out.err
+    assert not (tmp_path / "c2.yaml").exists()
 
 
 def test_calibrate_prints_the_reports_table_3(tmp_path, capsys, swing):
