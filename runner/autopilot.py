@@ -179,13 +179,24 @@ class Controller:
     def check_envelope(self, s: APState) -> None:
         env = self.env
         if s.alt < env.floor_alt_m:
-            raise SegmentFailed(f"altitude {s.alt:.0f} m is below the floor altitude {env.floor_alt_m:.0f} m")
+            raise SegmentFailed(f"altitude {past(s.alt, env.floor_alt_m)} m is below the floor altitude "
+                                f"{env.floor_alt_m:g} m")
         if s.tas < env.min_tas_mps:
-            raise SegmentFailed(f"out of energy: true airspeed {s.tas:.0f} m/s below {env.min_tas_mps:.0f} m/s")
-        if math.degrees(s.alpha) > env.alpha_max_deg:
-            raise SegmentFailed(
-                f"angle of attack {math.degrees(s.alpha):.1f} deg past the {env.alpha_max_deg} deg limit"
-            )
+            raise SegmentFailed(f"out of energy: true airspeed {past(s.tas, env.min_tas_mps)} m/s below "
+                                f"{env.min_tas_mps:g} m/s")
+        alpha = math.degrees(s.alpha)
+        if alpha > env.alpha_max_deg:
+            raise SegmentFailed(f"angle of attack {past(alpha, env.alpha_max_deg, 1)} deg past the "
+                                f"{env.alpha_max_deg:g} deg limit")
+
+
+def past(value: float, limit: float, least: int = 0) -> str:
+    """``value`` with the fewest decimals (``least`` to 6) that do not read as ``limit`` shown as ``{limit:g}``:
+    999.96 m against a 1000 m floor is '999.96', not '1000'."""
+    for nd in range(least, 7):
+        if round(value, nd) != round(limit, nd):
+            return f"{value:.{nd}f}"
+    return f"{value:.6g}"
 
 
 # ------------------------------------------------------------------------------------------------

@@ -41,12 +41,14 @@ def validate_main(args) -> int:
 
 def main(args) -> int:
     from runner.flight import fly
+    from runner.segment_loads import load_warnings, segment_loads
     from runner.truth_io import write_truth
 
     scenario, aircraft = load_scenario(args.scenario)
     check_results_root(args.results)
     check_run_parent(Path(args.results), scenario.name)  # before the flight, not after it
     result = fly(scenario, aircraft, source=args.scenario, progress=not args.quiet)
+    loads = segment_loads(result.truth, scenario.segments)
     with RunDir(Path(args.results), scenario.name) as run:
         write_truth(result.truth, run.path / "truth.parquet")
         run.copy_input(args.scenario, "scenario.yaml")
@@ -56,9 +58,13 @@ def main(args) -> int:
             "samples": len(result.truth),
             "sim_hz": scenario.rates.sim_hz,
             "segments": result.truth.segment_names,
+            # the load factor each segment asked for and its peak flown (runner.segment_loads)
+            "segment_loads": [x.to_dict() for x in loads],
             "wall_s": result.wall_s,
         }
         (run.path / "flight.json").write_text(json.dumps(summary, indent=2))
+    for w in load_warnings(loads):
+        print(f"ahrs-testbed fly: warning: {w}", file=sys.stderr)
     if not args.quiet:
         print(f"flew {scenario.name}: {summary['duration_s']:.0f} s of flight in {result.wall_s:.1f} s -> {run.final}")
     return 0

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from ahrs.variants import DEFAULT_VARIANT
-from runner.config import ConfigError
+from runner.config import ConfigError, load_yaml
 from runner.output_files import check_results_root
 from runner.results import check_run_parent
 from runner.scenario import MAX_SEED, MAX_SEEDS, SCENARIO_DIR, check_gates, load_scenario, swing_file
@@ -335,6 +335,16 @@ class _Plan:
                 where = f"--swing {args.swing}: " if args.swing is not None and self.resume is None else ""
                 raise RunError(f"{where}{self.swing_file}: not a compass swing; allowed: a scenario of ground_swing "
                                "segments")
+        if self.swing_scenario is not None:  # the swing is sensed with this scenario's unit
+            from runner.pipeline import sensor_spec
+
+            imu = sensor_spec(sc, self.aircraft).imu_rate_hz
+            if imu > self.swing_scenario.rates.sim_hz:
+                line = load_yaml(self.swing_file)[1].get(("rates", "sim_hz"))
+                at = f"{self.swing_file}:{line}" if line else str(self.swing_file)
+                raise RunError(f"{at}: rates.sim_hz: {self.swing_scenario.rates.sim_hz:g} Hz is below the "
+                               f"IMU rate of {self.scenario_file} ({imu:g} Hz), whose unit senses the swing; allowed: "
+                               f"a swing with rates.sim_hz >= {imu:g}, or --swing none")
         self.calibrated = sc.on_ground or self.swing_scenario is not None
         _check_gates(str(self.scenario_file), dict(sc.gates), self.calibrated)
         self.rerun = _rerun_target(args.rerun)
@@ -355,6 +365,7 @@ class _Plan:
             _probe_scheduler(self.cluster)
         self.workers = args.workers
         self.warnings: list[str] = []  # printed once the run directory is in place ({run}: its path)
+        self.segment_loads: list = []  # runner.segment_loads.SegmentLoad of the flight (set in _run)
 
 
 # --------------------------------------------------------------------------- main
@@ -401,8 +412,13 @@ def _run(plan: _Plan, quiet: bool) -> int:
     elif plan.swing_scenario is not None:
         with stages("fly_swing", f"compass swing {plan.swing_scenario.name}"):
             swing = fly(plan.swing_scenario, plan.aircraft, source=str(plan.swing_file))
+    _check_synthesis(plan, flight, swing)
     if swing is None:
         plan.warnings.append(NO_CARD_WARNING)
+    from runner.segment_loads import load_warnings, segment_loads
+
+    plan.segment_loads = segment_loads(flight.truth, sc.segments)
+    plan.warnings += load_warnings(plan.segment_loads)
     fingerprint = _truth_fingerprint(flight.truth)
     if plan.resume is not None and plan.state.get("truth_sha256") not in (None, fingerprint):
         raise RunError(f"--resume {plan.resume}: the flight flown now differs from the one the campaign started "
@@ -417,12 +433,31 @@ def _run(plan: _Plan, quiet: bool) -> int:
             _tell_partial(run, plan, "interrupted")
             return 130
         _tell_partial(run, plan, "failed")
+        from sensors.synthesize import SynthesisError
+
+        if isinstance(exc, SynthesisError):  # the truth or the spec cannot be sensed: bad input, one line
+            raise RunError(f"{plan.scenario_file}: {exc}") from None
         raise
     for w in plan.warnings:
         print(f"ahrs-testbed run: warning: {w.replace('{run}', str(run.final))}", file=sys.stderr)
     if not quiet:
         print(f"run {sc.name}: {len(plan.seeds)} seed(s) -> {run.final}")
     return code
+
+
+def _check_synthesis(plan: _Plan, flight, swing) -> None:
+    """What the sensors cannot synthesize from the flown truth (:func:`sensors.synthesize.check_inputs`: rates
+    above the truth's, a truth too short or not finite) is bad input, found before the run directory is made."""
+    from runner.pipeline import sensor_spec
+    from sensors.synthesize import SynthesisError, check_inputs
+
+    spec = sensor_spec(plan.scenario, plan.aircraft)
+    for f, file in ((flight, plan.scenario_file), (swing, plan.swing_file)):
+        if f is not None:
+            try:
+                check_inputs(f.truth, spec)
+            except SynthesisError as exc:
+                raise RunError(f"{file or plan.scenario_file}: {exc}") from None
 
 
 def _interrupted(exc: BaseException | None) -> bool:
@@ -546,6 +581,8 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "seeds": plan.seeds,
         "engine": engine,
         "score": rep.score.to_dict(),
+        # the load factor each segment asked for and its peak flown (runner.segment_loads)
+        "segment_loads": [x.to_dict() for x in plan.segment_loads],
         "calibration": rep_row.get("swing"),  # the swing's own table 3
         "card_truth": card,  # the card against the injected iron (truth-side; runner.calibration_table)
         # what the filter assumed (runner.filter_config; before the log's temperatures and the card adjust it)
@@ -574,8 +611,8 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         print(f"ahrs-testbed run: warning: {warn}", file=sys.stderr)
     failed = [g for g in gates if not g.passed]
     for g in failed:
-        print(f"ahrs-testbed run: gate {g.gate} FAILED: {g.value:.6g} against the limit {g.limit:g} "
-              f"({len(rows)} seeds)", file=sys.stderr)
+        print(f"ahrs-testbed run: gate {g.gate} FAILED: {g.value:.6g}, allowed {g.bound} ({len(rows)} seeds)",
+              file=sys.stderr)
     return EXIT_GATES if failed else 0
 
 
@@ -643,7 +680,8 @@ def _write_report(path: Path, plan: _Plan, rep, rows, gates, engine: str, compar
     text = render_html(rep.score, rep.errors, title=title, meta=meta, calibration=calibration, card_truth=card,
                        monte_carlo_rows=[r["metrics"] for r in rows] if n > 1 or gates else None, gates=gates or None,
                        peers=comparison.metrics if comparison is not None else None, consistency=consistency,
-                       notes=[NO_CARD_WARNING] if calibration is None and not sc.on_ground else ())
+                       notes=[NO_CARD_WARNING] if calibration is None and not sc.on_ground else (),
+                       segment_loads=plan.segment_loads)
     write_report(path / "report.html", text)
 
 
@@ -661,7 +699,7 @@ def _log_rerun(path: Path, plan: _Plan, flight, rep, gates) -> None:
     ]
     for g in gates:
         events.append((t_end, "INFO" if g.passed else "WARN",
-                       f"gate {g.gate}: {g.value:.4g} (limit {g.limit:g}) {'PASS' if g.passed else 'FAIL'}"))
+                       f"gate {g.gate}: {g.value:.4g} (allowed {g.bound}) {'PASS' if g.passed else 'FAIL'}"))
 
     def record(target):
         log_run(flight.truth, rep.estimate, rep.log, events, target, err=rep.errors,
@@ -763,10 +801,10 @@ def _print_tables(rows, agg, gates, consistency=None) -> None:
             console.print(b)
     if gates:
         g = Table(title="gates", header_style="bold", box=box.SIMPLE_HEAD)
-        for c in ("gate", "value", "limit", "result"):
+        for c in ("gate", "value", "allowed", "result"):
             g.add_column(c, justify="left" if c == "gate" else "right")
         for x in gates:
-            g.add_row(x.gate, _fmt(x.value, 4), f"{x.limit:g}", "[green]PASS[/]" if x.passed else "[red]FAIL[/]")
+            g.add_row(x.gate, _fmt(x.value, 4), x.bound, "[green]PASS[/]" if x.passed else "[red]FAIL[/]")
         console.print(g)
 
 

@@ -7,8 +7,8 @@ line ``FILE:LINE: key.path: what is wrong (what is allowed)``.
 
 from __future__ import annotations
 
+import copy
 import datetime as _dt
-import difflib
 import json
 import re
 from collections.abc import Mapping
@@ -17,6 +17,8 @@ from typing import Any
 
 import yaml
 from pydantic import BaseModel, ValidationError
+
+from runner.config_hints import tuple_length, unknown_key_hint
 
 MAX_FILE_BYTES = 1_000_000
 
@@ -33,11 +35,26 @@ def _path_str(loc: tuple) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += ("." if out else "") + str(part)
+            text = str(part)
+            if not text or not text.isprintable() or text != text.strip():  # a key that would break the line
+                text = repr(text)
+            out += ("." if out else "") + text
     return out or "(document)"
 
 
 _TIMESTAMP = re.compile(r"^\d{4}-\d{2}-\d{2}$")
+#: a YAML 1.2 core-schema float that YAML 1.1 (PyYAML) reads as text: ``6e2``, ``1.5e3``, ``1e-3``
+_YAML12_NUMBER = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)[eE][-+]?[0-9]+$")
+
+
+class Lines(dict):
+    """``{key path: line}`` of a file, and ``number_text``: the paths of plain scalars that YAML 1.2 reads as
+    numbers and PyYAML's YAML 1.1 as text (``duration_s: 6e2``); :func:`validate` gives a number field the
+    number, any other field keeps the text."""
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self.number_text: set[tuple] = set()
 
 
 def _construct(node: yaml.Node, path: tuple, lines: dict[tuple, int], file: str) -> Any:
@@ -86,6 +103,8 @@ def _construct(node: yaml.Node, path: tuple, lines: dict[tuple, int], file: str)
             loader.dispose()
         if isinstance(value, _dt.datetime):
             value = value.date() if _TIMESTAMP.match(node.value) else value
+        if kind == "str" and node.style is None and _YAML12_NUMBER.match(value) and isinstance(lines, Lines):
+            lines.number_text.add(path)
         return value
     raise ConfigError(f"{file}:{node.start_mark.line + 1}: {_path_str(path)}: tag {tag!r} is not allowed (data only)")
 
@@ -116,7 +135,7 @@ def load_yaml(path: str | Path, what: str = "a scenario") -> tuple[Any, dict[tup
         raise ConfigError(f"{file}{where}: malformed YAML: {problem}") from exc
     if len(nodes) != 1 or nodes[0] is None:
         raise ConfigError(f"{file}: expected exactly one YAML document, found {len(nodes)}")
-    lines: dict[tuple, int] = {}
+    lines = Lines()
     data = _construct(nodes[0], (), lines, file)
     return data, lines
 
@@ -180,41 +199,84 @@ def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: s
     ``prefix``: where ``data`` sits in the file (``("sensors",)`` for a scenario's ``sensors:`` block), for
     the key path and the line number of the message (``lines`` are those of the whole file).
     ``strict_json``: validate as strict JSON, for a model that is not strict itself: ``true`` or ``"200"`` is
-    then no number, while a YAML list still fills a tuple field (strict Python mode would refuse it)."""
+    then no number, while a YAML list still fills a tuple field (strict Python mode would refuse it).
+    A number field given a YAML 1.2 number that YAML 1.1 reads as text (``6e2``, :class:`Lines`) takes it."""
     if not isinstance(data, dict):
         line = _line_for(prefix, lines) if prefix else 1
         raise ConfigError(f"{file}:{line}: {_path_str(prefix)}: expected a mapping of keys, got {type(data).__name__}")
-    try:
-        if strict_json:  # a YAML date or the like goes in as its text: a date field parses it, a number refuses it
-            return model.model_validate_json(json.dumps(data, default=str), strict=True)
-        return model.model_validate(data)
-    except ValidationError as exc:
-        errs = exc.errors(include_url=False)
-        # report the most specific (deepest) error first: it is the one that names the real key
-        err = max(errs, key=lambda e: len(e.get("loc", ())))
-        loc = tuple(p for p in err.get("loc", ()) if not (isinstance(p, str) and p[:1].isupper() and "_" not in p))
-        loc = tuple(p for p in loc if p not in _TAGS)
-        if err.get("type") in ("union_tag_invalid", "union_tag_not_found"):
-            loc = loc + (str((err.get("ctx") or {}).get("discriminator", "type")).strip("'"),)
-        loc = tuple(prefix) + loc
-        line = _line_for(loc, lines)
-        where = f":{line}" if line else ""
-        raise ConfigError(f"{file}{where}: {_path_str(loc)}: {_describe(err)}{_unknown_key_hint(model, err)}") from None
+    texts = getattr(lines, "number_text", None)
+    while True:
+        try:
+            if strict_json:  # a YAML date or the like goes in as its text: a date field parses it, a number refuses it
+                return model.model_validate_json(json.dumps(data, default=str), strict=True)
+            return model.model_validate(data)
+        except ValidationError as exc:
+            errs = exc.errors(include_url=False)
+            fixed = _numbers_from_text(data, errs, tuple(prefix), texts) if texts else None
+            if fixed is None:
+                raise ConfigError(_message(model, errs, lines, file, tuple(prefix))) from None
+            data = fixed
 
 
-def _unknown_key_hint(model: type[BaseModel], err: dict) -> str:
-    """For an unknown top-level key: the closest allowed keys, or the allowed keys when they are few."""
-    loc = err.get("loc", ())
-    if err.get("type") != "extra_forbidden" or len(loc) != 1:
-        return ""
-    names = sorted(model.model_fields)
-    close = difflib.get_close_matches(str(loc[0]), names, n=1, cutoff=0.6)
-    if close:
-        return f"; did you mean {close[0]!r}?"
-    hint = getattr(model, "keys_hint", None)
-    if hint:
-        return f"; allowed: {hint}"
-    return "; allowed: " + ", ".join(names) if len(names) <= 20 else ""
+_NUMBER_ERRORS = frozenset({"float_type", "float_parsing", "int_type", "int_parsing"})
+
+
+def _data_loc(loc: tuple) -> tuple:
+    """An error location as a key path of the file: without the union members' class names and tags."""
+    loc = tuple(p for p in loc if not (isinstance(p, str) and p[:1].isupper() and "_" not in p))
+    return tuple(p for p in loc if p not in _TAGS)
+
+
+def _numbers_from_text(data: dict, errs: list, prefix: tuple, texts: set) -> dict | None:
+    """A copy of ``data`` with the YAML 1.2 number texts that number fields refused as numbers; None if none."""
+    out, changed = None, False
+    for err in errs:
+        loc = _data_loc(tuple(err.get("loc", ())))
+        if err.get("type") not in _NUMBER_ERRORS or not loc or prefix + loc not in texts:
+            continue
+        out = copy.deepcopy(data) if out is None else out
+        try:
+            parent = out
+            for part in loc[:-1]:
+                parent = parent[part]
+            text = parent[loc[-1]]
+        except (KeyError, IndexError, TypeError):
+            continue
+        if not isinstance(text, str):
+            continue
+        number: float | int = float(text)
+        if err["type"].startswith("int") and number.is_integer():
+            number = int(number)
+        parent[loc[-1]] = number
+        changed = True
+    return out if changed else None
+
+
+def _message(model: type[BaseModel], errs: list, lines: dict, file: str, prefix: tuple) -> str:
+    # the most specific (deepest) error first: it names the real key; at one depth an unknown key before the
+    # missing one it was probably meant to be (``duraton_s`` for ``duration_s``)
+    err = max(errs, key=lambda e: (len(e.get("loc", ())), e.get("type") == "extra_forbidden"))
+    raw = tuple(err.get("loc", ()))
+    loc = _data_loc(raw)
+    kind = err.get("type")
+    text = _describe(err)
+    hint = ""
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        loc = loc + (str((err.get("ctx") or {}).get("discriminator", "type")).strip("'"),)
+    elif kind == "extra_forbidden":
+        hint = unknown_key_hint(model, raw)
+    elif (kind == "missing" and raw and isinstance(raw[-1], int)) or kind == "too_long":
+        tuple_loc = raw[:-1] if kind == "missing" else raw
+        length = tuple_length(model, tuple_loc)
+        if length is not None:  # a tuple with too few or too many items: say how many it takes
+            loc = _data_loc(tuple_loc)
+            given = err.get("input")
+            n = len(given) if isinstance(given, (list, tuple)) else "?"
+            text = f"{n} {length[1] if n != 1 else length[1][:-1]} given; allowed: exactly {length[0]} {length[1]}"
+    loc = prefix + loc
+    line = _line_for(loc, lines)
+    where = f":{line}" if line else ""
+    return f"{file}{where}: {_path_str(loc)}: {text}{hint}"
 
 
 # discriminator tags that pydantic inserts into error locations (the maneuver type names)

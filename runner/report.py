@@ -309,7 +309,7 @@ def fig_monte_carlo(rows: Sequence[Mapping[str, float]], gates: Sequence[GateRes
         ax.set_ylabel("runs", fontsize=8)
         if g is not None:
             color = "#2a7f3f" if g.passed else "#b0203a"
-            ax.axvline(g.limit, color=color, ls="--", lw=1.5, label=f"limit {g.limit:g}")
+            ax.axvline(g.limit, color=color, ls="--", lw=1.5, label=f"allowed {g.bound or g.limit}")
             if math.isfinite(g.value):
                 ax.axvline(g.value, color="k", lw=1.2, label=f"{how} {g.value:.3g}")
             ax.set_title(f"{g.gate}: {'PASS' if g.passed else 'FAIL'}", fontsize=9, color=color)
@@ -385,12 +385,14 @@ def _table4(score: RunScore) -> str:
     return _table(["", "roll (deg)", "pitch (deg)", "heading (deg)", "tilt (deg)", "eps_D (deg)"], rows, "t4")
 
 
-def _segments_table(score: RunScore) -> str:
+def _segments_table(score: RunScore, loads: Sequence[Any] = ()) -> str:
     rec = {r.index: r for r in score.recovery}
+    g = {x.index: x for x in loads}  # runner.segment_loads.SegmentLoad: the g asked and the peak flown
     rows = []
     for sg in score.segments:
         st = sg.stats
         r = rec.get(sg.index)
+        asked = g.get(sg.index)
         rows.append(
             [
                 html.escape(sg.name if sg.name.startswith(f"{sg.index}:") else f"{sg.index}: {sg.name}"),
@@ -406,7 +408,7 @@ def _segments_table(score: RunScore) -> str:
                 st["heading_eps"].rms_deg,
                 r.tilt_s if r else None,
                 r.heading_s if r else None,
-            ]
+            ] + ([asked.requested_g if asked else None, asked.peak_g if asked else None] if g else [])
         )
     hdr = [
         "segment",
@@ -422,7 +424,7 @@ def _segments_table(score: RunScore) -> str:
         "eps_D RMS",
         "tilt recovery (s)",
         "eps_D recovery (s)",
-    ]
+    ] + (["g asked", "g peak"] if g else [])
     return _table(hdr, rows, "seg")
 
 
@@ -475,8 +477,8 @@ def _gates_table(gates: Sequence[GateResult]) -> str:
     rows = []
     for g in gates:
         verdict = "<span class='pass'>PASS</span>" if g.passed else "<span class='fail'>FAIL</span>"
-        rows.append([html.escape(g.gate), g.value, g.limit, verdict])
-    return _table(["gate", "value", "limit", "result"], rows, "gates", nd=4)
+        rows.append([html.escape(g.gate), g.value, html.escape(g.bound or f"<= {g.limit:g}"), verdict])
+    return _table(["gate", "value", "allowed", "result"], rows, "gates", nd=4)
 
 
 # --------------------------------------------------------------------------- page
@@ -566,6 +568,7 @@ def render_html(
     zoom_window_s: float = 45.0,
     consistency: Any = None,
     notes: Sequence[str] = (),
+    segment_loads: Sequence[Any] = (),
 ) -> str:
     """The report page (self-contained HTML string).
 
@@ -575,6 +578,7 @@ def render_html(
     ``monte_carlo_rows`` (per-run :meth:`RunScore.flat` dicts) and ``gates`` (from
     :func:`runner.scoring.evaluate_gates`): the Monte Carlo section.  ``peers``: name -> flat metrics.
     ``notes``: warnings about how the run was made (e.g. no compass swing), shown under the header.
+    ``segment_loads``: :func:`runner.segment_loads.segment_loads`, the g asked and flown in the segment table.
     """
     s = score.stats
     parts = [
@@ -638,7 +642,7 @@ def render_html(
     parts.append(f"<img alt='zoom' src='data:image/png;base64,{zoom}'>")
 
     parts.append("<h2>Per maneuver segment</h2>")
-    parts.append(_segments_table(score))
+    parts.append(_segments_table(score, segment_loads))
     cfg = score.config
     parts.append(
         f"<p class='note'>Angles in deg. Recovery: time after the segment ends until tilt stays below "

@@ -39,12 +39,26 @@ class RunDir:
         self.stamp = stamp or _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
         self.path: Path = self.parent / f".{self.stamp}.{os.getpid()}.partial"
         self.final: Path | None = None
+        self._made: list[Path] = []  # the directories above the run that entering made (deepest first)
 
     def __enter__(self) -> RunDir:
         check_run_parent(self.parent.parent, self.parent.name)
+        up = self.parent
+        while not up.exists() and up != up.parent:
+            self._made.append(up)
+            up = up.parent
         self.parent.mkdir(parents=True, exist_ok=True)
         self.path.mkdir()
         return self
+
+    def remove_made_dirs(self) -> None:
+        """After a failure: remove the directories entering made (``results/<scenario>``, a new results root)
+        while they are empty, so that a failed first run leaves nothing behind."""
+        for d in self._made:
+            try:
+                d.rmdir()
+            except OSError:  # another run's directory is there now, or it was never made
+                return
 
     def copy_input(self, src: str | Path, name: str) -> None:
         shutil.copyfile(src, self.path / name)
@@ -52,6 +66,7 @@ class RunDir:
     def __exit__(self, exc_type, exc, tb) -> bool:
         if exc_type is not None:
             shutil.rmtree(self.path, ignore_errors=True)
+            self.remove_made_dirs()
             return False
         n = 1
         final = self.parent / self.stamp

@@ -287,6 +287,7 @@ class CampaignDir(RunDir):
                     p.unlink(missing_ok=True)
                 return False
             shutil.rmtree(self.path, ignore_errors=True)
+            self.remove_made_dirs()
             return False
         return super().__exit__(exc_type, exc, tb)
 

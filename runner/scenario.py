@@ -12,9 +12,16 @@ import datetime as _dt
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from runner.config import ConfigError, load_yaml, register_tags, validate
+from runner.scenario_checks import (  # noqa: F401
+    MIN_AIRBORNE_TAS,
+    check_envelope,
+    check_rates,
+    check_swing_rate,
+    check_swing_start,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 AIRCRAFT_DIR = REPO / "aircraft"
@@ -313,6 +320,17 @@ class Start(_Strict):
     heading_deg: float = Field(ge=0, lt=360)
     date: _dt.date
 
+    @field_validator("date", mode="before")
+    @classmethod
+    def _date_text(cls, v):
+        """A quoted ``'2026-06-15'`` (as ``sense`` writes dates) is the date it names."""
+        if isinstance(v, str):
+            try:
+                return _dt.date.fromisoformat(v)
+            except ValueError:
+                raise ValueError(f"{v!r} is not a date; allowed: YYYY-MM-DD") from None
+        return v
+
     @model_validator(mode="after")
     def _date_in_model(self):
         if not in_wmm_life(self.date):
@@ -366,7 +384,9 @@ class Scenario(_Strict):
     # (runner.filter_config), validated at load time like the sensors
     ahrs: dict[str, Any] = Field(default_factory=dict)
     monte_carlo: MonteCarlo | None = None
-    gates: dict[str, float] = Field(default_factory=dict)
+    # limits of the Monte Carlo gates: a number (its direction the metric's) or {min: x} / {max: x}
+    # (runner.gates; load_scenario checks them, with the line, through check_gates)
+    gates: dict[str, Any] = Field(default_factory=dict)
     # the ground-swing scenario whose calibration the run uses: a file relative to this one, or "none"
     swing: str | None = Field(None, min_length=1, max_length=500)
 
@@ -389,10 +409,6 @@ class Scenario(_Strict):
     @property
     def on_ground(self) -> bool:
         return self.segments[0].type == "ground_swing"
-
-
-#: the slowest airborne start (m/s) the trim and the maneuver autopilot take
-MIN_AIRBORNE_TAS = 100.0
 
 
 def aircraft_path(name: str) -> Path:
@@ -423,12 +439,14 @@ def load_scenario(path: str | Path, check_swing: bool = False) -> tuple[Scenario
     scenario: Scenario = validate(Scenario, data, lines, file)  # type: ignore[assignment]
     line = lines.get(("aircraft",))
     aircraft = load_aircraft(scenario.aircraft, f"{file}:{line}" if line else file)
-    _check_against_envelope(scenario, aircraft, file, lines)
+    check_envelope(scenario, aircraft, file, lines)
+    check_swing_start(scenario, file, lines)
     from sensors.spec import SensorSpec
 
     spec = SensorSpec()
     if scenario.sensors:  # checked here, before anything is flown (runner.pipeline.sensor_spec uses it)
         spec = validate(SensorSpec, dict(scenario.sensors), lines, file, prefix=("sensors",), strict_json=True)
+    check_rates(scenario, spec, file, lines)
     if scenario.ahrs:
         from runner.filter_config import AhrsOverrides, imu_rate_conflict
 
@@ -439,9 +457,11 @@ def load_scenario(path: str | Path, check_swing: bool = False) -> tuple[Scenario
             raise ConfigError(f"{file}:{lines.get(('ahrs', field), '')}: ahrs.{field}: {what}")
     if scenario.gates:
         with_swing = scenario.on_ground or scenario.swing != "none" or not check_swing
-        check_gates(file, dict(scenario.gates), with_swing, lines)
-    if check_swing and not scenario.on_ground and scenario.swing not in (None, "none"):
-        _check_swing_key(scenario, Path(path), lines)
+        gates = check_gates(file, dict(scenario.gates), with_swing, lines)
+        if gates != scenario.gates:
+            scenario = scenario.model_copy(update={"gates": gates})
+    if check_swing and not scenario.on_ground and scenario.swing != "none":
+        _check_swing_key(scenario, Path(path), lines, spec.imu_rate_hz)
     return scenario, aircraft
 
 
@@ -461,23 +481,32 @@ def gate_metric_names(with_swing: bool) -> list[str]:
     return names
 
 
-def check_gates(file: str, gates: dict[str, float], with_swing: bool, lines: dict | None = None) -> None:
-    """Every gate names a metric with an aggregate and has a number for its limit; else a one-line
-    :class:`ConfigError` naming the file (and line), the gate and what is allowed."""
-    import math
+def check_gates(file: str, gates: dict[str, Any], with_swing: bool, lines: dict | None = None) -> dict[str, Any]:
+    """Every gate names a metric with an aggregate and has a limit :func:`runner.gates.gate_bounds` takes (a
+    finite number in the metric's direction and range, or ``{min: x}`` / ``{max: x}``); else a one-line
+    :class:`ConfigError` naming the file (and line), the gate and what is allowed.  Returns the gates with
+    YAML 1.2 number texts (``6e-2``, :class:`runner.config.Lines`) as the numbers they are."""
+    from runner.gates import _parse_gate, gate_bounds
 
-    from runner.scoring import _parse_gate
-
+    lines = lines or {}
+    texts = getattr(lines, "number_text", set())
     names = gate_metric_names(with_swing)
+    out: dict[str, Any] = {}
     for gate, limit in gates.items():
-        line = (lines or {}).get(("gates", gate))
+        path = ("gates", gate)
+        if isinstance(limit, dict):
+            limit = {k: float(v) if path + (k,) in texts and isinstance(v, str) else v for k, v in limit.items()}
+        elif path in texts and isinstance(limit, str):
+            limit = float(limit)
+        line = lines.get(path)
         where = f"{file}:{line}" if line else file
         try:
-            _parse_gate(gate, names)
+            metric, _ = _parse_gate(gate, names)
+            gate_bounds(gate, metric, limit)
         except ValueError as exc:
             raise ConfigError(f"{where}: {exc}") from None
-        if not isinstance(limit, int | float) or math.isnan(float(limit)):
-            raise ConfigError(f"{where}: gates: {gate}: the limit must be a number, got {limit!r}")
+        out[gate] = limit
+    return out
 
 
 def swing_file(named: str, scenario_file: Path) -> Path:
@@ -494,7 +523,14 @@ def swing_file(named: str, scenario_file: Path) -> Path:
     return p
 
 
-def _check_swing_key(scenario: Scenario, scenario_file: Path, lines: dict) -> None:
+def _check_swing_key(scenario: Scenario, scenario_file: Path, lines: dict, imu_rate_hz: float) -> None:
+    """The scenario's swing (its ``swing:`` file, else scenarios/swing.yaml): a compass swing that this
+    scenario's unit can sense (its ``rates.sim_hz`` at least the IMU rate)."""
+    if scenario.swing is None:
+        default = SCENARIO_DIR / "swing.yaml"
+        if default.is_file():
+            check_swing_rate(imu_rate_hz, load_scenario(default)[0], default, str(scenario_file), lines)
+        return
     line = lines.get(("swing",))
     where = f"{scenario_file}:{line}: swing: {scenario.swing}" if line else f"{scenario_file}: swing: {scenario.swing}"
     allowed = "allowed: a scenario of ground_swing segments (relative to this file or in scenarios/), or 'none'"
@@ -507,36 +543,7 @@ def _check_swing_key(scenario: Scenario, scenario_file: Path, lines: dict) -> No
         raise ConfigError(f"{where}: {exc}") from None
     if not swing.on_ground:
         raise ConfigError(f"{where}: {p} is not a compass swing; {allowed}")
-
-
-def _check_against_envelope(scenario: Scenario, aircraft: Aircraft, file: str, lines: dict) -> None:
-    env = aircraft.envelope
-    for i, seg in enumerate(scenario.segments):
-        for key in ("g", "g_start", "g_end"):
-            g = getattr(seg, key, None)
-            if g is not None and g > env.g_max:
-                where = lines.get(("segments", i, key), lines.get(("segments", i)))
-                raise ConfigError(
-                    f"{file}:{where}: segments[{i}].{key}: {g} is beyond the {aircraft.name} limit; "
-                    f"allowed <= {env.g_max}"
-                )
-        rate = getattr(seg, "rate_deg_s", None)
-        if rate is not None and seg.type != "ground_swing" and rate > env.roll_rate_max_deg_s:
-            where = lines.get(("segments", i, "rate_deg_s"), lines.get(("segments", i)))
-            raise ConfigError(
-                f"{file}:{where}: segments[{i}].rate_deg_s: {rate} is beyond the {aircraft.name} roll-rate limit; "
-                f"allowed <= {env.roll_rate_max_deg_s}"
-            )
-    if not scenario.on_ground and scenario.start.tas_mps < MIN_AIRBORNE_TAS:
-        raise ConfigError(
-            f"{file}:{lines.get(('start', 'tas_mps'), lines.get(('start',)))}: start.tas_mps: "
-            f"{scenario.start.tas_mps} is too slow for an airborne start; allowed >= {MIN_AIRBORNE_TAS:g}"
-        )
-    if not scenario.on_ground and scenario.start.alt_m < env.floor_alt_m:
-        raise ConfigError(
-            f"{file}:{lines.get(('start', 'alt_m'))}: start.alt_m: {scenario.start.alt_m} is below the floor altitude; "
-            f"allowed >= {env.floor_alt_m}"
-        )
+    check_swing_rate(imu_rate_hz, swing, p, str(scenario_file), lines)
 
 
 def segment_name(i: int, seg) -> str:

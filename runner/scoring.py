@@ -42,6 +42,7 @@ from ahrs.rotations import (
     rotvec_from_quat,
 )
 from ahrs.scalar_ops import dcm_into
+from runner.gates import AGGREGATES, GateResult, _parse_gate, aggregate_runs, evaluate_gates  # noqa: F401
 from sensors.truth import Truth
 
 __all__ = [
@@ -1042,92 +1043,3 @@ def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = Non
         air_rejected_frac=estimate.air_rejected_fraction(),
     )
     return score, err
-
-
-# --------------------------------------------------------------------------- Monte Carlo and gates
-
-AGGREGATES = ("p50", "p95", "max", "min", "mean")
-
-
-def _agg(v: np.ndarray, how: str) -> float:
-    v = np.asarray(v, dtype=float)
-    v = v[~np.isnan(v)]
-    if v.size == 0:
-        return float("nan")
-    if how == "max":
-        return float(v.max())
-    if how == "min":
-        return float(v.min())
-    if how == "mean":
-        return float(v.mean())
-    # +inf (never recovered) must survive a percentile: interpolate on a finite stand-in
-    big = np.finfo(float).max
-    p = float(np.percentile(np.where(np.isposinf(v), big, np.where(np.isneginf(v), -big, v)), float(how[1:])))
-    return p if abs(p) < 1e300 else math.copysign(math.inf, p)
-
-
-def aggregate_runs(rows: Sequence[Mapping[str, float]]) -> dict[str, dict[str, float]]:
-    """Per-run flat metrics (one mapping per seed) -> ``{metric: {p50, p95, max, min, mean, n}}``."""
-    if not rows:
-        return {}
-    keys = [k for k in rows[0] if all(k in r for r in rows)]
-    out = {}
-    for k in keys:
-        v = np.array([float(r[k]) if r[k] is not None else np.nan for r in rows])
-        out[k] = {a: _agg(v, a) for a in AGGREGATES}
-        out[k]["n"] = int(np.sum(~np.isnan(v)))
-    return out
-
-
-class GateResult(NamedTuple):
-    gate: str
-    value: float
-    limit: float
-    passed: bool
-
-
-def _parse_gate(gate: str, metrics: Sequence[str]) -> tuple[str, str]:
-    """``roll_rms_p95_deg`` -> (``roll_rms_deg``, ``p95``); ``nees_mean_p50`` -> (``nees_mean``, ``p50``).
-
-    The aggregate is the last token, or the one before a trailing unit token.
-    """
-    tok = gate.split("_")
-    if len(tok) >= 2 and tok[-1] in AGGREGATES and "_".join(tok[:-1]) in metrics:
-        return "_".join(tok[:-1]), tok[-1]
-    if len(tok) >= 3 and tok[-2] in AGGREGATES:
-        metric = "_".join(tok[:-2] + tok[-1:])
-        if metric in metrics:
-            return metric, tok[-2]
-    raise ValueError(
-        f"gates: unknown gate {gate!r}; a gate is a metric with an aggregate ({', '.join(AGGREGATES)}) "
-        f"before its unit, e.g. 'roll_rms_p95_deg'; metrics: {', '.join(sorted(metrics))}"
-    )
-
-
-def evaluate_gates(
-    rows_or_agg: Sequence[Mapping[str, float]] | Mapping[str, Mapping[str, float]],
-    gates: Mapping[str, float | Mapping[str, float]],
-) -> list[GateResult]:
-    """Evaluate gates on per-run rows (or their :func:`aggregate_runs`).
-
-    A gate value is an upper limit (``{'roll_rms_p95_deg': 0.15}`` passes when the 95th percentile over
-    runs of ``roll_rms_deg`` is <= 0.15), or ``{'min': x}`` for a lower limit / ``{'max': x}``.
-    A NaN value fails.  Raises ValueError naming an unknown gate.
-    """
-    agg = rows_or_agg if isinstance(rows_or_agg, Mapping) else aggregate_runs(rows_or_agg)
-    out = []
-    for gate, lim in gates.items():
-        metric, how = _parse_gate(gate, list(agg))
-        value = float(agg[metric][how])
-        if isinstance(lim, Mapping):
-            if set(lim) - {"min", "max"} or not lim:
-                raise ValueError(f"gates: {gate}: a limit is a number or a mapping with 'min' and/or 'max'")
-            lo = float(lim.get("min", -math.inf))
-            hi = float(lim.get("max", math.inf))
-            passed = math.isfinite(value) and lo <= value <= hi
-            limit = hi if "max" in lim else lo
-        else:
-            limit = float(lim)
-            passed = (not math.isnan(value)) and value <= limit
-        out.append(GateResult(gate, value, limit, bool(passed)))
-    return out

@@ -72,14 +72,23 @@ def test_a_file_in_place_of_the_run_directory_is_refused_before_flying(tmp_path,
 
 
 def test_failed_run_leaves_nothing_that_looks_complete(tmp_path):
+    """A failed run removes its partial directory and the directories it made for it (a new results root,
+    results/<scenario>), but none that held anything before."""
     root = tmp_path / "results"
-    try:
-        with RunDir(root, "x") as run:
-            (run.path / "truth.parquet").write_text("half")
-            raise RuntimeError("boom")
-    except RuntimeError:
-        pass
-    assert list((root / "x").iterdir()) == []
+
+    def fail():
+        try:
+            with RunDir(root, "x") as run:
+                (run.path / "truth.parquet").write_text("half")
+                raise RuntimeError("boom")
+        except RuntimeError:
+            pass
+
+    fail()
+    assert not root.exists()
+    (root / "x" / "earlier").mkdir(parents=True)
+    fail()
+    assert [p.name for p in (root / "x").iterdir()] == ["earlier"]
 
 
 def test_wind_separates_air_and_ground_velocity():
@@ -113,3 +122,36 @@ def load_scenario_text(text, _n=[0]):  # noqa: B006 - a counter for unique temp 
     p = d / f"s{_n[0]}.yaml"
     p.write_text(text)
     return load_scenario(p)
+
+
+WIND_UP = """\
+name: wind_up
+aircraft: f16
+start: {lat_deg: 40, lon_deg: 116, alt_m: 5000, tas_mps: 250, heading_deg: 90, date: 2026-06-15}
+segments:
+  - {type: cruise, duration_s: 2}
+  - {type: wind_up_turn, g_start: 2, g_end: 6, duration_s: 10}
+"""
+
+
+def test_fly_records_the_g_asked_and_flown_and_warns_when_they_differ(tmp_path, capsys):
+    """flight.json has the g each segment asked for next to the peak flown; a peak more than 10 % off (either
+    way) is one warning line on stderr, the exit status unchanged."""
+    from runner.segment_loads import G_TOLERANCE
+
+    scen = tmp_path / "wind_up.yaml"
+    scen.write_text(WIND_UP)
+    assert main(["fly", str(scen), "--results", str(tmp_path / "r"), "--quiet"]) == 0
+    (run,) = (tmp_path / "r" / "wind_up").iterdir()
+    (load,) = json.loads((run / "flight.json").read_text())["segment_loads"]  # the cruise asks for no g
+    truth = read_truth(run / "truth.parquet")
+    peak = float(truth.nz_g[truth.segment == 1].max())
+    assert load["index"] == 1 and load["name"] == "1:wind_up_turn" and load["requested_g"] == 6.0
+    assert math.isclose(load["peak_g"], peak, abs_tol=1e-3) and 1.5 < peak < 9.0
+    missed = abs(peak / 6.0 - 1.0) > G_TOLERANCE
+    assert load["missed"] is missed
+    warn = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(warn) == int(missed)
+    if missed:
+        assert warn[0].startswith("ahrs-testbed fly: warning: segment 1 (1:wind_up_turn) asked for 6 g and peaked "
+                                  f"at {peak:.2f} g")

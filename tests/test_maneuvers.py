@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import math
 
 import numpy as np
@@ -147,3 +148,46 @@ def test_sorties_are_the_papers():
     t3 = flown("flight3").truth
     assert (np.degrees(e3.pitch) > 85).sum() * t3.dt > 60  # near-vertical for more than a minute in all
     assert (np.degrees(np.abs(e3.roll)) > 175).sum() * t3.dt > 200
+
+
+def test_segment_loads_compare_the_peak_with_the_request():
+    """The g asked (a figure's g, its default, a wind-up turn's larger end; none for a turn by bank) against the
+    peak nz of the segment's samples, and a warning only beyond the tolerance, short or over."""
+    from types import SimpleNamespace
+
+    from runner.scenario import Scenario
+    from runner.segment_loads import G_TOLERANCE, load_warnings, segment_loads
+
+    sc = Scenario.model_validate({
+        "name": "g", "aircraft": "f16",
+        "start": {"lat_deg": 40, "lon_deg": 116, "alt_m": 5000, "tas_mps": 250, "heading_deg": 0,
+                  "date": datetime.date(2026, 6, 15)},
+        "segments": [{"type": "loop"}, {"type": "wind_up_turn", "g_start": 6, "g_end": 2, "duration_s": 5},
+                     {"type": "level_turn", "bank_deg": 60, "duration_s": 5}, {"type": "immelmann", "g": 5.5},
+                     {"type": "barrel_roll"}]})
+    peaks = [5.0 * (1 + G_TOLERANCE) - 0.01, 6.0 * 1.2, 2.0, 4.8, 3.0 * (1 - G_TOLERANCE) + 0.01]
+    seg = np.repeat(np.arange(5), 3)
+    nz = np.concatenate([[1.0, p, 1.5] for p in peaks])
+    truth = SimpleNamespace(segment=seg, nz_g=nz, segment_names=[f"{i}:{s.type}" for i, s in enumerate(sc.segments)])
+    loads = segment_loads(truth, sc.segments)
+    assert [(x.index, x.requested_g, x.peak_g) for x in loads] == [
+        (0, 5.0, peaks[0]), (1, 6.0, peaks[1]), (3, 5.5, 4.8), (4, 3.0, peaks[4])]
+    warn = load_warnings(loads)
+    assert len(warn) == 2 and warn[0].startswith("segment 1 (1:wind_up_turn) asked for 6 g and peaked at 7.20 g (+20 %")
+    assert warn[1].startswith("segment 3 (3:immelmann) asked for 5.5 g and peaked at 4.80 g (-13 %")
+
+
+def test_an_envelope_failure_shows_the_value_apart_from_the_limit():
+    """999.96 m against a 1000 m floor read '1000 m is below the floor altitude 1000 m' (rounded to metres)."""
+    from runner.autopilot import APState, Controller, SegmentFailed
+    from runner.scenario import load_aircraft
+
+    c = Controller(load_aircraft("f16"))
+    ok = dict(t=0.0, roll=0.0, pitch=0.0, heading=0.0, p=0.0, q=0.0, alt=5000.0, hdot=0.0, tas=250.0, nz=1.0,
+              alpha=0.05)
+    c.check_envelope(APState(**ok))
+    for change, text in ((dict(alt=999.96), "altitude 999.96 m is below the floor altitude 1000 m"),
+                         (dict(tas=79.999), "true airspeed 79.999 m/s below 80 m/s"),
+                         (dict(alpha=math.radians(26.04)), "angle of attack 26.04 deg past the 26 deg limit")):
+        with pytest.raises(SegmentFailed, match=text):
+            c.check_envelope(APState(**{**ok, **change}))

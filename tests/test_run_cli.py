@@ -13,7 +13,7 @@ import pytest
 from ahrs.variants import DEFAULT_VARIANT
 from runner import cmd_run
 from runner.cli import main
-from runner.scenario import gate_metric_names
+from runner.scenario import SCENARIO_DIR, gate_metric_names
 
 SHORT = """\
 name: short
@@ -94,7 +94,7 @@ def test_single_run_writes_a_complete_run_directory(single):
     assert {p.name for p in run.iterdir()} == RUN_FILES
     m = json.loads((run / "metrics.json").read_text())
     for key in ("scenario", "variant", "seed", "seeds", "score", "calibration", "card_truth", "monte_carlo", "gates",
-                "gates_passed", "stage_wall_s"):
+                "gates_passed", "stage_wall_s", "segment_loads"):
         assert key in m, key
     assert m["scenario"] == "short" and m["seeds"] == [0] and m["monte_carlo"]["n_runs"] == 1
     flat = m["score"]["flat"]
@@ -269,6 +269,13 @@ _OWN_SWING = "(the scenario's own swing: no --swing)"
         ("", ["--first-seed", str(2**63 - 1), "--seeds", "2"], "allowed: first seed + seeds - 1 <= "),
         ("monte_carlo: {seeds: 1, first_seed: 9223372036854775808}", [], "monte_carlo.first_seed"),
         ("", ["--rerun", "connect", "http://x"], "--rerun connect http://x: not a Rerun URL"),
+        # rates the sensor synthesis cannot take: refused before the flight, not a traceback after it
+        ("rates: {sim_hz: 100}", [], "rates.sim_hz: 100 Hz is below the IMU rate"),
+        ("sensors: {imu_rate_hz: 1000}", [], "sensors.imu_rate_hz: 1000 Hz is above the simulation rate"),
+        ("sensors: {mag: {rate_hz: 400}}", [], "sensors.mag.rate_hz: 400 Hz is above the IMU rate"),
+        ("rates: {sim_hz: 2000}\nsensors: {imu_rate_hz: 1000}", ["--swing", str(SCENARIO_DIR / "swing.yaml")],
+         "rates.sim_hz: 800 Hz is below the IMU rate of"),
+        ("gates: {nees_frac_inside_p50: {min: 1.5}}", [], "allowed: a number from 0 to 1"),
     ],
 )
 def test_bad_input_exit_2_before_any_work(tmp_path, capsys, monkeypatch, extra, argv, needle):
@@ -280,6 +287,24 @@ def test_bad_input_exit_2_before_any_work(tmp_path, capsys, monkeypatch, extra, 
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("inside", [False, True], ids=["before_the_run_directory", "inside_it"])
+def test_a_spec_the_synthesis_refuses_is_one_line_exit_2_and_leaves_nothing(tmp_path, capsys, monkeypatch, inside):
+    """Past the scenario's checks (disabled here), the synthesis's own refusal (sensors.synthesize.SynthesisError)
+    is bad input: one line, exit 2, and no results directory (it used to be a traceback and an empty one)."""
+    import runner.scenario
+
+    monkeypatch.setattr(runner.scenario, "check_rates", lambda *a, **k: None, raising=False)
+    if inside:  # the same refusal from the seed's own synthesis, inside the partial run directory
+        monkeypatch.setattr(cmd_run, "_check_synthesis", lambda *a, **k: None, raising=False)
+    scen = write_short(tmp_path, "rates: {sim_hz: 100}")
+    results = tmp_path / "r" / "new"
+    rc = main(["run", str(scen), "--swing", "none", "--results", str(results), "--quiet", "--rerun", "none"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1, err
+    assert f"{scen}: sensors.imu_rate_hz: 200.0 Hz exceeds the truth rate 100 Hz" in err[0]
     assert not (tmp_path / "r").exists()
 
 

@@ -88,7 +88,56 @@ BAD = [
      r":3: start\.tas_mps: 50(\.0)? is too slow for an airborne start; allowed >= 100"),
     # what run refuses, validate refuses: gate names, the swing file, seeds numpy and runs.parquet take
     (GOOD + "gates: {tilt_rms_p95_degg: 1.0}\n", r":9: gates: unknown gate 'tilt_rms_p95_degg'; a gate is a metric"),
-    (GOOD + "gates: {roll_rms_p95_deg: .nan}\n", r":9: gates: roll_rms_p95_deg: the limit must be a number"),
+    (GOOD + "gates: {roll_rms_p95_deg: .nan}\n", r":9: gates: roll_rms_p95_deg: the limit must be a finite number"),
+    # a limit is finite and within what its metric can be, a bare one only where a direction is better
+    (GOOD + "gates: {roll_rms_p95_deg: .inf}\n",
+     r":9: gates: roll_rms_p95_deg: the limit must be a finite number, got inf; allowed: a finite number >= 0"),
+    (GOOD + "gates: {roll_rms_p95_deg: -1}\n",
+     r":9: gates: roll_rms_p95_deg: the limit -1 is outside what roll_rms_deg can be; allowed: a finite number >= 0"),
+    (GOOD + "gates: {nees_frac_inside_p50: 1.5}\n", r":9: gates: nees_frac_inside_p50: the limit 1.5 is outside .*"
+                                                    r"allowed: a number from 0 to 1"),
+    (GOOD + "gates: {nees_mean_p50: 3}\n", r":9: gates: nees_mean_p50: nees_mean has no better direction, .*allowed: "
+                                           r"\{min: x\}, \{max: x\} or both"),
+    (GOOD + "gates: {nees_mean_p50: {min: 3.5, max: 2.5}}\n", r":9: gates: nees_mean_p50: min 3.5 is above max 2.5"),
+    (GOOD + "gates: {roll_rms_p95_deg: {below: 1}}\n", r":9: gates: roll_rms_p95_deg: a limit mapping takes the keys "
+                                                       r"min and/or max, got below"),
+    (GOOD + "gates: {nees_frac_inside_min: {min: true}}\n",
+     r":9: gates: nees_frac_inside_min\.min: the limit must be a finite number, got True"),
+    # the rates the sensor synthesis needs: run used to end in a traceback after the flight
+    (GOOD.replace("name: t1", "name: t1\nrates: {sim_hz: 100}"),
+     r":2: rates\.sim_hz: 100 Hz is below the IMU rate sensors\.imu_rate_hz 200 Hz; allowed >= 200"),
+    (GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: 1000}"),
+     r":2: sensors\.imu_rate_hz: 1000 Hz is above the simulation rate rates\.sim_hz 800 Hz; allowed <= 800"),
+    (GOOD.replace("name: t1", "name: t1\nsensors:\n  mag: {rate_hz: 400}"),
+     r":3: sensors\.mag\.rate_hz: 400 Hz is above the IMU rate sensors\.imu_rate_hz 200 Hz; allowed <= 200"),
+    (GOOD.replace("name: t1", "name: t1\nsensors: {airdata: {rate_hz: 400}}"),
+     r":2: sensors\.airdata\.rate_hz: 400 Hz"),
+    # a segment's targets against the envelope, as the start already was
+    (GOOD.replace("{type: cruise, duration_s: 10}", "{type: cruise, duration_s: 10, alt_m: 500}"),
+     r":5: segments\[0\]\.alt_m: 500(\.0)? is below the f16 floor altitude; allowed >= 1000"),
+    (GOOD.replace("{type: cruise, duration_s: 10}", "{type: cruise, duration_s: 10, tas_mps: 70}"),
+     r":5: segments\[0\]\.tas_mps: 70(\.0)? is below the f16 minimum airspeed; allowed >= 80"),
+    (GOOD.replace("{type: cruise, duration_s: 10}", "{type: speed_change, tas_mps: 70}"),
+     r":5: segments\[0\]\.tas_mps: 70(\.0)? is below the f16 minimum airspeed; allowed >= 80"),
+    # the messages say what is allowed: the keys of the segment, a misspelt key before the key it misses,
+    # the length of a tuple; a quoted number stays text, a quoted date that is none is named
+    (GOOD.replace("{type: cruise, duration_s: 10}", "{type: loop, gg: 5}"),
+     r":5: segments\[0\]\.gg: unknown key; did you mean 'g'\? allowed: g, label, type$"),
+    (GOOD.replace("{type: cruise, duration_s: 10}", "{type: loop, zz: 5}"),
+     r":5: segments\[0\]\.zz: unknown key; allowed: g, label, type$"),
+    (GOOD.replace("{type: cruise, duration_s: 10}", "{type: cruise, duraton_s: 10}"),
+     r":5: segments\[0\]\.duraton_s: unknown key; did you mean 'duration_s'\? allowed: alt_m, duration_s, "),
+    (GOOD.replace("lat_deg: 40", "lat_dg: 40"), r":3: start\.lat_dg: unknown key; did you mean 'lat_deg'\?"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {lever_arm_m: [7.1, 0]}"),
+     r":2: ahrs\.lever_arm_m: 2 numbers given; allowed: exactly 3 numbers$"),
+    (GOOD.replace("name: t1", "name: t1\nahrs: {lever_arm_m: [7.1, 0, 0, 1]}"),
+     r":2: ahrs\.lever_arm_m: 4 numbers given; allowed: exactly 3 numbers$"),
+    (GOOD.replace("duration_s: 10}", "duration_s: '6e2'}"), r":5: segments\[0\]\.duration_s: '6e2': Input should be"),
+    (GOOD.replace("date: 2026-06-15", "date: '2026-13-15'"),
+     r":3: start\.date: '2026-13-15' is not a date; allowed: YYYY-MM-DD"),
+    # a compass swing starts at the heading the aircraft stands at
+    ((SCENARIOS / "swing.yaml").read_text().replace("heading_deg: 352.5, date", "heading_deg: 10, date"),
+     r":14: segments\[0\]\.start_heading_deg: 352\.5 differs from start\.heading_deg 10 \(line 8\); allowed: 10"),
     (GOOD + "monte_carlo: {seeds: 1, first_seed: 9223372036854775808}\n",
      r":9: monte_carlo\.first_seed: 9223372036854775808 is out of range; allowed <= 9223372036854775807"),
     (GOOD + "monte_carlo: {seeds: 2, first_seed: 9223372036854775807}\n",
@@ -106,6 +155,10 @@ BAD_SWING_CHOICE = [
                                      r"ground_swing segments"),
     (GOOD + "swing: demo.yaml\n", r":9: swing: demo.yaml: \S*scenarios/demo.yaml is not a compass swing; allowed: a "
                                   r"scenario of ground_swing segments"),
+    # the scenario's unit senses the swing too: the default swing's 800 Hz truth cannot feed a 1000 Hz IMU
+    (GOOD + "rates: {sim_hz: 2000}\nsensors: {imu_rate_hz: 1000}\n",
+     r":10: sensors\.imu_rate_hz: 1000 Hz is above the simulation rate of the swing \S*scenarios/swing\.yaml "
+     r"\(rates\.sim_hz 800 Hz\)"),
 ]
 
 
@@ -144,6 +197,42 @@ def test_sensors_block_takes_yaml_lists_and_numbers(tmp_path):
     text = GOOD.replace("name: t1", "name: t1\nsensors: {imu_rate_hz: 400, installation: {imu_lever_arm_m: [1, 0, 0]}}")
     scenario, _ = load_scenario(_write(tmp_path, text))
     assert scenario.sensors["imu_rate_hz"] == 400
+
+
+def test_yaml12_numbers_and_quoted_dates_are_read(tmp_path):
+    """``6e2`` is a number in YAML 1.2 (PyYAML's YAML 1.1 reads it as text): a number field takes it, in the
+    segments, the sensors and ahrs blocks, the gates and an integer field; a text field keeps the text.  A
+    quoted date, as sense writes one, is the date."""
+    text = (GOOD.replace("name: t1", "name: 6e2\nsensors: {imu_rate_hz: 4e2}\nahrs: {lever_arm_m: [7.1, 0, 3e-1]}")
+            .replace("duration_s: 10}", "duration_s: 6e2}").replace("date: 2026-06-15", "date: '2026-06-15'")
+            + "gates: {roll_rms_p95_deg: 6e-2, nees_mean_p50: {min: 2.5, max: 3.5e0}}\nmonte_carlo: {seeds: 1e1}\n")
+    scenario, _ = load_scenario(_write(tmp_path, text))
+    assert scenario.name == "6e2" and scenario.segments[0].duration_s == 600.0
+    assert scenario.start.date.isoformat() == "2026-06-15" and scenario.monte_carlo.seeds == 10
+    assert scenario.gates == {"roll_rms_p95_deg": 0.06, "nees_mean_p50": {"min": 2.5, "max": 3.5}}
+    from runner.pipeline import ahrs_settings, sensor_spec
+
+    spec = sensor_spec(scenario, _)
+    assert spec.imu_rate_hz == 400.0
+    assert ahrs_settings(spec, None, scenario.ahrs).lever_arm_m[2] == pytest.approx(0.3)
+
+
+def test_validate_takes_the_gate_forms_run_evaluates(tmp_path, capsys):
+    """Each form evaluate_gates takes validates: a bare limit in the metric's direction, {min: x}, {max: x}."""
+    text = GOOD + ("gates: {nees_frac_inside_min: 0.9, nees_frac_inside_p50: {min: 0.9}, roll_rms_p95_deg: {max: 0.2},"
+                   " nees_mean_p50: {min: 2, max: 4}, roll_mean_p95_deg: {min: -0.1, max: 0.1}}\n")
+    path = _write(tmp_path, text)
+    assert main(["validate", str(path)]) == 0, capsys.readouterr().err
+    scenario, _ = load_scenario(path)
+    from runner.scoring import evaluate_gates
+
+    def verdict(values):  # one value per metric for every aggregate
+        agg = {m: dict.fromkeys(("p50", "p95", "min", "max", "mean"), v) for m, v in values.items()}
+        return {g.gate: g.passed for g in evaluate_gates(agg, scenario.gates)}
+
+    good = verdict({"nees_frac_inside": 0.95, "roll_rms_deg": 0.1, "nees_mean": 3.0, "roll_mean_deg": 0.0})
+    bad = verdict({"nees_frac_inside": 0.5, "roll_rms_deg": 0.3, "nees_mean": 4.5, "roll_mean_deg": -0.2})
+    assert all(good.values()) and len(good) == 5 and not any(bad.values())
 
 
 def test_missing_file(tmp_path):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import re
 
 import numpy as np
 import pytest
@@ -393,10 +395,46 @@ def test_gates_pass_and_fail():
     assert [g.gate for g in res] == ["roll_rms_p95_deg", "roll_max_max_deg"]
     assert res[0].passed and res[0].value == pytest.approx(p95) and res[0].limit == pytest.approx(p95 + 1e-6)
     assert not res[1].passed  # max of 3 r is about 0.6 deg
-    gate, value, limit, passed = S.evaluate_gates(rows, {"roll_rms_p95_deg": p95 - 1e-6})[0]
-    assert not passed
+    gate, value, limit, passed, bound = S.evaluate_gates(rows, {"roll_rms_p95_deg": p95 - 1e-6})[0]
+    assert not passed and bound == f"<= {p95 - 1e-6:g}"
     lower = S.evaluate_gates(rows, {"nees_frac_inside_min": {"min": 0.5}, "nees_frac_inside_p50": {"min": 0.99}})
     assert lower[0].passed and not lower[1].passed
+
+
+def test_a_bare_limit_points_the_way_its_metric_is_better():
+    """A share inside the NEES band is better larger: a bare limit on it is a lower limit (it used to be an
+    upper one, so a filter that was never inside the band passed ``nees_frac_inside_min: 0.9``)."""
+    rows = _rows()  # nees_frac_inside 0.8 to 0.99
+    fracs = np.array([r["nees_frac_inside"] for r in rows])
+    res = {g.gate: g for g in S.evaluate_gates(rows, {"nees_frac_inside_min": 0.9, "nees_frac_inside_max": 0.9})}
+    assert fracs.min() < 0.9 < fracs.max()
+    assert not res["nees_frac_inside_min"].passed and res["nees_frac_inside_max"].passed
+    assert res["nees_frac_inside_min"].bound == ">= 0.9"
+    never = S.evaluate_gates([{"nees_frac_inside": 0.0}] * 2, {"nees_frac_inside_min": 0.9})[0]
+    assert not never.passed
+    both = S.evaluate_gates([{"nees_mean": 3.0}, {"nees_mean": 3.2}], {"nees_mean_p50": {"min": 2.5, "max": 3.5}})[0]
+    assert both.passed and both.bound == "2.5 to 3.5"
+
+
+@pytest.mark.parametrize("limit, needle", [
+    (-1.0, "outside what roll_rms_deg can be; allowed: a finite number >= 0"),
+    (math.inf, "must be a finite number, got inf"),
+    (math.nan, "must be a finite number, got nan"),
+    (True, "must be a finite number, got True"),
+    ({"max": -0.1}, "outside what roll_rms_deg can be"),
+    ({"min": 0.2, "max": 0.1}, "min 0.2 is above max 0.1"),
+    ({}, "a limit mapping takes the keys min and/or max"),
+])
+def test_nonsense_limits_are_refused(limit, needle):
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        S.evaluate_gates(_rows(), {"roll_rms_p95_deg": limit})
+
+
+def test_a_metric_without_a_better_direction_needs_min_or_max():
+    with pytest.raises(ValueError, match=r"nees_mean has no better direction"):
+        S.evaluate_gates([{"nees_mean": 3.0}], {"nees_mean_p50": 3.5})
+    with pytest.raises(ValueError, match=r"outside what nees_frac_inside can be; allowed: a number from 0 to 1"):
+        S.evaluate_gates(_rows(), {"nees_frac_inside_p50": 1.5})
 
 
 def test_gate_parse_prefers_the_rightmost_aggregate():
