@@ -335,16 +335,16 @@ class _Plan:
                 where = f"--swing {args.swing}: " if args.swing is not None and self.resume is None else ""
                 raise RunError(f"{where}{self.swing_file}: not a compass swing; allowed: a scenario of ground_swing "
                                "segments")
-        if self.swing_scenario is not None:  # the swing is sensed with this scenario's unit
+        if self.swing_scenario is not None:  # the swing is sensed with this scenario's unit (--swing, --resume)
             from runner.pipeline import sensor_spec
+            from runner.scenario_checks import check_swing_rate
 
-            imu = sensor_spec(sc, self.aircraft).imu_rate_hz
-            if imu > self.swing_scenario.rates.sim_hz:
-                line = load_yaml(self.swing_file)[1].get(("rates", "sim_hz"))
-                at = f"{self.swing_file}:{line}" if line else str(self.swing_file)
-                raise RunError(f"{at}: rates.sim_hz: {self.swing_scenario.rates.sim_hz:g} Hz is below the "
-                               f"IMU rate of {self.scenario_file} ({imu:g} Hz), whose unit senses the swing; allowed: "
-                               f"a swing with rates.sim_hz >= {imu:g}, or --swing none")
+            try:
+                check_swing_rate(sensor_spec(sc, self.aircraft).imu_rate_hz, self.swing_scenario, self.swing_file,
+                                 str(self.scenario_file), load_yaml(self.scenario_file)[1],
+                                 no_swing="--swing none" if self.resume is None else "a new run with --swing none")
+            except ConfigError as exc:
+                raise RunError(str(exc)) from None
         self.calibrated = sc.on_ground or self.swing_scenario is not None
         _check_gates(str(self.scenario_file), dict(sc.gates), self.calibrated)
         self.rerun = _rerun_target(args.rerun)

@@ -55,9 +55,13 @@ def build_spec(
     sensors_file: str | None,
     installation: InstallationSpec | None,
     source: str = "scenario",
+    scenario=None,
 ) -> SensorSpec:
     """Defaults <- scenario ``sensors:`` <- ``--sensors`` file, merged key by key (:func:`runner.config.deep_merge`:
-    the file's ``gyro: {arw_deg_rthr: 0.05}`` keeps the block's other gyro figures), validated (one-line errors)."""
+    the file's ``gyro: {arw_deg_rthr: 0.05}`` keeps the block's other gyro figures), validated (one-line errors).
+    With the ``scenario`` (a :class:`runner.scenario.Scenario`), the merged rates are checked against it as
+    :func:`runner.scenario.load_scenario` checks its own (:func:`runner.scenario_checks.check_rates`), naming
+    the ``--sensors`` file, its line and key: before the scenario is flown."""
     data: dict = dict(scenario_sensors or {})
     lines: dict = {}
     file = source
@@ -71,7 +75,12 @@ def build_spec(
         file = sensors_file
     if installation is not None and "installation" not in data:
         data["installation"] = installation.model_dump()
-    return validate(SensorSpec, data, lines, file, strict_json=True)  # type: ignore[return-value]
+    spec: SensorSpec = validate(SensorSpec, data, lines, file, strict_json=True)  # type: ignore[assignment]
+    if sensors_file and scenario is not None:  # the scenario's own block was checked when it was loaded
+        from runner.scenario_checks import check_rates
+
+        check_rates(scenario, spec, sensors_file, lines, sensors=())
+    return spec
 
 
 def _load_input(args):
@@ -155,7 +164,8 @@ def main(args) -> int:
         truth, scenario, aircraft, source = _load_input(args)
         date = _flight_date(args, scenario)
         sensors = dict(scenario.sensors) if scenario is not None else None
-        spec = build_spec(sensors, args.sensors, _installation(aircraft), source)  # before the flight, not after
+        # before the flight, not after
+        spec = build_spec(sensors, args.sensors, _installation(aircraft), source, scenario=scenario)
     except ConfigError as exc:
         raise SenseError(str(exc)) from None
     if truth is None:

@@ -155,13 +155,16 @@ def deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, An
     return out
 
 
-def _line_for(loc: tuple, lines: dict[tuple, int]) -> int | None:
+def line_of(loc: tuple, lines: dict[tuple, int], *, document: bool = True) -> int | None:
+    """The line of the key path ``loc`` (``("sensors", "mag", "rate_hz")``) in a file's ``lines``
+    (:func:`load_yaml`): its own, else that of the nearest enclosing key the file has, else (with ``document``)
+    the document's; None if none."""
     loc = tuple(loc)
     while loc:
         if loc in lines:
             return lines[loc]
         loc = loc[:-1]
-    return lines.get(())
+    return lines.get(()) if document else None
 
 
 def _describe(err: dict) -> str:
@@ -202,7 +205,7 @@ def validate(model: type[BaseModel], data: Any, lines: dict[tuple, int], file: s
     then no number, while a YAML list still fills a tuple field (strict Python mode would refuse it).
     A number field given a YAML 1.2 number that YAML 1.1 reads as text (``6e2``, :class:`Lines`) takes it."""
     if not isinstance(data, dict):
-        line = _line_for(prefix, lines) if prefix else 1
+        line = line_of(prefix, lines) if prefix else 1
         raise ConfigError(f"{file}:{line}: {_path_str(prefix)}: expected a mapping of keys, got {type(data).__name__}")
     texts = getattr(lines, "number_text", None)
     while True:
@@ -274,7 +277,7 @@ def _message(model: type[BaseModel], errs: list, lines: dict, file: str, prefix:
             n = len(given) if isinstance(given, (list, tuple)) else "?"
             text = f"{n} {length[1] if n != 1 else length[1][:-1]} given; allowed: exactly {length[0]} {length[1]}"
     loc = prefix + loc
-    line = _line_for(loc, lines)
+    line = line_of(loc, lines)
     where = f":{line}" if line else ""
     return f"{file}{where}: {_path_str(loc)}: {text}{hint}"
 

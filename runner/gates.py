@@ -1,11 +1,16 @@
-"""Monte Carlo aggregates and accuracy gates (pure numpy; ``runner.scoring`` re-exports them).
+"""Monte Carlo aggregates and accuracy gates (pure numpy).
+
+``runner.scoring`` re-exports :data:`AGGREGATES`, :class:`GateResult`, :func:`aggregate_runs` and
+:func:`evaluate_gates`; the gate rules (:data:`GATE_RULES`, :func:`gate_rule`, :func:`gate_bounds`) and the gate
+parser (:func:`parse_gate`) are imported from here.
 
 A gate names a per-run metric and an aggregate over the runs, ``roll_rms_p95_deg`` (the 95th percentile of
 ``roll_rms_deg``), and a limit.  Which way a bare number points is the metric's (:func:`gate_rule`): an
 upper limit where smaller is better (errors, maxima, recovery times, rejected shares), a lower limit where
 larger is better (``nees_frac_inside``, the share of time inside the NEES band).  A metric with no better
 direction (a signed mean error, ``nees_mean`` whose right value is 3) takes ``{min: x}``, ``{max: x}`` or
-both, and so may any other to say it explicitly.  Limits are finite and within what the metric can be.
+both, and so may any other to say it explicitly.  Limits are finite and within what the metric can be; a
+value that is not finite (NaN: no data; inf: a recovery that never came) fails every gate.
 """
 
 from __future__ import annotations
@@ -77,7 +82,7 @@ class GateResult(NamedTuple):
     bound: str = ""  # what passes: '<= 0.15', '>= 0.9', '2.5 to 3.5'
 
 
-def _parse_gate(gate: str, metrics: Sequence[str]) -> tuple[str, str]:
+def parse_gate(gate: str, metrics: Sequence[str]) -> tuple[str, str]:
     """``roll_rms_p95_deg`` -> (``roll_rms_deg``, ``p95``); ``nees_mean_p50`` -> (``nees_mean``, ``p50``).
 
     The aggregate is the last token, or the one before a trailing unit token.
@@ -93,6 +98,9 @@ def _parse_gate(gate: str, metrics: Sequence[str]) -> tuple[str, str]:
         f"gates: unknown gate {gate!r}; a gate is a metric with an aggregate ({', '.join(AGGREGATES)}) "
         f"before its unit, e.g. 'roll_rms_p95_deg'; metrics: {', '.join(sorted(metrics))}"
     )
+
+
+_parse_gate = parse_gate  # the former private name (runner.scoring re-exports it for runner.mc_table)
 
 
 def _range_text(lo: float, hi: float) -> str:
@@ -112,7 +120,7 @@ def gate_bounds(gate: str, metric: str, limit) -> tuple[float, float]:
     if isinstance(limit, Mapping):
         if not limit or set(limit) - {"min", "max"}:
             raise ValueError(f"gates: {gate}: a limit mapping takes the keys min and/or max, got "
-                             f"{', '.join(map(str, limit)) or 'none'}; allowed: {form}")
+                             f"{', '.join(map(repr, limit)) or 'none'}; allowed: {form}")
         given = dict(limit)
     elif direction is None:
         raise ValueError(f"gates: {gate}: {metric} has no better direction, so a bare limit {limit!r} says "
@@ -139,15 +147,16 @@ def evaluate_gates(
 
     ``{'roll_rms_p95_deg': 0.15}`` passes when the 95th percentile over runs of ``roll_rms_deg`` is <= 0.15,
     ``{'nees_frac_inside_p50': 0.9}`` when the median share inside the band is >= 0.9 (:func:`gate_rule`);
-    ``{'nees_mean_p50': {'min': 2.5, 'max': 3.5}}`` both.  A NaN value fails.  Raises ValueError naming an
+    ``{'nees_mean_p50': {'min': 2.5, 'max': 3.5}}`` both.  A value that is not finite fails, whatever the
+    limit: NaN (no run had it) and inf (``recover_tilt_max_s``: never recovered).  Raises ValueError naming an
     unknown gate or a limit :func:`gate_bounds` refuses.
     """
     agg = rows_or_agg if isinstance(rows_or_agg, Mapping) else aggregate_runs(rows_or_agg)
     out = []
     for gate, lim in gates.items():
-        metric, how = _parse_gate(gate, list(agg))
+        metric, how = parse_gate(gate, list(agg))
         lo, hi = gate_bounds(gate, metric, lim)
         value = float(agg[metric][how])
-        passed = (not math.isnan(value)) and lo <= value <= hi
+        passed = math.isfinite(value) and lo <= value <= hi
         out.append(GateResult(gate, value, hi if math.isfinite(hi) else lo, bool(passed), _range_text(lo, hi)))
     return out

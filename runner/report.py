@@ -33,6 +33,7 @@ import numpy as np  # noqa: E402
 from ahrs.estimate import campaign_warning  # noqa: E402
 from runner.calibration_table import calibration_rows  # noqa: E402
 from runner.consistency import scatter_summary  # noqa: E402
+from runner.gates import parse_gate  # noqa: E402
 from runner.mc_table import runs_table_columns  # noqa: E402
 from runner.output_files import chmod_default  # noqa: E402
 from runner.scoring import (  # noqa: E402
@@ -40,7 +41,6 @@ from runner.scoring import (  # noqa: E402
     ErrorSeries,
     GateResult,
     RunScore,
-    _parse_gate,
     aggregate_runs,
     largest_maneuver_window,
 )
@@ -286,7 +286,7 @@ def fig_monte_carlo(rows: Sequence[Mapping[str, float]], gates: Sequence[GateRes
     metrics = list(rows[0]) if rows else []
     panels = []
     for g in gates:
-        metric, how = _parse_gate(g.gate, metrics)
+        metric, how = parse_gate(g.gate, metrics)
         vals = np.array([float(r[metric]) if r[metric] is not None else np.nan for r in rows])
         panels.append((g, metric, how, vals))
     if not panels:

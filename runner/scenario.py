@@ -486,7 +486,7 @@ def check_gates(file: str, gates: dict[str, Any], with_swing: bool, lines: dict 
     finite number in the metric's direction and range, or ``{min: x}`` / ``{max: x}``); else a one-line
     :class:`ConfigError` naming the file (and line), the gate and what is allowed.  Returns the gates with
     YAML 1.2 number texts (``6e-2``, :class:`runner.config.Lines`) as the numbers they are."""
-    from runner.gates import _parse_gate, gate_bounds
+    from runner.gates import gate_bounds, parse_gate
 
     lines = lines or {}
     texts = getattr(lines, "number_text", set())
@@ -501,7 +501,7 @@ def check_gates(file: str, gates: dict[str, Any], with_swing: bool, lines: dict 
         line = lines.get(path)
         where = f"{file}:{line}" if line else file
         try:
-            metric, _ = _parse_gate(gate, names)
+            metric, _ = parse_gate(gate, names)
             gate_bounds(gate, metric, limit)
         except ValueError as exc:
             raise ConfigError(f"{where}: {exc}") from None

@@ -274,7 +274,10 @@ _OWN_SWING = "(the scenario's own swing: no --swing)"
         ("sensors: {imu_rate_hz: 1000}", [], "sensors.imu_rate_hz: 1000 Hz is above the simulation rate"),
         ("sensors: {mag: {rate_hz: 400}}", [], "sensors.mag.rate_hz: 400 Hz is above the IMU rate"),
         ("rates: {sim_hz: 2000}\nsensors: {imu_rate_hz: 1000}", ["--swing", str(SCENARIO_DIR / "swing.yaml")],
-         "rates.sim_hz: 800 Hz is below the IMU rate of"),
+         # the rule load_scenario applies to the scenario's own swing (scenario_checks.check_swing_rate), for --swing
+         "short.yaml:12: sensors.imu_rate_hz: 1000 Hz is above the simulation rate of the swing "
+         f"{SCENARIO_DIR / 'swing.yaml'} (rates.sim_hz 800 Hz), which this unit senses; allowed <= 800, or a swing "
+         "with a higher sim_hz, or --swing none"),
         ("gates: {nees_frac_inside_p50: {min: 1.5}}", [], "allowed: a number from 0 to 1"),
     ],
 )

@@ -100,7 +100,10 @@ BAD = [
                                            r"\{min: x\}, \{max: x\} or both"),
     (GOOD + "gates: {nees_mean_p50: {min: 3.5, max: 2.5}}\n", r":9: gates: nees_mean_p50: min 3.5 is above max 2.5"),
     (GOOD + "gates: {roll_rms_p95_deg: {below: 1}}\n", r":9: gates: roll_rms_p95_deg: a limit mapping takes the keys "
-                                                       r"min and/or max, got below"),
+                                                       r"min and/or max, got 'below'"),
+    # a key with a newline is shown as its repr: the message stays one line
+    (GOOD + 'gates: {roll_rms_p95_deg: {"mi\\nn": 1}}\n', r":9: gates: roll_rms_p95_deg: a limit mapping takes the "
+                                                         r"keys min and/or max, got 'mi\\nn'; allowed"),
     (GOOD + "gates: {nees_frac_inside_min: {min: true}}\n",
      r":9: gates: nees_frac_inside_min\.min: the limit must be a finite number, got True"),
     # the rates the sensor synthesis needs: run used to end in a traceback after the flight

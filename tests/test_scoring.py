@@ -438,9 +438,35 @@ def test_a_metric_without_a_better_direction_needs_min_or_max():
 
 
 def test_gate_parse_prefers_the_rightmost_aggregate():
+    from runner.gates import parse_gate
+
     metrics = ["roll_max_deg", "roll_p95_deg"]
-    assert S._parse_gate("roll_max_p95_deg", metrics) == ("roll_max_deg", "p95")
-    assert S._parse_gate("roll_p95_max_deg", metrics) == ("roll_p95_deg", "max")
+    assert parse_gate("roll_max_p95_deg", metrics) == ("roll_max_deg", "p95")
+    assert parse_gate("roll_p95_max_deg", metrics) == ("roll_p95_deg", "max")
+    assert S._parse_gate is parse_gate  # the former private name, still re-exported by runner.scoring
+
+
+@pytest.mark.parametrize("metric, bad, gates, good", [
+    # a recovery that never came (inf) passed {min: x}; a bare upper limit must fail it too
+    ("recover_tilt_max_s", math.inf, {"recover_tilt_max_max_s": {"min": 0.0}}, 2.0),
+    ("recover_tilt_max_s", math.inf, {"recover_tilt_max_max_s": 30.0}, 2.0),
+    ("recover_heading_max_s", math.inf, {"recover_heading_max_p50_s": {"min": 0.0, "max": 30.0}}, 2.0),
+    ("nees_mean", math.inf, {"nees_mean_p50": {"min": 2.5}}, 3.0),
+    ("swing_fixed_offset_deg", -math.inf, {"swing_fixed_offset_mean_deg": {"max": 1.0}}, 0.2),
+    ("nees_frac_inside", math.inf, {"nees_frac_inside_p50": 0.9}, 0.95),  # a lower limit: no share is inf
+], ids=["min_only", "bare_upper", "min_max", "nees_min", "neg_inf_max", "bare_lower"])
+def test_a_value_that_is_not_finite_fails_every_gate(metric, bad, gates, good):
+    (res,) = S.evaluate_gates([{metric: bad}] * 3, gates)
+    assert not res.passed and res.value == bad, res
+    # the same gate on a finite value within its bounds passes: the refusal is the infinity's
+    assert S.evaluate_gates([{metric: good}] * 3, gates)[0].passed
+
+
+def test_a_limit_mapping_key_with_a_newline_stays_on_one_line():
+    with pytest.raises(ValueError) as info:
+        S.evaluate_gates(_rows(), {"roll_rms_p95_deg": {"mi\nn": 1}})
+    msg = str(info.value)
+    assert "\n" not in msg and "got 'mi\\nn'; allowed: {min: x}, {max: x} or both" in msg, msg
 
 
 def test_unknown_gate_is_named():

@@ -331,3 +331,36 @@ def test_a_bad_sensors_file_is_refused_before_the_scenario_is_flown(tmp_path, ca
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{bad}:2: gyro.arw_deg_rthr: -1 is out of range" in err[0], err
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+@pytest.mark.parametrize("text, needle", [
+    # the merged rates are checked as load_scenario checks a scenario's own: the file, its line, its key
+    ("gyro: {arw_deg_rthr: 0.05}\nimu_rate_hz: 2000\n",
+     ":2: imu_rate_hz: 2000 Hz is above the simulation rate rates.sim_hz 800 Hz; allowed <= 800"),
+    ("mag:\n  noise_nT: 4\n  rate_hz: 400\n", ":3: mag.rate_hz: 400 Hz is above the IMU rate imu_rate_hz 200 Hz; "
+                                                     "allowed <= 200"),
+    # the IMU rate the file lowers is what makes the scenario's fluxgate (25 Hz) too fast: its line
+    ("imu_rate_hz: 20\n", ":1: mag.rate_hz: 25 Hz is above the IMU rate imu_rate_hz 20 Hz; allowed <= 20"),
+], ids=["imu_above_truth", "mag_above_imu", "imu_below_mag"])
+def test_a_sensors_file_whose_rates_the_scenario_cannot_feed_is_refused_before_flying(tmp_path, capsys, monkeypatch,
+                                                                                     text, needle):
+    """``sense SCENARIO --sensors F`` with ``imu_rate_hz: 2000`` flew the scenario for seconds and then named the
+    scenario, with no "allowed"; now one line naming F, before anything is flown or written, exit 2."""
+    from pathlib import Path
+
+    import runner.flight
+    from runner.cli import main
+
+    def never(*a, **k):
+        raise AssertionError("the scenario was flown")
+
+    monkeypatch.setattr(runner.flight, "fly", never)
+    monkeypatch.setattr(runner.flight, "fly_scenario", never)
+    f = tmp_path / "fast.yaml"
+    f.write_text(text)
+    demo = Path(__file__).resolve().parents[1] / "scenarios" / "demo.yaml"
+    capsys.readouterr()
+    assert main(["sense", str(demo), "--sensors", str(f), "--seed", "1", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith(f"{f}{needle}"), err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
