@@ -387,7 +387,7 @@ def _table4(score: RunScore) -> str:
 
 def _segments_table(score: RunScore, loads: Sequence[Any] = ()) -> str:
     rec = {r.index: r for r in score.recovery}
-    g = {x.index: x for x in loads}  # runner.segment_loads.SegmentLoad: the g asked and the peak flown
+    g = {x.index: x for x in loads}  # runner.segment_loads.SegmentLoad: the g asked and the g held for 1 s
     rows = []
     for sg in score.segments:
         st = sg.stats
@@ -408,7 +408,7 @@ def _segments_table(score: RunScore, loads: Sequence[Any] = ()) -> str:
                 st["heading_eps"].rms_deg,
                 r.tilt_s if r else None,
                 r.heading_s if r else None,
-            ] + ([asked.requested_g if asked else None, asked.peak_g if asked else None] if g else [])
+            ] + ([asked.requested_g if asked else None, asked.held_g if asked else None] if g else [])
         )
     hdr = [
         "segment",
@@ -424,7 +424,7 @@ def _segments_table(score: RunScore, loads: Sequence[Any] = ()) -> str:
         "eps_D RMS",
         "tilt recovery (s)",
         "eps_D recovery (s)",
-    ] + (["g asked", "g peak"] if g else [])
+    ] + (["g asked", "g held (1 s)"] if g else [])
     return _table(hdr, rows, "seg")
 
 

@@ -40,7 +40,7 @@ import yaml
 from ahrs.estimate import Estimate
 from ahrs.rotations import euler_from_quat
 from runner.results import RunDir, pid_alive
-from runner.scoring import ErrorSeries
+from runner.scoring import ErrorSeries, from_jsonable, to_jsonable
 from runner.truth_io import atomic_write
 
 __all__ = [
@@ -63,7 +63,7 @@ _PARTIAL_RE = re.compile(r"^\.(?P<stamp>\d{8}T\d{6}Z(?:-\d+)?)\.(?P<pid>\d+)\.pa
 
 
 def write_json(path: Path, obj: Any) -> None:
-    """Strict JSON: pass :func:`runner.scoring.to_jsonable` output (NaN as ``null``, an infinity as ``"inf"``);
+    """Strict JSON: pass :func:`runner.scoring.to_jsonable` output (NaN as ``null``, an infinity as ``"Infinity"``);
     a bare NaN or Infinity, which other JSON readers refuse, is a ValueError here."""
     text = json.dumps(obj, indent=1, allow_nan=False) + "\n"
     atomic_write(Path(path), lambda tmp: tmp.write_text(text))
@@ -162,32 +162,6 @@ def write_settings(path: Path, settings) -> None:
 # --------------------------------------------------------------------------- per-seed store
 
 
-_NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
-
-
-def _encode_nonfinite(obj: Any) -> Any:
-    """A seed row as strict JSON that comes back exactly: NaN and the infinities as the strings ``"NaN"``,
-    ``"Infinity"`` and ``"-Infinity"`` (:func:`_decode_nonfinite`; a row holds no such text of its own)."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return "NaN" if math.isnan(obj) else ("Infinity" if obj > 0 else "-Infinity")
-    if isinstance(obj, Mapping):
-        return {k: _encode_nonfinite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_encode_nonfinite(v) for v in obj]
-    return obj
-
-
-def _decode_nonfinite(obj: Any) -> Any:
-    """The inverse of :func:`_encode_nonfinite` (rows written before it, with bare NaN, load as they are)."""
-    if isinstance(obj, str):
-        return _NONFINITE.get(obj, obj)
-    if isinstance(obj, dict):
-        return {k: _decode_nonfinite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_decode_nonfinite(v) for v in obj]
-    return obj
-
-
 class SeedStore:
     """``seeds/<seed>.json`` in a (partial) run directory: one finished seed per file, written atomically.
 
@@ -208,7 +182,7 @@ class SeedStore:
             return out
         for p in sorted(self.dir.glob("*.json")):
             try:
-                row = _decode_nonfinite(json.loads(p.read_text()))
+                row = from_jsonable(json.loads(p.read_text()))
                 seed = int(row["seed"])
                 if not isinstance(row["metrics"], dict) or p.stem != str(seed):
                     raise ValueError("seed and file name differ")
@@ -223,7 +197,7 @@ class SeedStore:
         if p.exists():
             return False
         self.dir.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(_encode_nonfinite(row), indent=1, allow_nan=False) + "\n"
+        text = json.dumps(to_jsonable(row, nan="NaN"), indent=1, allow_nan=False) + "\n"  # comes back exactly
         try:
             atomic_write(p, lambda tmp: tmp.write_text(text))
         except FileExistsError:

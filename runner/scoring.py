@@ -69,6 +69,8 @@ __all__ = [
     "segment_scores",
     "slerp_quat",
     "to_jsonable",
+    "from_jsonable",
+    "JSON_NONFINITE",
     "truth_at",
     "wrap_pi",
 ]
@@ -87,20 +89,25 @@ def wrap_pi(a: np.ndarray) -> np.ndarray:
     return np.where(w == -np.pi, np.pi, w)
 
 
-def to_jsonable(obj: Any) -> Any:
-    """Plain Python for json.dump (strict JSON): dataclasses and NamedTuples to dicts, numpy to Python, NaN to
-    None (undefined or not applicable) and an infinity to the string ``"inf"`` / ``"-inf"`` (e.g. a recovery
-    that never happened; ``float()`` reads it back), so that ``null`` never stands for both."""
+#: what strict JSON cannot hold, as text that Python's ``float()`` and JavaScript's ``Number()`` both read back
+JSON_NONFINITE = {"Infinity": math.inf, "-Infinity": -math.inf, "NaN": math.nan}
+
+
+def to_jsonable(obj: Any, nan: str | None = None) -> Any:
+    """Plain Python for json.dump (strict JSON): dataclasses and NamedTuples to dicts, numpy to Python, an
+    infinity to the string ``"Infinity"`` / ``"-Infinity"`` (e.g. a recovery that never happened) and NaN to
+    ``nan``: None (``null``: undefined or not applicable) by default, ``"NaN"`` where the file must give the
+    exact value back (:func:`from_jsonable`; the seed files a campaign resumes from)."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: to_jsonable(getattr(obj, f.name), nan) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple) and hasattr(obj, "_asdict"):
-        return {k: to_jsonable(v) for k, v in obj._asdict().items()}
+        return {k: to_jsonable(v, nan) for k, v in obj._asdict().items()}
     if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
+        return {str(k): to_jsonable(v, nan) for k, v in obj.items()}
     if isinstance(obj, np.ndarray):
-        return [to_jsonable(v) for v in obj.tolist()]
+        return [to_jsonable(v, nan) for v in obj.tolist()]
     if isinstance(obj, list | tuple):
-        return [to_jsonable(v) for v in obj]
+        return [to_jsonable(v, nan) for v in obj]
     if isinstance(obj, np.bool_ | bool):
         return bool(obj)
     if isinstance(obj, np.integer):
@@ -108,8 +115,20 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, np.floating | float):
         v = float(obj)
         if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return None if math.isnan(v) else v
+            return "Infinity" if v > 0 else "-Infinity"
+        return nan if math.isnan(v) else v
+    return obj
+
+
+def from_jsonable(obj: Any) -> Any:
+    """The inverse of :func:`to_jsonable` for what JSON gives back: the strings of :data:`JSON_NONFINITE` to
+    floats, everything else as it is (a bare ``NaN`` or ``Infinity`` from an older file is already a float)."""
+    if isinstance(obj, str):
+        return JSON_NONFINITE.get(obj, obj)
+    if isinstance(obj, dict):
+        return {k: from_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [from_jsonable(v) for v in obj]
     return obj
 
 
@@ -769,7 +788,7 @@ def _group_tables(err: ErrorSeries) -> _Tables:
 class Recovery:
     """Time after the end of a segment until the error stays below the threshold for ``hold_s``.
 
-    ``tilt_s`` / ``heading_s`` are inf ("never"; ``"inf"`` in JSON) when the error had not recovered by
+    ``tilt_s`` / ``heading_s`` are inf ("never"; ``"Infinity"`` in JSON) when the error had not recovered by
     the end of the record; 0 when it was already below at the segment end.
     """
 
@@ -989,8 +1008,8 @@ class RunScore:
         out["air_rejected_frac"] = self.air_rejected_frac
         rec_t = [r.tilt_s for r in self.recovery]
         rec_h = [r.heading_s for r in self.recovery]
-        out["recover_tilt_max_s"] = _nanmax_or_inf(rec_t)
-        out["recover_heading_max_s"] = _nanmax_or_inf(rec_h)
+        out["recover_tilt_max_s"] = _max_recovery(rec_t)
+        out["recover_heading_max_s"] = _max_recovery(rec_h)
         if self.paper_recorder is not None:
             for ax, s in self.paper_recorder.stats.items():
                 out[f"paper_{ax}_rms_deg"] = s.rms_deg
@@ -998,12 +1017,9 @@ class RunScore:
         return out
 
 
-def _nanmax_or_inf(v: list[float]) -> float:
-    """Largest recovery time; inf when any segment never recovered; NaN when there is none."""
-    if not v:
-        return float("nan")
-    a = np.asarray(v, dtype=float)
-    return math.inf if np.any(np.isnan(a)) else float(a.max())
+def _max_recovery(v: list[float]) -> float:
+    """Largest recovery time (inf when a segment never recovered); NaN when there is none."""
+    return float(np.max(v)) if v else math.nan
 
 
 def score_run(truth: Truth, estimate: Estimate, config: ScoreConfig | None = None,

@@ -1,10 +1,13 @@
-"""The load factor a segment asked for against the one flown (its peak), and a warning where they differ.
+"""The load factor a segment asked for against the one flown, and a warning where they differ.
 
 The maneuver autopilot commands the requested g through onset limits and a PI loop on the measured load
-factor, and the F-16's fly-by-wire has its own pitch-rate limit, so the peak flown is not always the one
+factor, and the F-16's fly-by-wire has its own pitch-rate limit, so the g flown is not always the one
 asked: a wind-up turn's g may not be reached before its time is up, a pull's g overshoots.  ``fly`` and
-``run`` record both per segment (``flight.json``, ``metrics.json``: ``segment_loads``) and warn, one line per
-segment, where the peak misses the request by more than :data:`G_TOLERANCE`.
+``run`` record per segment (``flight.json``, ``metrics.json``: ``segment_loads``) the g asked, the g held
+(the highest mean of ``nz`` over :data:`HOLD_S`, what the maneuver flew) and the instantaneous peak, and warn,
+one line per segment, where the g held falls short of the request by more than :data:`G_TOLERANCE` or
+exceeds it by more than :data:`G_OVERSHOOT`.  The peak alone
+would warn on a transient: the shipped barrel roll's 2.5 g peaks at 3.6 g for a moment as the roll ends.
 """
 
 from __future__ import annotations
@@ -13,27 +16,43 @@ import dataclasses
 
 import numpy as np
 
-#: how far (a fraction of the requested g) the peak load factor may miss it before ``fly`` and ``run`` warn
-G_TOLERANCE = 0.10
+#: how far (a fraction of the requested g) the g held may fall short of it before ``fly`` and ``run`` warn:
+#: beyond what the autopilot and the fly-by-wire normally leave on the shipped sorties (docs/scenarios.md,
+#: "Load factor"; the largest shortfall there is 13 %, a 5.5-g vertical climb)
+G_TOLERANCE = 0.15
+#: how far the g held may exceed the request before they warn: a segment's samples include its recovery to
+#: level flight, which can pull harder than the figure's own g (flight 1's 2.5-g barrel roll holds 3.3 g as it
+#: recovers), so only a pull half again the request is taken for a segment not flown as asked
+G_OVERSHOOT = 0.5
+#: the time over which the load factor is averaged for the g a segment held (s)
+HOLD_S = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
 class SegmentLoad:
-    """One segment that asks for a load factor: what it asked (g) and the peak ``nz`` flown in it (g)."""
+    """One segment that asks for a load factor: what it asked (g), the highest ``HOLD_S`` mean of ``nz`` flown
+    in it and its instantaneous peak (g)."""
 
     index: int
     name: str
     requested_g: float
+    held_g: float
     peak_g: float
 
     @property
     def miss(self) -> float:
-        """Relative miss of the peak, signed: -0.13 is 13 % short of the request."""
-        return self.peak_g / self.requested_g - 1.0
+        """Relative miss of the g held, signed: -0.13 is 13 % short of the request."""
+        return self.held_g / self.requested_g - 1.0
 
     def to_dict(self) -> dict:
         return {"index": self.index, "name": self.name, "requested_g": self.requested_g,
-                "peak_g": round(self.peak_g, 4), "missed": abs(self.miss) > G_TOLERANCE}
+                "held_g": round(self.held_g, 4), "peak_g": round(self.peak_g, 4), "missed": self.missed}
+
+    @property
+    def missed(self) -> bool:
+        """The g held falls short of the request by more than :data:`G_TOLERANCE` or exceeds it by more than
+        :data:`G_OVERSHOOT`."""
+        return self.miss < -G_TOLERANCE or self.miss > G_OVERSHOOT
 
 
 def requested_g(seg) -> float | None:
@@ -45,22 +64,40 @@ def requested_g(seg) -> float | None:
     return None if g is None else float(g)
 
 
+def held_load(t_s: np.ndarray, nz: np.ndarray, hold_s: float = HOLD_S) -> float:
+    """The highest mean of ``nz`` over any ``hold_s`` of the samples (all of them when they span less):
+    a running mean over the time stamps, so it does not depend on the sample rate."""
+    t = np.asarray(t_s, dtype=float)
+    x = np.nan_to_num(np.asarray(nz, dtype=float), nan=-np.inf)
+    if t.size < 2 or t[-1] - t[0] <= hold_s:
+        return float(np.mean(x))
+    dt = np.diff(t, prepend=t[0])  # sample i covers (t[i-1], t[i]]
+    area = np.concatenate([[0.0], np.cumsum(x[1:] * dt[1:])])  # trapezoid-free step integral of nz
+    j = np.searchsorted(t, t + hold_s * (1.0 - 1e-9), side="left")  # the first sample hold_s or more later
+    i = np.flatnonzero(j < t.size)
+    j = j[i]
+    return float(np.max((area[j] - area[i]) / (t[j] - t[i])))
+
+
 def segment_loads(truth, segments) -> list[SegmentLoad]:
-    """Per segment that asks for a load factor: the request and the peak of ``truth.nz_g`` over its samples."""
+    """Per segment that asks for a load factor: the request, the g held (:func:`held_load`) and the peak of
+    ``truth.nz_g`` over its samples."""
     seg = np.asarray(truth.segment)
     nz = np.asarray(truth.nz_g, dtype=float)
+    t = np.asarray(truth.t_s, dtype=float)
     out = []
     for i, s in enumerate(segments):
         want = requested_g(s)
-        flown = nz[seg == i]
-        if want is None or flown.size == 0:
+        mine = seg == i
+        if want is None or not mine.any():
             continue
-        out.append(SegmentLoad(i, truth.segment_names[i], want, float(np.nanmax(flown))))
+        out.append(SegmentLoad(i, truth.segment_names[i], want, held_load(t[mine], nz[mine]),
+                               float(np.nanmax(nz[mine]))))
     return out
 
 
 def load_warnings(loads: list[SegmentLoad]) -> list[str]:
-    """One line per segment whose peak load factor misses its request by more than :data:`G_TOLERANCE`."""
-    return [f"segment {x.index} ({x.name}) asked for {x.requested_g:g} g and peaked at {x.peak_g:.2f} g "
-            f"({100 * x.miss:+.0f} %, more than {100 * G_TOLERANCE:.0f} % off; docs/scenarios.md, 'Load factor')"
-            for x in loads if abs(x.miss) > G_TOLERANCE]
+    """One line per segment whose g held misses its request (:attr:`SegmentLoad.missed`)."""
+    return [f"segment {x.index} ({x.name}) asked for {x.requested_g:g} g and held {x.held_g:.2f} g for "
+            f"{HOLD_S:g} s ({100 * x.miss:+.1f} %; allowed {-100 * G_TOLERANCE:g} % to {100 * G_OVERSHOOT:+g} %; "
+            "docs/scenarios.md, 'Load factor')" for x in loads if x.missed]

@@ -127,17 +127,18 @@ def load_scenario_text(text, _n=[0]):  # noqa: B006 - a counter for unique temp 
 WIND_UP = """\
 name: wind_up
 aircraft: f16
-start: {lat_deg: 40, lon_deg: 116, alt_m: 5000, tas_mps: 250, heading_deg: 90, date: 2026-06-15}
+start: {lat_deg: 40, lon_deg: 116, alt_m: 9000, tas_mps: 150, heading_deg: 90, date: 2026-06-15}
 segments:
   - {type: cruise, duration_s: 2}
-  - {type: wind_up_turn, g_start: 2, g_end: 6, duration_s: 10}
+  - {type: wind_up_turn, g_start: 2, g_end: 7, duration_s: 4}
 """
 
 
 def test_fly_records_the_g_asked_and_flown_and_warns_when_they_differ(tmp_path, capsys):
-    """flight.json has the g each segment asked for next to the peak flown; a peak more than 10 % off (either
-    way) is one warning line on stderr, the exit status unchanged."""
-    from runner.segment_loads import G_TOLERANCE
+    """flight.json has the g each segment asked for next to the g it held for a second and its peak; a wind-up
+    to 7 g at 150 m/s and 9 km has not the lift for it (about 2.5 g), so it holds less than 85 % of it and that
+    is one warning line on stderr, the exit status unchanged."""
+    from runner.segment_loads import G_TOLERANCE, SegmentLoad, held_load, load_warnings
 
     scen = tmp_path / "wind_up.yaml"
     scen.write_text(WIND_UP)
@@ -145,13 +146,12 @@ def test_fly_records_the_g_asked_and_flown_and_warns_when_they_differ(tmp_path, 
     (run,) = (tmp_path / "r" / "wind_up").iterdir()
     (load,) = json.loads((run / "flight.json").read_text())["segment_loads"]  # the cruise asks for no g
     truth = read_truth(run / "truth.parquet")
-    peak = float(truth.nz_g[truth.segment == 1].max())
-    assert load["index"] == 1 and load["name"] == "1:wind_up_turn" and load["requested_g"] == 6.0
-    assert math.isclose(load["peak_g"], peak, abs_tol=1e-3) and 1.5 < peak < 9.0
-    missed = abs(peak / 6.0 - 1.0) > G_TOLERANCE
-    assert load["missed"] is missed
+    mine = truth.segment == 1
+    held, peak = held_load(truth.t_s[mine], truth.nz_g[mine]), float(truth.nz_g[mine].max())
+    assert load["index"] == 1 and load["name"] == "1:wind_up_turn" and load["requested_g"] == 7.0
+    assert math.isclose(load["held_g"], held, abs_tol=1e-3) and math.isclose(load["peak_g"], peak, abs_tol=1e-3)
+    assert 1.5 < held <= peak < 7.0 * (1.0 - G_TOLERANCE) and load["missed"] is True
     warn = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
-    assert len(warn) == int(missed)
-    if missed:
-        assert warn[0].startswith("ahrs-testbed fly: warning: segment 1 (1:wind_up_turn) asked for 6 g and peaked "
-                                  f"at {peak:.2f} g")
+    (expected,) = load_warnings([SegmentLoad(1, "1:wind_up_turn", 7.0, held, peak)])
+    assert warn == [f"ahrs-testbed fly: warning: {expected}"]
+    assert expected.startswith(f"segment 1 (1:wind_up_turn) asked for 7 g and held {held:.2f} g for 1 s (")

@@ -150,13 +150,15 @@ def test_sorties_are_the_papers():
     assert (np.degrees(np.abs(e3.roll)) > 175).sum() * t3.dt > 200
 
 
-def test_segment_loads_compare_the_peak_with_the_request():
+def test_segment_loads_compare_the_g_held_with_the_request():
     """The g asked (a figure's g, its default, a wind-up turn's larger end; none for a turn by bank) against the
-    peak nz of the segment's samples, and a warning only beyond the tolerance, short or over."""
+    g the segment held for a second (its highest 1-s mean of nz) and its peak, and a warning only beyond the
+    tolerances, short (15 %) or over (50 %, a segment's recovery may pull harder): a one-sample spike does not
+    warn."""
     from types import SimpleNamespace
 
     from runner.scenario import Scenario
-    from runner.segment_loads import G_TOLERANCE, load_warnings, segment_loads
+    from runner.segment_loads import G_OVERSHOOT, G_TOLERANCE, HOLD_S, held_load, load_warnings, segment_loads
 
     sc = Scenario.model_validate({
         "name": "g", "aircraft": "f16",
@@ -165,16 +167,41 @@ def test_segment_loads_compare_the_peak_with_the_request():
         "segments": [{"type": "loop"}, {"type": "wind_up_turn", "g_start": 6, "g_end": 2, "duration_s": 5},
                      {"type": "level_turn", "bank_deg": 60, "duration_s": 5}, {"type": "immelmann", "g": 5.5},
                      {"type": "barrel_roll"}]})
-    peaks = [5.0 * (1 + G_TOLERANCE) - 0.01, 6.0 * 1.2, 2.0, 4.8, 3.0 * (1 - G_TOLERANCE) + 0.01]
-    seg = np.repeat(np.arange(5), 3)
-    nz = np.concatenate([[1.0, p, 1.5] for p in peaks])
-    truth = SimpleNamespace(segment=seg, nz_g=nz, segment_names=[f"{i}:{s.type}" for i, s in enumerate(sc.segments)])
+    held = [5.0 * (1 + G_OVERSHOOT) - 0.01, 6.0 * (1 + G_OVERSHOOT) + 0.06, 2.0, 4.6, 3.0 * (1 - G_TOLERANCE) + 0.01]
+    fs = 100.0
+    n = 300  # 3 s per segment: 1 g, then the held g for 1.5 s, then 1.5 g
+    nz = np.concatenate([np.r_[np.ones(75), np.full(150, h), np.full(75, 1.5)] for h in held])
+    nz[4 * n + 280] = 9.0  # a one-sample spike at the barrel roll's end
+    truth = SimpleNamespace(segment=np.repeat(np.arange(5), n), nz_g=nz, t_s=np.arange(5 * n) / fs,
+                            segment_names=[f"{i}:{s.type}" for i, s in enumerate(sc.segments)])
     loads = segment_loads(truth, sc.segments)
-    assert [(x.index, x.requested_g, x.peak_g) for x in loads] == [
-        (0, 5.0, peaks[0]), (1, 6.0, peaks[1]), (3, 5.5, 4.8), (4, 3.0, peaks[4])]
+    assert [(x.index, x.requested_g) for x in loads] == [(0, 5.0), (1, 6.0), (3, 5.5), (4, 3.0)]
+    np.testing.assert_allclose([x.held_g for x in loads], [held[0], held[1], held[3], held[4]], atol=1e-9)
+    assert [x.peak_g for x in loads] == [held[0], held[1], held[3], 9.0]
     warn = load_warnings(loads)
-    assert len(warn) == 2 and warn[0].startswith("segment 1 (1:wind_up_turn) asked for 6 g and peaked at 7.20 g (+20 %")
-    assert warn[1].startswith("segment 3 (3:immelmann) asked for 5.5 g and peaked at 4.80 g (-13 %")
+    assert len(warn) == 2, warn
+    assert warn[0].startswith(f"segment 1 (1:wind_up_turn) asked for 6 g and held 9.06 g for {HOLD_S:g} s (+51.0 %;")
+    assert warn[1].startswith("segment 3 (3:immelmann) asked for 5.5 g and held 4.60 g for 1 s (-16.4 %")
+    # the mean over the hold does not depend on the sample rate, and a record shorter than it is averaged whole
+    t = np.arange(0.0, 4.0, 0.01)
+    x = np.where((t >= 1.0) & (t < 2.5), 4.0, 1.0)
+    assert held_load(t, x) == pytest.approx(4.0) and held_load(t[::7], x[::7]) == pytest.approx(4.0, abs=0.03)
+    assert held_load(t[:50], x[:50]) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("name", ["demo", "flight1", "flight2", "flight3"])
+def test_the_shipped_sorties_fly_the_g_they_ask_for(name):
+    """Every shipped sortie's segments hold the load factor they ask for within the warning's tolerances, so
+    `fly` and `run` print no load-factor warning for them (the smallest margin: demo's vertical climb, 4.77 of
+    5.5 g)."""
+    from runner.segment_loads import load_warnings, segment_loads
+
+    res = flown(name)
+    loads = segment_loads(res.truth, res.scenario.segments)
+    assert load_warnings(loads) == []
+    assert all(x.held_g <= x.peak_g + 1e-9 for x in loads)
+    if name == "flight3":
+        assert len(loads) == 40 and min(x.held_g / x.requested_g for x in loads) < 0.92  # not a vacuous pass
 
 
 def test_an_envelope_failure_shows_the_value_apart_from_the_limit():

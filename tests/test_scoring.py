@@ -239,10 +239,13 @@ def test_recovery_inf_when_never_recovered(truth):
     score, _ = S.score_run(truth, estimate_eps(truth, eps))
     d = score.to_dict()
     assert score.recovery[3].tilt_s == np.inf
-    assert d["recovery"][3]["tilt_s"] == "inf"  # "never", apart from null (not applicable)
+    assert d["recovery"][3]["tilt_s"] == "Infinity"  # "never", apart from null (not applicable)
     assert score.flat()["recover_tilt_max_s"] == np.inf
-    assert S.to_jsonable(score.flat())["recover_tilt_max_s"] == "inf"
-    assert json.loads(json.dumps(d, allow_nan=False))["recovery"][3]["tilt_s"] == "inf"
+    assert S.to_jsonable(score.flat())["recover_tilt_max_s"] == "Infinity"
+    back = json.loads(json.dumps(d, allow_nan=False))
+    assert back["recovery"][3]["tilt_s"] == "Infinity" and S.from_jsonable(back)["recovery"][3]["tilt_s"] == np.inf
+    nan_kept = S.to_jsonable({"a": float("nan"), "b": [-np.inf]}, nan="NaN")
+    assert nan_kept == {"a": "NaN", "b": ["-Infinity"]} and math.isnan(S.from_jsonable(nan_kept)["a"])
 
 
 # --------------------------------------------------------------------------- NEES
