@@ -100,9 +100,6 @@ def parse_gate(gate: str, metrics: Sequence[str]) -> tuple[str, str]:
     )
 
 
-_parse_gate = parse_gate  # the former private name (runner.scoring re-exports it for runner.mc_table)
-
-
 def _range_text(lo: float, hi: float) -> str:
     """What passes (or what is allowed): '>= 0', '<= 0.15', '2.5 to 3.5'; '' for the whole real line."""
     if math.isinf(hi):

@@ -6,7 +6,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from runner.scoring import _parse_gate
+from runner.gates import parse_gate
 
 #: the per-run metrics of the Monte Carlo tables (console and report), most important first, with their
 #: console labels: the first five always, the gated metrics next, then the rest when the runs carry them
@@ -40,7 +40,7 @@ def runs_table_columns(rows: Sequence[Mapping[str, Any]], gates: Sequence[Any] =
     have = set().union(*(r.keys() for r in rows)) if rows else set()
     cols = [(k, lab) for k, lab in RUNS_TABLE_COLUMNS[:5] if k in have]
     for g in gates:
-        k = _parse_gate(getattr(g, "gate", g), sorted(have))[0]
+        k = parse_gate(getattr(g, "gate", g), sorted(have))[0]
         if k not in dict(cols):
             cols.append((k, dict(RUNS_TABLE_COLUMNS).get(k, k.removesuffix("_deg").replace("_", " "))))
     if not rest:

@@ -42,7 +42,7 @@ from ahrs.rotations import (
     rotvec_from_quat,
 )
 from ahrs.scalar_ops import dcm_into
-from runner.gates import AGGREGATES, GateResult, _parse_gate, aggregate_runs, evaluate_gates  # noqa: F401
+from runner.gates import AGGREGATES, GateResult, aggregate_runs, evaluate_gates  # noqa: F401
 from sensors.truth import Truth
 
 __all__ = [

@@ -446,7 +446,6 @@ def test_gate_parse_prefers_the_rightmost_aggregate():
     metrics = ["roll_max_deg", "roll_p95_deg"]
     assert parse_gate("roll_max_p95_deg", metrics) == ("roll_max_deg", "p95")
     assert parse_gate("roll_p95_max_deg", metrics) == ("roll_p95_deg", "max")
-    assert S._parse_gate is parse_gate  # the former private name, still re-exported by runner.scoring
 
 
 @pytest.mark.parametrize("metric, bad, gates, good", [
