@@ -197,7 +197,7 @@ class SeedStore:
         if p.exists():
             return False
         self.dir.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(to_jsonable(row, nan="NaN"), indent=1, allow_nan=False) + "\n"  # comes back exactly
+        text = json.dumps(to_jsonable(row, exact=True), indent=1, allow_nan=False) + "\n"  # comes back exactly
         try:
             atomic_write(p, lambda tmp: tmp.write_text(text))
         except FileExistsError:

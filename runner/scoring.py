@@ -70,7 +70,6 @@ __all__ = [
     "slerp_quat",
     "to_jsonable",
     "from_jsonable",
-    "JSON_NONFINITE",
     "truth_at",
     "wrap_pi",
 ]
@@ -89,43 +88,52 @@ def wrap_pi(a: np.ndarray) -> np.ndarray:
     return np.where(w == -np.pi, np.pi, w)
 
 
-#: what strict JSON cannot hold, as text that Python's ``float()`` and JavaScript's ``Number()`` both read back
-JSON_NONFINITE = {"Infinity": math.inf, "-Infinity": -math.inf, "NaN": math.nan}
+#: an infinity in strict JSON: text that Python's ``float()`` and JavaScript's ``Number()`` both read back
+JSON_INFINITY = {math.inf: "Infinity", -math.inf: "-Infinity"}
+#: the key of the object an exact file (:func:`to_jsonable` with ``exact=True``) holds a non-finite float in
+EXACT_FLOAT_KEY = "$float"
 
 
-def to_jsonable(obj: Any, nan: str | None = None) -> Any:
-    """Plain Python for json.dump (strict JSON): dataclasses and NamedTuples to dicts, numpy to Python, an
-    infinity to the string ``"Infinity"`` / ``"-Infinity"`` (e.g. a recovery that never happened) and NaN to
-    ``nan``: None (``null``: undefined or not applicable) by default, ``"NaN"`` where the file must give the
-    exact value back (:func:`from_jsonable`; the seed files a campaign resumes from)."""
+def to_jsonable(obj: Any, exact: bool = False) -> Any:
+    """Plain Python for json.dump (strict JSON): dataclasses and NamedTuples to dicts, numpy to Python.
+
+    What a float cannot be in JSON: by default an infinity is the string ``"Infinity"`` / ``"-Infinity"``
+    (e.g. a recovery that never happened) and NaN is None (``null``: undefined or not applicable), the form
+    of ``metrics.json``.  With ``exact`` (a file that must give every value back, the seed files a campaign
+    resumes from) a non-finite float is the object ``{"$float": "NaN" | "Infinity" | "-Infinity"}``, which no
+    string of the data can be mistaken for; :func:`from_jsonable` reads it back."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_jsonable(getattr(obj, f.name), nan) for f in dataclasses.fields(obj)}
+        return {f.name: to_jsonable(getattr(obj, f.name), exact) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple) and hasattr(obj, "_asdict"):
-        return {k: to_jsonable(v, nan) for k, v in obj._asdict().items()}
+        return {k: to_jsonable(v, exact) for k, v in obj._asdict().items()}
     if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v, nan) for k, v in obj.items()}
+        return {str(k): to_jsonable(v, exact) for k, v in obj.items()}
     if isinstance(obj, np.ndarray):
-        return [to_jsonable(v, nan) for v in obj.tolist()]
+        return [to_jsonable(v, exact) for v in obj.tolist()]
     if isinstance(obj, list | tuple):
-        return [to_jsonable(v, nan) for v in obj]
+        return [to_jsonable(v, exact) for v in obj]
     if isinstance(obj, np.bool_ | bool):
         return bool(obj)
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, np.floating | float):
         v = float(obj)
-        if math.isinf(v):
-            return "Infinity" if v > 0 else "-Infinity"
-        return nan if math.isnan(v) else v
+        if math.isfinite(v):
+            return v
+        text = "NaN" if math.isnan(v) else JSON_INFINITY[v]
+        if exact:
+            return {EXACT_FLOAT_KEY: text}
+        return None if math.isnan(v) else text
     return obj
 
 
 def from_jsonable(obj: Any) -> Any:
-    """The inverse of :func:`to_jsonable` for what JSON gives back: the strings of :data:`JSON_NONFINITE` to
-    floats, everything else as it is (a bare ``NaN`` or ``Infinity`` from an older file is already a float)."""
-    if isinstance(obj, str):
-        return JSON_NONFINITE.get(obj, obj)
+    """The inverse of :func:`to_jsonable` with ``exact``, for what JSON gives back: each ``{"$float": text}``
+    to its float, everything else as it is (strings too; a bare ``NaN`` or ``Infinity`` from an older file is
+    already a float)."""
     if isinstance(obj, dict):
+        if len(obj) == 1 and EXACT_FLOAT_KEY in obj:
+            return float(obj[EXACT_FLOAT_KEY])
         return {k: from_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list):
         return [from_jsonable(v) for v in obj]

@@ -7,7 +7,7 @@ asked: a wind-up turn's g may not be reached before its time is up, a pull's g o
 (the highest mean of ``nz`` over :data:`HOLD_S`, what the maneuver flew) and the instantaneous peak, and warn,
 one line per segment, where the g held falls short of the request by more than :data:`G_TOLERANCE` or
 exceeds it by more than :data:`G_OVERSHOOT`.  The peak alone
-would warn on a transient: the shipped barrel roll's 2.5 g peaks at 3.6 g for a moment as the roll ends.
+would warn on a transient: demo's 3-g barrel roll peaks at 3.62 g for a moment as the roll ends.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ class SegmentLoad:
     def missed(self) -> bool:
         """The g held falls short of the request by more than :data:`G_TOLERANCE` or exceeds it by more than
         :data:`G_OVERSHOOT`."""
-        return self.miss < -G_TOLERANCE or self.miss > G_OVERSHOOT
+        return not (-G_TOLERANCE <= self.miss <= G_OVERSHOOT)  # a NaN g held (no finite nz) is missed too
 
 
 def requested_g(seg) -> float | None:
@@ -65,18 +65,28 @@ def requested_g(seg) -> float | None:
 
 
 def held_load(t_s: np.ndarray, nz: np.ndarray, hold_s: float = HOLD_S) -> float:
-    """The highest mean of ``nz`` over any ``hold_s`` of the samples (all of them when they span less):
-    a running mean over the time stamps, so it does not depend on the sample rate."""
+    """The highest mean of ``nz`` over any ``hold_s`` of the samples: a time-weighted running mean (sample
+    ``k`` stands for ``(t[k-1], t[k]]``), so it does not depend on the sample rate; a record shorter than
+    ``hold_s`` is averaged whole.  A window that holds a NaN sample does not count; NaN when none is left
+    (:attr:`SegmentLoad.missed` then says so)."""
     t = np.asarray(t_s, dtype=float)
-    x = np.nan_to_num(np.asarray(nz, dtype=float), nan=-np.inf)
-    if t.size < 2 or t[-1] - t[0] <= hold_s:
-        return float(np.mean(x))
-    dt = np.diff(t, prepend=t[0])  # sample i covers (t[i-1], t[i]]
-    area = np.concatenate([[0.0], np.cumsum(x[1:] * dt[1:])])  # trapezoid-free step integral of nz
-    j = np.searchsorted(t, t + hold_s * (1.0 - 1e-9), side="left")  # the first sample hold_s or more later
-    i = np.flatnonzero(j < t.size)
-    j = j[i]
-    return float(np.max((area[j] - area[i]) / (t[j] - t[i])))
+    x = np.asarray(nz, dtype=float)
+    if t.size < 2:
+        return float(x[0]) if x.size else float("nan")
+    dt = np.diff(t)
+    bad = ~np.isfinite(x[1:])
+    area = np.concatenate([[0.0], np.cumsum(np.where(bad, 0.0, x[1:]) * dt)])  # step integral of nz
+    n_bad = np.concatenate([[0], np.cumsum(bad)])
+    if t[-1] - t[0] <= hold_s:
+        i, j = np.array([0]), np.array([t.size - 1])
+    else:
+        j = np.searchsorted(t, t + hold_s * (1.0 - 1e-9), side="left")  # the first sample hold_s or more later
+        i = np.flatnonzero(j < t.size)
+        j = j[i]
+    ok = (n_bad[j] == n_bad[i]) & (t[j] > t[i])
+    if not ok.any():
+        return float("nan")
+    return float(np.max((area[j[ok]] - area[i[ok]]) / (t[j[ok]] - t[i[ok]])))
 
 
 def segment_loads(truth, segments) -> list[SegmentLoad]:

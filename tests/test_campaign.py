@@ -190,14 +190,14 @@ def test_seed_rows_are_strict_json_and_come_back_exactly(tmp_path):
 
     store = SeedStore(tmp_path)
     row = {"seed": 4, "metrics": {"recover_tilt_max_s": math.inf, "air_rejected_frac": math.nan, "x": -math.inf,
-                                  "roll_rms_deg": 0.05}, "series": [[1.0, math.nan]], "label": "cruise"}
+                                  "roll_rms_deg": 0.05}, "series": [[1.0, math.nan]], "label": "NaN"}
     assert store.save(row)
     text = store.path(4).read_text()
     json.loads(text, parse_constant=_refuse)
     back = store.load()[4]
     assert back["metrics"]["recover_tilt_max_s"] == math.inf and back["metrics"]["x"] == -math.inf
     assert math.isnan(back["metrics"]["air_rejected_frac"]) and math.isnan(back["series"][0][1])
-    assert back["metrics"]["roll_rms_deg"] == 0.05 and back["label"] == "cruise"
+    assert back["metrics"]["roll_rms_deg"] == 0.05 and back["label"] == "NaN"  # a segment label stays text
     (tmp_path / "seeds" / "5.json").write_text('{"seed": 5, "metrics": {"a": NaN, "b": Infinity}}')
     old = store.load()[5]["metrics"]
     assert math.isnan(old["a"]) and old["b"] == math.inf

@@ -187,6 +187,14 @@ def test_segment_loads_compare_the_g_held_with_the_request():
     x = np.where((t >= 1.0) & (t < 2.5), 4.0, 1.0)
     assert held_load(t, x) == pytest.approx(4.0) and held_load(t[::7], x[::7]) == pytest.approx(4.0, abs=0.03)
     assert held_load(t[:50], x[:50]) == pytest.approx(1.0)
+    # a NaN sample spoils only the windows that hold it; with nothing finite the g held is NaN, and missed
+    y = x.copy()
+    y[150] = np.nan  # inside the 4-g stretch: its other windows still hold 4 g
+    assert held_load(t, y) == pytest.approx(4.0, abs=0.05) and np.isfinite(held_load(t, y))
+    assert math.isnan(held_load(t, np.full_like(t, np.nan)))
+    from runner.segment_loads import SegmentLoad
+
+    assert SegmentLoad(0, "0:loop", 5.0, float("nan"), float("nan")).missed
 
 
 @pytest.mark.parametrize("name", ["demo", "flight1", "flight2", "flight3"])

@@ -243,9 +243,14 @@ def test_recovery_inf_when_never_recovered(truth):
     assert score.flat()["recover_tilt_max_s"] == np.inf
     assert S.to_jsonable(score.flat())["recover_tilt_max_s"] == "Infinity"
     back = json.loads(json.dumps(d, allow_nan=False))
-    assert back["recovery"][3]["tilt_s"] == "Infinity" and S.from_jsonable(back)["recovery"][3]["tilt_s"] == np.inf
-    nan_kept = S.to_jsonable({"a": float("nan"), "b": [-np.inf]}, nan="NaN")
-    assert nan_kept == {"a": "NaN", "b": ["-Infinity"]} and math.isnan(S.from_jsonable(nan_kept)["a"])
+    assert back["recovery"][3]["tilt_s"] == "Infinity"
+    # an exact file (the seed files) gives every value back, and a string of the data stays a string
+    row = {"a": float("nan"), "b": [-np.inf, np.inf, 1.5], "label": "NaN", "kinds": ["Infinity", "loop"]}
+    exact = json.loads(json.dumps(S.to_jsonable(row, exact=True), allow_nan=False))
+    assert exact["a"] == {"$float": "NaN"} and exact["label"] == "NaN"
+    again = S.from_jsonable(exact)
+    assert math.isnan(again["a"]) and again["b"] == [-np.inf, np.inf, 1.5]
+    assert again["label"] == "NaN" and again["kinds"] == ["Infinity", "loop"]
 
 
 # --------------------------------------------------------------------------- NEES
