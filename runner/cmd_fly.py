@@ -58,7 +58,7 @@ def main(args) -> int:
             "samples": len(result.truth),
             "sim_hz": scenario.rates.sim_hz,
             "segments": result.truth.segment_names,
-            # the load factor each segment asked for and its peak flown (runner.segment_loads)
+            # the load factor each segment asked for, held for 1 s and peaked at (runner.segment_loads)
             "segment_loads": [x.to_dict() for x in loads],
             "wall_s": result.wall_s,
         }

@@ -335,12 +335,14 @@ class _Plan:
                 where = f"--swing {args.swing}: " if args.swing is not None and self.resume is None else ""
                 raise RunError(f"{where}{self.swing_file}: not a compass swing; allowed: a scenario of ground_swing "
                                "segments")
+        from runner.pipeline import sensor_spec
+
+        self.spec = sensor_spec(sc, self.aircraft)  # the unit every seed draws (runner.pipeline.run_seed)
         if self.swing_scenario is not None:  # the swing is sensed with this scenario's unit (--swing, --resume)
-            from runner.pipeline import sensor_spec
             from runner.scenario_checks import check_swing_rate
 
             try:
-                check_swing_rate(sensor_spec(sc, self.aircraft).imu_rate_hz, self.swing_scenario, self.swing_file,
+                check_swing_rate(self.spec.imu_rate_hz, self.swing_scenario, self.swing_file,
                                  str(self.scenario_file), load_yaml(self.scenario_file)[1],
                                  no_swing="--swing none" if self.resume is None else "a new run with --swing none")
             except ConfigError as exc:
@@ -391,14 +393,14 @@ def main(args) -> int:
 
 def _run(plan: _Plan, quiet: bool) -> int:
     from runner.flight import fly
-    from runner.pipeline import ahrs_settings, sensor_spec
+    from runner.pipeline import ahrs_settings
     from runner.run_outputs import CampaignDir
 
     stages = Stages(quiet)
     sc = plan.scenario
     # what the filter will assume (runner.filter_config; every seed's run_seed builds the same): the resume
     # check runs before anything is flown, and metrics.json and filter_settings.yaml record it
-    plan.filter_settings = ahrs_settings(sensor_spec(sc, plan.aircraft), None, sc.ahrs)
+    plan.filter_settings = ahrs_settings(plan.spec, None, sc.ahrs)
     if plan.resume is not None and plan.state.get("filter_settings_sha256") not in (
             None, _settings_fingerprint(plan.filter_settings)):
         raise RunError(f"--resume {plan.resume}: what the filter assumes differs from what the campaign's rows "
@@ -448,14 +450,12 @@ def _run(plan: _Plan, quiet: bool) -> int:
 def _check_synthesis(plan: _Plan, flight, swing) -> None:
     """What the sensors cannot synthesize from the flown truth (:func:`sensors.synthesize.check_inputs`: rates
     above the truth's, a truth too short or not finite) is bad input, found before the run directory is made."""
-    from runner.pipeline import sensor_spec
     from sensors.synthesize import SynthesisError, check_inputs
 
-    spec = sensor_spec(plan.scenario, plan.aircraft)
     for f, file in ((flight, plan.scenario_file), (swing, plan.swing_file)):
         if f is not None:
             try:
-                check_inputs(f.truth, spec)
+                check_inputs(f.truth, plan.spec)
             except SynthesisError as exc:
                 raise RunError(f"{file or plan.scenario_file}: {exc}") from None
 
@@ -484,7 +484,7 @@ def _tell_partial(run, plan: _Plan, what: str) -> None:
 
 def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stages, quiet: bool) -> int:
     from runner.campaign import row_of, run_campaign
-    from runner.pipeline import run_seed, sensor_spec
+    from runner.pipeline import run_seed
     from runner.run_outputs import SeedStore, write_json, write_settings
     from runner.scoring import aggregate_runs, evaluate_gates, to_jsonable
     from runner.truth_io import write_truth
@@ -522,7 +522,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         with stages("truth", "write truth.parquet"):
             write_truth(flight.truth, path / "truth.parquet")
 
-    spec = sensor_spec(flight.scenario, flight.aircraft)
+    spec = plan.spec
     rep_seed = plan.seeds[0]
     with stages("seed", f"seed {rep_seed}: sense, {'calibrate, ' if swing else ''}estimate, score"):
         t0 = time.perf_counter()
@@ -581,7 +581,7 @@ def _in_run_dir(plan: _Plan, run, flight, swing, fingerprint: str, stages: Stage
         "seeds": plan.seeds,
         "engine": engine,
         "score": rep.score.to_dict(),
-        # the load factor each segment asked for and its peak flown (runner.segment_loads)
+        # the load factor each segment asked for, held for 1 s and peaked at (runner.segment_loads)
         "segment_loads": [x.to_dict() for x in plan.segment_loads],
         "calibration": rep_row.get("swing"),  # the swing's own table 3
         "card_truth": card,  # the card against the injected iron (truth-side; runner.calibration_table)

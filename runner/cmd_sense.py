@@ -172,10 +172,10 @@ def main(args) -> int:
         truth = _fly(args, scenario, aircraft)
     # a swing's metadata: the heading its truth was turned from (the first segment's), not start.heading_deg
     heading = None
-    if scenario is not None and scenario.on_ground:
+    if scenario is not None:
         from runner.flight import swing_start_heading_deg
 
-        heading = swing_start_heading_deg(scenario)
+        heading = swing_start_heading_deg(scenario)  # None for an airborne scenario
     ahrs_block = dict(scenario.ahrs) if scenario is not None else None
     t0 = time.perf_counter()
     try:
